@@ -1,0 +1,66 @@
+"""The Anny body model and skinning: unpose/repose round trips against anny's own output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from clothlayer.body import skinning
+from clothlayer.errors import ValidationError
+
+
+def _random_pose(body, n_frames: int, seed: int, scale: float = 0.4):  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(seed)
+    pose = rng.normal(scale=scale, size=(n_frames, body.n_joints, 3))
+    translation = rng.normal(scale=0.3, size=(n_frames, 3))
+    return pose, translation
+
+
+def test_posed_vertices_match_anny(small_body) -> None:  # type: ignore[no-untyped-def]
+    import torch
+
+    pose, translation = _random_pose(small_body, 3, seed=1)
+    shape = {"height": 0.8, "weight": 0.3}
+    ours = small_body.posed_vertices(shape, pose, translation)
+    m = small_body.torch_model()
+    with torch.no_grad():
+        ref = m(pose_parameters=small_body.pose_matrices(pose, translation),
+                phenotype_kwargs=shape)["vertices"].numpy()
+    assert_allclose(ours, ref, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_unpose_then_repose_returns_every_vertex(small_body, seed: int) -> None:  # type: ignore[no-untyped-def]
+    pose, translation = _random_pose(small_body, 5, seed=seed, scale=0.6)
+    shape = {"muscle": 0.9}
+    transforms = small_body.joint_transforms(shape, pose, translation)
+    posed = small_body.posed_vertices(shape, pose, translation)
+    unposed = skinning.unskin(small_body.skinning_weights, transforms, posed)
+    assert_allclose(unposed, np.broadcast_to(small_body.rest_vertices(shape), unposed.shape),
+                    atol=1e-5)
+    reposed = skinning.skin(small_body.skinning_weights, transforms, unposed)
+    assert np.abs(reposed - posed).max() < 1e-5
+
+
+def test_blended_transforms_of_an_association_equal_transferred_weights(small_body) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(3)
+    pose, translation = _random_pose(small_body, 2, seed=4)
+    transforms = small_body.joint_transforms({}, pose, translation)
+    g_body = skinning.blend_transforms(small_body.skinning_weights, transforms)
+    indices = rng.integers(0, small_body.n_vertices, size=(50, 4))
+    weights = rng.random((50, 4))
+    weights /= weights.sum(1, keepdims=True)
+    direct = np.einsum("nk,tnkij->tnij", weights, g_body[:, indices])
+    transferred = skinning.blend_transforms(
+        skinning.transfer_weights(small_body.skinning_weights, indices, weights), transforms)
+    assert_allclose(transferred, direct, atol=1e-12)
+
+
+def test_bad_shape_and_pose_are_refused(small_body) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(ValidationError, match="shape.height"):
+        small_body.rest_vertices({"height": 1.5})
+    with pytest.raises(ValidationError, match="unknown body shape parameter"):
+        small_body.rest_vertices({"bmi": 0.5})
+    with pytest.raises(ValidationError, match="pose must have shape"):
+        small_body.joint_transforms({}, np.zeros((2, 3, 3)), np.zeros((2, 3)))

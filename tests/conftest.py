@@ -1,0 +1,34 @@
+"""Suite-wide settings: persistent anny/warp caches and the reference-data location."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+_CACHE = Path(os.environ.get("CLOTHLAYER_CACHE_DIR", Path.home() / ".cache" / "clothlayer"))
+os.environ.setdefault("ANNY_CACHE_DIR", str(_CACHE / "anny"))
+os.environ.setdefault("WARP_CACHE_PATH", str(_CACHE / "warp"))
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("CLOTHLAYER_SHARED_DIR", REPO.parent / "shared"))
+
+#: The small Anny topology every fast test uses (1,229 vertices).
+SMALL_TOPOLOGY = "notoes_collapse10pc"
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    """``../shared`` beside the repository; tests that need it skip with a reason if absent."""
+    if not (SHARED / "data").is_dir():
+        pytest.skip(f"reference data not found at {SHARED} (set CLOTHLAYER_SHARED_DIR)")
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def small_body():  # type: ignore[no-untyped-def]
+    """The real Anny body on its 1,229-vertex topology."""
+    from clothlayer.body import load_body_model
+
+    return load_body_model(f"anny:{SMALL_TOPOLOGY}")
