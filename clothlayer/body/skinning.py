@@ -147,7 +147,9 @@ def skin(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: FloatAr
     return out
 
 
-def unskin(weights: sparse.csr_matrix, joint_transforms: FloatArray, posed: FloatArray) -> FloatArray:
+def unskin(
+    weights: sparse.csr_matrix, joint_transforms: FloatArray, posed: FloatArray
+) -> FloatArray:
     """Unpose points with the inverse of their blended LBS transforms, chunked over frames.
 
     Parameters
