@@ -17,8 +17,8 @@ subtracting the mean on the fly; no centred copy of ``X`` ever exists:
     error of about ``eps·λ_max``, so eigenvalues below ``max(N, D)·eps·λ_max`` (singular values
     below ``sqrt(max(N, D)·eps)·σ_max``, 2.6e-6·σ_max for ``D = 30,000``) cannot be resolved and
     are dropped as degenerate. The components of the smallest kept eigenvalues lose orthogonality
-    in proportion to ``eps·λ_max/λ``; when that could exceed ``sqrt(eps)`` they are
-    re-orthonormalised (Cholesky QR), so ``components_`` is always orthonormal to ~1e-12.
+    in proportion to ``eps·λ_max/λ``; when that could exceed 1e-13 they are
+    re-orthonormalised (Cholesky QR), so ``components_`` is always orthonormal to ~1e-13.
 ``"randomized"``
     Randomized subspace iteration (Halko, Martinsson and Tropp 2011, Algorithm 4.4) with
     ``k + 10`` probe vectors and QR re-orthonormalisation after every product with ``X_c`` or
@@ -55,6 +55,10 @@ _OVERSAMPLES = 10
 #: else 4), so that both reach the same reconstruction error on slowly decaying spectra.
 _POWER_ITERATIONS_SMALL_K = 7
 _POWER_ITERATIONS_LARGE_K = 4
+#: The Gram route's components lose orthogonality by about eps·λ_max/λ_min (measured: 1.5e-10
+#: for a predicted 2.9e-10); above this predicted loss they are re-orthonormalised by Cholesky QR,
+#: which costs k²·D more flops (negligible for k = 40, about a second Gram product for k = N).
+_ORTHO_LOSS_TOL = 1e-13
 #: ``"auto"`` uses the exact Gram solver up to this many frames: below it the N² D Gram product
 #: costs no more than the (2q + 2) streamed passes of the randomized solver (bench/bench_pca.py).
 _AUTO_GRAM_MAX_FRAMES = 3000
@@ -653,7 +657,7 @@ def _fit_gram(
         xb -= mean[cols]
         comps[:, cols] = scaled.T @ xb
     coef = evecs * sing
-    if evals[0] * _EPS / evals[-1] > math.sqrt(_EPS):
+    if evals[0] * _EPS / evals[-1] > _ORTHO_LOSS_TOL:
         comps, coef = _reorthonormalise(comps, coef)
     return mean, coef, comps, sing, total_ss
 
