@@ -1,0 +1,1 @@
+"""The clothlayer service: HTTP API, database, services. See docs/api.md."""

@@ -1,0 +1,1 @@
+"""HTTP endpoints: parse the request, call one service function, return a schema."""

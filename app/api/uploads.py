@@ -1,0 +1,155 @@
+"""tus 1.0 endpoints at /v1/uploads. The body of a PATCH is streamed to disk in ~1 MiB writes
+made in the thread pool; nothing of an upload is held in memory."""
+
+from __future__ import annotations
+
+from email.utils import format_datetime
+
+from fastapi import APIRouter, Request, Response
+from starlette.concurrency import run_in_threadpool
+from starlette.requests import ClientDisconnect
+
+from app.api.deps import CurrentPrincipal, SessionDep, SettingsDep
+from app.errors import InvalidUpload, PreconditionFailed
+from app.schemas import UploadRead
+from app.services import uploads
+
+router = APIRouter(tags=["uploads"])
+_WRITE_SIZE = 1024 * 1024
+
+
+def tus_headers(settings: object | None = None) -> dict[str, str]:
+    return {"Tus-Resumable": uploads.TUS_VERSION}
+
+
+def _require_tus(request: Request) -> None:
+    if request.headers.get("tus-resumable") != uploads.TUS_VERSION:
+        raise PreconditionFailed(
+            f"Tus-Resumable: {uploads.TUS_VERSION} is required",
+            headers={"Tus-Version": uploads.TUS_VERSION},
+        )
+
+
+def _int_header(request: Request, name: str) -> int | None:
+    value = request.headers.get(name)
+    if value is None:
+        return None
+    if not value.isdigit():
+        raise InvalidUpload(f"{name} must be a non-negative integer, not {value!r}")
+    return int(value)
+
+
+@router.options("/v1/uploads", status_code=204, response_class=Response)
+@router.options("/v1/uploads/{upload_id}", status_code=204, response_class=Response,
+                include_in_schema=False)
+def tus_options(settings: SettingsDep, upload_id: str | None = None) -> Response:
+    return Response(status_code=204, headers={
+        "Tus-Resumable": uploads.TUS_VERSION,
+        "Tus-Version": uploads.TUS_VERSION,
+        "Tus-Extension": uploads.TUS_EXTENSIONS,
+        "Tus-Checksum-Algorithm": ",".join(uploads.CHECKSUM_ALGORITHMS),
+        "Tus-Max-Size": str(settings.max_upload_bytes),
+    })
+
+
+@router.post("/v1/uploads", status_code=201, response_class=Response,
+             responses={201: {"description": "created; Location names the upload"}})
+async def tus_create(request: Request, session: SessionDep, settings: SettingsDep,
+                     principal: CurrentPrincipal) -> Response:
+    _require_tus(request)
+    upload = await run_in_threadpool(
+        uploads.create_upload, session, principal.own_scope, settings,
+        length=_int_header(request, "upload-length"),
+        metadata_header=request.headers.get("upload-metadata"),
+    )
+    headers = {
+        "Location": str(request.url_for("tus_head", upload_id=upload.id)),
+        "Upload-Expires": format_datetime(upload.expires_at, usegmt=True),
+        "Upload-Offset": "0",
+        **tus_headers(),
+    }
+    # creation-with-upload: a body in the POST is the first chunk.
+    if request.headers.get("content-type", "").startswith("application/offset+octet-stream"):
+        outcome = await _receive(request, session, settings, principal, upload.id, offset=0)
+        headers["Upload-Offset"] = str(outcome.offset)
+    return Response(status_code=201, headers=headers)
+
+
+@router.head("/v1/uploads/{upload_id}", response_class=Response, name="tus_head")
+def tus_head(upload_id: str, request: Request, session: SessionDep,
+             principal: CurrentPrincipal) -> Response:
+    _require_tus(request)
+    upload = uploads.get_upload(session, principal.scope, upload_id)
+    headers = {
+        "Upload-Offset": str(upload.offset),
+        "Upload-Length": str(upload.length),
+        "Cache-Control": "no-store",
+        **tus_headers(),
+    }
+    if upload.state == "uploading":
+        headers["Upload-Expires"] = format_datetime(upload.expires_at, usegmt=True)
+    return Response(status_code=200, headers=headers)
+
+
+async def _receive(request: Request, session: SessionDep, settings: SettingsDep,
+                   principal: CurrentPrincipal, upload_id: str,
+                   offset: int | None) -> uploads.ChunkOutcome:
+    writer = await run_in_threadpool(
+        uploads.open_chunk, session, principal.scope, settings, upload_id, offset=offset,
+        content_type=request.headers.get("content-type"),
+        checksum_header=request.headers.get("upload-checksum"),
+    )
+    complete, error = False, None
+    buffer = bytearray()
+    try:
+        try:
+            async for piece in request.stream():
+                buffer += piece
+                if len(buffer) >= _WRITE_SIZE:
+                    data, buffer = bytes(buffer), bytearray()
+                    await run_in_threadpool(writer.write, data)
+            if buffer:
+                await run_in_threadpool(writer.write, bytes(buffer))
+            complete = True
+        except ClientDisconnect:
+            complete = False
+    except BaseException as exc:
+        error = exc
+        await run_in_threadpool(
+            uploads.close_chunk, session, settings, writer, body_complete=False, error=exc
+        )
+        raise
+    finally:
+        if error is None:
+            outcome = await run_in_threadpool(
+                uploads.close_chunk, session, settings, writer, body_complete=complete
+            )
+    return outcome
+
+
+@router.patch("/v1/uploads/{upload_id}", status_code=204, response_class=Response,
+              responses={409: {"description": "Upload-Offset does not match"},
+                         460: {"description": "checksum mismatch; the chunk was discarded"}})
+async def tus_patch(upload_id: str, request: Request, session: SessionDep,
+                    settings: SettingsDep, principal: CurrentPrincipal) -> Response:
+    _require_tus(request)
+    outcome = await _receive(request, session, settings, principal, upload_id,
+                             offset=_int_header(request, "upload-offset"))
+    headers = {"Upload-Offset": str(outcome.offset), **tus_headers()}
+    if not outcome.complete:
+        headers["Upload-Expires"] = format_datetime(outcome.expires_at, usegmt=True)
+    return Response(status_code=204, headers=headers)
+
+
+@router.delete("/v1/uploads/{upload_id}", status_code=204, response_class=Response)
+def tus_delete(upload_id: str, request: Request, session: SessionDep, settings: SettingsDep,
+               principal: CurrentPrincipal) -> Response:
+    _require_tus(request)
+    uploads.terminate(session, principal.scope, settings, upload_id)
+    return Response(status_code=204, headers=tus_headers())
+
+
+@router.get("/v1/uploads/{upload_id}", response_model=UploadRead)
+def upload_info(upload_id: str, session: SessionDep, principal: CurrentPrincipal) -> UploadRead:
+    """Not part of tus: the upload's state as JSON."""
+    return UploadRead.model_validate(uploads.get_upload(session, principal.scope, upload_id))

@@ -1,0 +1,104 @@
+"""The FastAPI application: routers, the one error handler, request ids, logs and metrics."""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+from fastapi import FastAPI, Request, Response
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from app import metrics
+from app.api import datasets, jobs, models, ops, studios, uploads
+from app.errors import AppError, error_body
+from app.logs import configure_logging, request_id_var
+from app.runtime import Runtime, get_runtime
+
+logger = logging.getLogger("clothlayer.http")
+
+DESCRIPTION = """Learn the clothing layer of dressed-human mesh sequences and synthesize new ones.
+
+Authenticate with `Authorization: Bearer <key>`. Every error is JSON
+`{"error": "<code>", "detail": ...}`; data errors (code `invalid_data`) carry the file, frame,
+field and value concerned. See docs/api.md for a walk-through.
+"""
+
+
+def create_app(runtime: Runtime | None = None) -> FastAPI:
+    runtime = runtime or get_runtime()
+    configure_logging(runtime.settings.log_level, runtime.settings.log_json)
+    app = FastAPI(title="clothlayer", version="0.1.0", description=DESCRIPTION)
+    app.state.runtime = runtime
+    for module in (ops, studios, uploads, datasets, jobs, models):
+        app.include_router(module.router)
+    _install_error_handlers(app)
+
+    @app.middleware("http")
+    async def request_context(
+        request: Request, call_next: Callable[[Request], Awaitable[Response]]
+    ) -> Response:
+        rid = request.headers.get("x-request-id") or uuid.uuid4().hex
+        token = request_id_var.set(rid)
+        start = time.perf_counter()
+        status = 500
+        try:
+            response = await call_next(request)
+            status = response.status_code
+        finally:
+            elapsed = time.perf_counter() - start
+            route = request.scope.get("route")
+            path = getattr(route, "path", "<unmatched>")
+            metrics.REQUESTS.labels(request.method, path, str(status)).inc()
+            metrics.REQUEST_DURATION.labels(request.method, path).observe(elapsed)
+            logger.info("request", extra={
+                "method": request.method, "path": request.url.path, "route": path,
+                "status": status, "duration_ms": round(elapsed * 1000, 2),
+                "studio_id": getattr(request.state, "studio_id", None),
+            })
+            request_id_var.reset(token)
+        response.headers["X-Request-Id"] = rid
+        if request.url.path.startswith("/v1/uploads"):
+            response.headers.setdefault("Tus-Resumable", "1.0.0")
+        return response
+
+    return app
+
+
+def _install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(AppError)
+    async def app_error(_request: Request, exc: AppError) -> JSONResponse:
+        return JSONResponse(error_body(exc.code, exc.detail), status_code=exc.status_code,
+                            headers=exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
+        detail = [
+            {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
+            for e in exc.errors()
+        ]
+        return JSONResponse(error_body("validation_error", detail), status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        codes = {404: "not_found", 405: "method_not_allowed", 401: "unauthorized"}
+        code = codes.get(exc.status_code, "http_error")
+        return JSONResponse(error_body(code, exc.detail), status_code=exc.status_code,
+                            headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(ValueError)
+    async def core_error(_request: Request, exc: ValueError) -> JSONResponse:
+        to_dict: Any = getattr(exc, "to_dict", None)
+        if callable(to_dict):  # clothlayer.errors.ClothlayerError
+            return JSONResponse(error_body("invalid_data", to_dict()), status_code=422)
+        logger.exception("unhandled ValueError")
+        return JSONResponse(error_body("internal_error", "internal error"), status_code=500)
+
+    @app.exception_handler(Exception)
+    async def unhandled(_request: Request, exc: Exception) -> JSONResponse:
+        logger.exception("unhandled error")
+        return JSONResponse(error_body("internal_error", "internal error"), status_code=500)

@@ -1,0 +1,54 @@
+"""What a process needs to serve: settings, database, queue and store, built once from settings.
+
+The API keeps one on ``app.state.runtime``; a worker process builds its own on first use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.db import make_engine, make_session_factory
+from app.queue import CeleryJobQueue, JobQueue
+from app.settings import Settings, get_settings
+from models_store import ModelStore
+
+
+@dataclass
+class Runtime:
+    settings: Settings
+
+    @cached_property
+    def engine(self) -> Engine:
+        return make_engine(self.settings.resolved_database_url)
+
+    @cached_property
+    def session_factory(self) -> sessionmaker[Session]:
+        return make_session_factory(self.engine)
+
+    @cached_property
+    def queue(self) -> JobQueue:
+        return CeleryJobQueue(self.settings)
+
+    @cached_property
+    def store(self) -> ModelStore:
+        return ModelStore(self.settings.resolved_store_dir)
+
+    def ensure_dirs(self) -> None:
+        s = self.settings
+        for d in (s.data_dir, s.uploads_dir, s.sequences_dir, s.results_dir, s.resolved_store_dir):
+            d.mkdir(parents=True, exist_ok=True)
+
+
+_runtime: Runtime | None = None
+
+
+def get_runtime() -> Runtime:
+    global _runtime
+    if _runtime is None:
+        _runtime = Runtime(get_settings())
+        _runtime.ensure_dirs()
+    return _runtime

@@ -1,0 +1,266 @@
+"""Request and response bodies, named by role (``DatasetCreate``, ``DatasetRead``, ...)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"
+
+
+class Strict(BaseModel):
+    """Request bodies refuse unknown fields, so a typo is an error rather than a no-op."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class Read(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+
+class ErrorRead(BaseModel):
+    error: str = Field(description="stable machine-readable code, e.g. 'not_found'")
+    detail: Any = Field(description="what went wrong; for data errors: message, file, frame...")
+
+
+# --- studios and keys ------
+
+class StudioCreate(Strict):
+    name: str = Field(min_length=1, max_length=200)
+
+
+class StudioRead(Read):
+    id: str
+    name: str
+    created_at: datetime
+
+
+class KeyCreate(Strict):
+    name: str = Field(default="", max_length=200)
+    role: Literal["member", "admin"] = "member"
+
+
+class KeyRead(Read):
+    id: str
+    studio_id: str
+    name: str
+    role: str
+    prefix: str
+    created_at: datetime
+    revoked_at: datetime | None
+    last_used_at: datetime | None
+
+
+class KeyCreated(KeyRead):
+    key: str = Field(description="the API key; shown only this once")
+
+
+class WhoAmI(BaseModel):
+    key_id: str
+    studio_id: str
+    role: str
+
+
+# --- uploads ------
+
+class UploadRead(Read):
+    id: str
+    length: int
+    offset: int
+    state: str
+    filename: str
+    upload_metadata: dict[str, Any]
+    created_at: datetime
+    expires_at: datetime
+    completed_at: datetime | None
+
+
+# --- jobs ------
+
+JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+
+
+class JobRead(Read):
+    id: str
+    studio_id: str
+    kind: str
+    state: JobState
+    stage: str
+    progress: float
+    result: dict[str, Any] | None
+    error: dict[str, Any] | None
+    attempts: int
+    cancel_requested: bool
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    updated_at: datetime
+
+
+class JobLogLineRead(Read):
+    id: int
+    at: datetime
+    level: str
+    message: str
+
+
+class JobDetail(JobRead):
+    log: list[JobLogLineRead] = []
+
+
+class JobList(BaseModel):
+    items: list[JobRead]
+
+
+class DiagnosticJobCreate(Strict):
+    kind: Literal["noop", "sleep"]
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+# --- datasets ------
+
+class DatasetCreate(Strict):
+    name: str = Field(pattern=NAME_PATTERN)
+    description: str = Field(default="", max_length=5000)
+
+
+class SequenceCreate(Strict):
+    name: str = Field(pattern=NAME_PATTERN)
+    clothing_upload_id: str = Field(description="a finished upload: OBJ/PLY zip or tar, NPZ, PC2")
+    body_upload_id: str = Field(description="a finished upload of the body (.npz, see "
+                                            "docs/dataset-format.md)")
+    rest_mesh_upload_id: str | None = Field(default=None, description="rest mesh for PC2 caches")
+    format: Literal["zip", "tar", "npz", "pc2"] | None = Field(
+        default=None, description="clothing file format; default: from the upload's filename"
+    )
+    fps: float | None = Field(default=None, gt=0, le=1000)
+    units: Literal["m", "cm", "mm"] = "m"
+    up_axis: Literal["y", "z"] = "z"
+    parameters: dict[str, float | list[float]] = Field(
+        default_factory=dict, description="per-sequence semantic parameters (material, fit...)"
+    )
+
+
+class SequencesAdd(Strict):
+    sequences: list[SequenceCreate] = Field(min_length=1, max_length=1000)
+
+
+class BundleAdd(Strict):
+    upload_id: str = Field(description="a finished upload of a dataset bundle (zip)")
+
+
+class SequenceRead(Read):
+    id: str
+    name: str
+    state: str
+    sha256: str | None
+    n_frames: int | None
+    n_vertices: int | None
+    created_at: datetime
+
+
+class DatasetRead(Read):
+    id: str
+    name: str
+    description: str
+    created_at: datetime
+    sequences: list[SequenceRead] = []
+    content_hash: str | None = None
+
+
+class DatasetList(BaseModel):
+    items: list[DatasetRead]
+
+
+class IngestAccepted(BaseModel):
+    job: JobRead
+    dataset: DatasetRead
+
+
+# --- models ------
+
+class VersionCreate(Strict):
+    dataset_id: str
+    config: dict[str, Any] = Field(default_factory=dict,
+                                   description="training options (clothlayer TrainingConfig)")
+
+
+class VersionRead(BaseModel):
+    number: int
+    model: str
+    job_id: str
+    dataset_id: str
+    dataset_hash: str
+    created_at: datetime
+    aliases: list[str] = []
+    manifest: dict[str, Any] = {}
+
+
+class ModelRead(BaseModel):
+    name: str
+    created_at: datetime
+    versions: list[int]
+    aliases: dict[str, int]
+
+
+class ModelList(BaseModel):
+    items: list[ModelRead]
+
+
+class AliasSet(Strict):
+    version: int = Field(ge=1)
+
+
+class AliasRead(BaseModel):
+    model: str
+    alias: str
+    version: int
+
+
+# --- synthesis ------
+
+class MotionArrays(Strict):
+    pose: list[list[list[float]]] = Field(description="(T, J, 3) joint rotation vectors")
+    translation: list[list[float]] = Field(description="(T, 3) root translation, metres")
+    fps: float = Field(default=30.0, gt=0, le=1000)
+
+
+class MotionInput(Strict):
+    """Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence."""
+
+    arrays: MotionArrays | None = None
+    bvh_upload_id: str | None = None
+    sequence_id: str | None = None
+    fps: float | None = Field(default=None, gt=0, le=1000)
+
+
+class SynthesisCreate(Strict):
+    shape: dict[str, float] = Field(default_factory=dict, description="body shape (phenotypes)")
+    motion: MotionInput
+    parameters: dict[str, float | list[float]] = Field(
+        default_factory=dict, description="semantic parameters by the names used in training"
+    )
+    include_body: bool = False
+
+
+class ResultRead(BaseModel):
+    id: str
+    model: str
+    version: int
+    n_frames: int
+    n_vertices: int
+    warnings: list[str]
+    created_at: datetime
+    downloads: dict[str, str]
+
+
+class SynthesisAccepted(BaseModel):
+    job: JobRead
+    warnings: list[str] = []
+
+
+class HealthRead(BaseModel):
+    status: str
+    checks: dict[str, str] = {}

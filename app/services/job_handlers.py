@@ -1,0 +1,37 @@
+"""The work behind each job kind; importing this module registers them all."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.services.jobs import JobContext, handler
+
+
+@handler("noop")
+def _noop(session: Session, ctx: JobContext) -> dict[str, Any]:
+    """Diagnostic: proves a worker takes jobs from the queue and writes to the database."""
+    ctx.progress("noop", 1.0, force=True)
+    return {"worker": ctx.worker}
+
+
+@handler("sleep")
+def _sleep(session: Session, ctx: JobContext) -> dict[str, Any]:
+    """Diagnostic: holds a worker for ``seconds``, reporting progress; stops when cancelled."""
+    seconds = float(ctx.params.get("seconds", 1.0))
+    start = time.monotonic()
+    while (elapsed := time.monotonic() - start) < seconds:
+        ctx.check()
+        ctx.progress("sleeping", elapsed / seconds if seconds else 1.0)
+        time.sleep(min(0.05, seconds - elapsed))
+    return {"slept": seconds, "attempt": ctx.attempt}
+
+
+def _register_domain_handlers() -> None:
+    # The domain modules register their own kinds (ingest, train, synthesize).
+    from app.services import datasets, synthesis, training  # noqa: F401
+
+
+_register_domain_handlers()

@@ -1,0 +1,56 @@
+"""Result files: NPZ as written by the worker, other formats converted from it on first download
+(with the core's writers, which need numpy only) and kept next to it."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+from pathlib import Path
+
+from app.errors import InvalidRequest, NotFound
+from app.models import SynthesisResultRecord
+from app.services.synthesis import result_dir
+from app.settings import Settings
+
+FORMATS = {
+    "npz": ("clothing.npz", "application/octet-stream"),
+    "zip": ("clothing_obj.zip", "application/zip"),
+    "pc2": ("clothing.pc2", "application/octet-stream"),
+    "glb": ("clothing.glb", "model/gltf-binary"),
+}
+_LOCK = threading.Lock()
+
+
+def result_file(settings: Settings, result: SynthesisResultRecord, fmt: str) -> tuple[Path, str]:
+    """The path and media type of a result in ``fmt``, converting it if needed."""
+    if fmt not in FORMATS:
+        raise InvalidRequest(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+    directory = result_dir(settings, result)
+    source = directory / "clothing.npz"
+    if not source.is_file():
+        raise NotFound(f"result {result.id} has no files")
+    filename, media = FORMATS[fmt]
+    target = directory / filename
+    if not target.is_file():
+        with _LOCK:
+            if not target.is_file():
+                _convert(directory, target)
+    return target, media
+
+
+def _convert(directory: Path, target: Path) -> None:
+    from clothlayer import formats
+
+    clothing = formats.read_mesh_sequence(directory / "clothing.npz")
+    body = None
+    if (directory / "body.npz").is_file():
+        body = formats.read_mesh_sequence(directory / "body.npz")
+    suffix = ".zip" if target.name.endswith(".zip") else target.suffix
+    tmp = directory / f".{os.getpid()}.tmp{suffix}"
+    try:
+        formats.write_sequence(tmp, clothing, body)
+        os.replace(tmp, target)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()

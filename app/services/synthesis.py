@@ -1,0 +1,207 @@
+"""Synthesis: a model version, a body shape, a motion and semantic parameters → a sequence.
+
+Every synthesis runs in a worker (the web layer never imports torch). Requests with at most
+``sync_max_frames`` frames are *synchronous* for the caller: the API queues the job on the
+``synthesis`` queue and waits up to ``sync_wait_seconds`` for it; longer requests (or a slow
+queue) answer 202 with the job. Results are stored as NPZ; other formats are converted from it on
+first download.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import threading
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from app.errors import InvalidRequest, NotFound
+from app.models import ClothingModelRecord, Job, ModelVersion, SynthesisResultRecord
+from app.queue import JobQueue
+from app.repositories import models as repo
+from app.repositories.scope import Scope
+from app.schemas import SynthesisCreate
+from app.services import datasets, jobs, training, uploads
+from app.services.jobs import JobContext, handler
+from app.settings import Settings
+from models_store import ModelStore
+
+
+def _motion_frames(session: Session, scope: Scope, settings: Settings,
+                   request: SynthesisCreate) -> int | None:
+    """Frames of the requested motion when known without parsing files (None otherwise)."""
+    motion = request.motion
+    given = [motion.arrays is not None, motion.bvh_upload_id is not None,
+             motion.sequence_id is not None]
+    if sum(given) != 1:
+        raise InvalidRequest("motion needs exactly one of 'arrays', 'bvh_upload_id', "
+                             "'sequence_id'")
+    if motion.arrays is not None:
+        if len(motion.arrays.pose) != len(motion.arrays.translation):
+            raise InvalidRequest(
+                f"motion.arrays: pose has {len(motion.arrays.pose)} frames but translation has "
+                f"{len(motion.arrays.translation)}"
+            )
+        return len(motion.arrays.pose)
+    if motion.sequence_id is not None:
+        return datasets.get_sequence(session, scope, motion.sequence_id).n_frames
+    uploads.completed_upload(session, scope, settings, motion.bvh_upload_id or "")
+    return None
+
+
+def _check_parameters(version: ModelVersion, request: SynthesisCreate) -> None:
+    """Refuse parameter names the model was not trained with (names come from its manifest)."""
+    known = version.manifest.get("parameter_names")
+    if known is None:
+        return
+    unknown = sorted(set(request.parameters) - set(known))
+    if unknown:
+        raise InvalidRequest({
+            "message": f"unknown semantic parameter(s): {', '.join(unknown)}",
+            "field": f"parameters.{unknown[0]}", "known": list(known),
+        })
+
+
+def request_synthesis(
+    session: Session, queue: JobQueue, store: ModelStore, scope: Scope, settings: Settings,
+    name: str, ref: str, request: SynthesisCreate,
+) -> tuple[Job, bool]:
+    """Queue a synthesis job; return it and whether the caller should wait for it."""
+    record = training.get_model(session, scope, name)
+    version = training.resolve_version(session, store, record, ref)
+    _check_parameters(version, request)
+    frames = _motion_frames(session, Scope(record.studio_id), settings, request)
+    job = jobs.create_job(session, queue, studio_id=record.studio_id, kind="synthesize", params={
+        "version_id": version.id, "model": record.name, "version": version.number,
+        "request": request.model_dump(mode="json"),
+    })
+    return job, frames is not None and frames <= settings.sync_max_frames
+
+
+def get_result(session: Session, scope: Scope, result_id: str) -> SynthesisResultRecord:
+    result = repo.get_result(session, scope, result_id)
+    if result is None:
+        raise NotFound(f"no result {result_id!r}")
+    return result
+
+
+def result_for_job(session: Session, job: Job) -> SynthesisResultRecord | None:
+    return repo.result_for_job(session, job.id)
+
+
+def result_version(
+    session: Session, result: SynthesisResultRecord
+) -> tuple[ClothingModelRecord, ModelVersion]:
+    version = repo.get_version_by_id(session, result.model_version_id)
+    assert version is not None
+    record = repo.get_model_by_id(session, version.model_id)
+    assert record is not None
+    return record, version
+
+
+def result_dir(settings: Settings, result: SynthesisResultRecord) -> Path:
+    return settings.results_dir / result.studio_id / result.id
+
+
+# --- the synthesis job ------
+
+_MODEL_CACHE: OrderedDict[tuple[str, str, int], Any] = OrderedDict()
+_MODEL_CACHE_SIZE = 8
+_MODEL_LOCK = threading.Lock()
+
+
+def _load_model(store: ModelStore, studio: str, name: str, number: int) -> Any:
+    """A worker keeps recent models in memory; each is checksum-verified when first loaded."""
+    from clothlayer.model import ClothingModel
+
+    key = (studio, name, number)
+    with _MODEL_LOCK:
+        if key in _MODEL_CACHE:
+            _MODEL_CACHE.move_to_end(key)
+            return _MODEL_CACHE[key]
+    model = ClothingModel.load(store.version_dir(studio, name, number))
+    with _MODEL_LOCK:
+        _MODEL_CACHE[key] = model
+        while len(_MODEL_CACHE) > _MODEL_CACHE_SIZE:
+            _MODEL_CACHE.popitem(last=False)
+    return model
+
+
+def _motion(session: Session, ctx: JobContext, motion: dict[str, Any]) -> tuple[Any, Any, float]:
+    import numpy as np
+
+    scope = Scope(ctx.studio_id)
+    if motion.get("arrays") is not None:
+        arrays = motion["arrays"]
+        return (np.asarray(arrays["pose"], dtype=np.float64),
+                np.asarray(arrays["translation"], dtype=np.float64),
+                float(motion.get("fps") or arrays.get("fps") or 30.0))
+    if motion.get("sequence_id") is not None:
+        from clothlayer import formats
+
+        row = datasets.get_sequence(session, scope, motion["sequence_id"])
+        seq = formats.read_sequence_npz(datasets.canonical_path(ctx.settings, row))
+        if seq.body.pose is None:
+            raise InvalidRequest(f"sequence {row.name!r} has no body pose to reuse")
+        return seq.body.pose, seq.body.translation, float(motion.get("fps") or seq.clothing.fps)
+    from clothlayer import motion as core_motion
+
+    # BVH → the body model's pose arrays is the core's job; it is not in its contract yet.
+    read_bvh = getattr(core_motion, "read_bvh", None)
+    if read_bvh is None:
+        raise InvalidRequest("BVH motion input is not available in this build of the core")
+    path = uploads.completed_upload(session, scope, ctx.settings, motion["bvh_upload_id"])
+    bvh = read_bvh(path)
+    return bvh.pose, bvh.translation, float(motion.get("fps") or bvh.fps)
+
+
+@handler("synthesize")
+def synthesize(session: Session, ctx: JobContext) -> dict[str, Any]:
+    from clothlayer import formats
+    from clothlayer.synthesis import synthesize as core_synthesize
+
+    existing = repo.result_for_job(session, ctx.job_id)
+    if existing is not None:
+        return {"result_id": existing.id, "warnings": existing.warnings}
+    store: ModelStore = ctx.runtime.store
+    version = repo.get_version_by_id(session, ctx.params["version_id"])
+    if version is None:
+        raise NotFound("the model version is gone")
+    request = ctx.params["request"]
+    ctx.progress("loading model", 0.1, force=True)
+    model = _load_model(store, ctx.studio_id, ctx.params["model"], version.number)
+    pose, translation, fps = _motion(session, ctx, request["motion"])
+    ctx.check()
+    ctx.progress("synthesizing", 0.3)
+    out = core_synthesize(model, pose=pose, translation=translation, shape=request["shape"],
+                          parameters=request["parameters"], fps=fps,
+                          include_body=request.get("include_body", False))
+    result = SynthesisResultRecord(
+        studio_id=ctx.studio_id, model_version_id=version.id, job_id=ctx.job_id,
+        n_frames=int(out.clothing.n_frames), n_vertices=int(out.clothing.n_vertices),
+        warnings=list(out.warnings),
+    )
+    from app.models import new_id
+
+    result.id = new_id()
+    directory = result_dir(ctx.settings, result)
+    directory.mkdir(parents=True, exist_ok=True)
+    ctx.progress("writing", 0.9)
+    _write_atomic(directory / "clothing.npz", lambda p: formats.write_sequence(p, out.clothing))
+    if out.body is not None:
+        _write_atomic(directory / "body.npz", lambda p: formats.write_sequence(p, out.body))
+    repo.add_result(session, result)
+    return {"result_id": result.id, "warnings": list(out.warnings)}
+
+
+def _write_atomic(path: Path, write: Any) -> None:
+    tmp = path.with_name(f".{os.getpid()}.{path.name}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()

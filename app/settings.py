@@ -1,0 +1,115 @@
+"""The service's one configuration object, read from ``CLOTHLAYER_*`` environment variables.
+
+The defaults describe the embedded single-machine mode (SQLite, the local store, kombu's
+SQLAlchemy transport on SQLite); production swaps in PostgreSQL and Redis by setting
+``CLOTHLAYER_DATABASE_URL`` and ``CLOTHLAYER_BROKER_URL`` alone. Validators refuse unsafe
+values outside development.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+_DEFAULT_DATA_DIR = Path("var")
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="CLOTHLAYER_", extra="ignore")
+
+    environment: Literal["development", "test", "production"] = "development"
+
+    #: Everything the service writes (uploads, canonical arrays, results) lives under here.
+    data_dir: Path = _DEFAULT_DATA_DIR
+    #: Versioned model store root; on a shared filesystem when workers run on several machines.
+    store_dir: Path | None = None
+    database_url: str | None = None
+    broker_url: str | None = None
+
+    # --- uploads (tus) ---------------------------------------------------------------------
+    #: Largest accepted upload, bytes (announced as Tus-Max-Size).
+    max_upload_bytes: int = 8 * 1024**3
+    #: An upload not touched for this long is expired and its bytes deleted.
+    upload_expiry_seconds: int = 24 * 3600
+    #: Largest uncompressed archive we agree to look into, and the ratio beyond which a member is
+    #: treated as a zip bomb (checked by the core's readers; passed on where they take limits).
+    max_uncompressed_bytes: int = 32 * 1024**3
+
+    # --- jobs ------------------------------------------------------------------------------
+    #: A running job whose worker has not renewed its lease for this long is presumed dead.
+    job_lease_seconds: float = 60.0
+    #: How often a running task renews its lease.
+    job_heartbeat_seconds: float = 10.0
+    #: A queued job whose message has not been picked up for this long is re-sent.
+    job_requeue_after_seconds: float = 120.0
+    #: How often the reaper looks for lost and dead jobs.
+    reaper_interval_seconds: float = 30.0
+    #: Redis transport: an unacknowledged message is redelivered after this many seconds.
+    broker_visibility_timeout: int = 3600
+    #: A job is attempted at most this many times (the claim counts attempts).
+    job_max_attempts: int = 5
+
+    # --- synthesis ---------------------------------------------------------------------------
+    #: Requests with at most this many frames are answered synchronously (the API waits for the
+    #: worker up to ``sync_wait_seconds``); longer ones return a job at once.
+    sync_max_frames: int = 300
+    sync_wait_seconds: float = 30.0
+
+    # --- science core --------------------------------------------------------------------------
+    anny_cache_dir: Path | None = None
+    warp_cache_path: Path | None = None
+
+    # --- security ------------------------------------------------------------------------------
+    #: Pepper mixed into API-key hashes. Must be set (and secret) in production.
+    secret_key: str = Field(default="development-only-secret", repr=False)
+
+    log_level: str = "INFO"
+    log_json: bool = True
+
+    @model_validator(mode="after")
+    def _refuse_unsafe_production(self) -> Settings:
+        if self.environment == "production":
+            if not self.secret_key or self.secret_key == "development-only-secret":
+                raise ValueError("CLOTHLAYER_SECRET_KEY must be set to a secret in production")
+            if self.database_url is None or self.database_url.startswith("sqlite"):
+                raise ValueError("production needs CLOTHLAYER_DATABASE_URL on a server database")
+            if self.broker_url is None:
+                raise ValueError("production needs CLOTHLAYER_BROKER_URL")
+        if self.job_heartbeat_seconds >= self.job_lease_seconds:
+            raise ValueError("job_heartbeat_seconds must be shorter than job_lease_seconds")
+        return self
+
+    # Derived locations -------------------------------------------------------------------------
+    @property
+    def resolved_database_url(self) -> str:
+        return self.database_url or f"sqlite:///{(self.data_dir / 'clothlayer.sqlite').resolve()}"
+
+    @property
+    def resolved_broker_url(self) -> str:
+        return self.broker_url or f"sqla+sqlite:///{(self.data_dir / 'broker.sqlite').resolve()}"
+
+    @property
+    def resolved_store_dir(self) -> Path:
+        return self.store_dir or self.data_dir / "models"
+
+    @property
+    def uploads_dir(self) -> Path:
+        return self.data_dir / "uploads"
+
+    @property
+    def sequences_dir(self) -> Path:
+        return self.data_dir / "sequences"
+
+    @property
+    def results_dir(self) -> Path:
+        return self.data_dir / "results"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """The process's settings (read once from the environment)."""
+    return Settings()
