@@ -1,0 +1,108 @@
+"""The offset clothing layer (paper Eq. 3–4) and its inverse.
+
+Given the fuzzy association (indices I, weights w) of every clothing vertex to body vertices,
+a clothing vertex is unposed with the blend of its associated body vertices' LBS transforms,
+``ṽ_C = (Σ_i w_i G_{I[i]}(θ))⁻¹ v_C`` (Eq. 3), and its offset is the difference to the same
+blend of the unposed body vertices, ``d = ṽ_C − Σ_i w_i ṽ_B[I[i]]`` (Eq. 4). For a body given
+by the model (shape + pose) the unposed body is exactly the rest body of its shape.
+
+Reposing is the exact inverse: ``v_C = (Σ_i w_i G_{I[i]}(θ')) (Σ_i w_i ṽ'_B[I[i]] + d)`` with
+any new shape's rest body ṽ'_B and any pose θ' (paper §5.1, "change body shape").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+from clothlayer.body.skinning import association_matrix, skin, transfer_weights, unskin
+from clothlayer.typed import FloatArray, IntArray
+
+
+@dataclass(frozen=True)
+class OffsetLayer:
+    """The association of a garment to a body, ready to unpose and repose.
+
+    Attributes
+    ----------
+    indices : (n_C, n_f) int
+        Associated body vertices per clothing vertex.
+    weights : (n_C, n_f) float
+        Fuzzy association weights, rows sum to 1.
+    body_skinning_weights : (V, J) sparse
+        The body model's skinning weights.
+    """
+
+    indices: IntArray
+    weights: FloatArray
+    body_skinning_weights: sparse.csr_matrix
+
+    @property
+    def cloth_weights(self) -> sparse.csr_matrix:
+        """Transferred skinning weights W_C = S W, ``(n_C, J)``."""
+        return transfer_weights(self.body_skinning_weights, self.indices, self.weights)
+
+    def anchors(self, body_rest: FloatArray) -> FloatArray:
+        """Blend of the associated unposed body vertices, ``Σ_i w_i ṽ_B[I[i]]``.
+
+        Parameters
+        ----------
+        body_rest : (V, 3) or (T, V, 3) float
+            The unposed body (one shape, or per frame).
+
+        Returns
+        -------
+        (n_C, 3) or (T, n_C, 3) float64
+        """
+        s = association_matrix(self.indices, self.weights, self.body_skinning_weights.shape[0])
+        if np.ndim(body_rest) == 2:
+            return np.asarray(s @ body_rest)
+        t, v, _ = body_rest.shape
+        flat = np.ascontiguousarray(np.transpose(body_rest, (1, 0, 2))).reshape(v, t * 3)
+        return np.ascontiguousarray(np.asarray(s @ flat).reshape(-1, t, 3).transpose(1, 0, 2))
+
+    def extract(
+        self, clothing: FloatArray, joint_transforms: FloatArray, body_rest: FloatArray,
+        cloth_weights: sparse.csr_matrix | None = None,
+    ) -> FloatArray:
+        """Offsets of every clothing frame (Eq. 3–4).
+
+        Parameters
+        ----------
+        clothing : (T, n_C, 3) float
+            Posed clothing frames.
+        joint_transforms : (T, J, 4, 4) float
+            The body's skinning transforms per frame.
+        body_rest : (V, 3) or (T, V, 3) float
+            The unposed body.
+        cloth_weights : (n_C, J) sparse, optional
+            Precomputed :attr:`cloth_weights`.
+
+        Returns
+        -------
+        (T, n_C, 3) float64
+        """
+        w_c = self.cloth_weights if cloth_weights is None else cloth_weights
+        return unskin(w_c, joint_transforms, clothing) - self.anchors(body_rest)
+
+    def repose(
+        self, offsets: FloatArray, joint_transforms: FloatArray, body_rest: FloatArray,
+        cloth_weights: sparse.csr_matrix | None = None,
+    ) -> FloatArray:
+        """Clothing frames from offsets on a (possibly new) body shape and pose.
+
+        Parameters
+        ----------
+        offsets : (T, n_C, 3) float
+        joint_transforms : (T, J, 4, 4) float
+        body_rest : (V, 3) or (T, V, 3) float
+        cloth_weights : (n_C, J) sparse, optional
+
+        Returns
+        -------
+        (T, n_C, 3) float64
+        """
+        w_c = self.cloth_weights if cloth_weights is None else cloth_weights
+        return skin(w_c, joint_transforms, self.anchors(body_rest) + offsets)

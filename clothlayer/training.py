@@ -1,0 +1,446 @@
+"""From a dataset of sequences to a trained :class:`~clothlayer.model.ClothingModel`.
+
+The steps follow the paper: associate the garment to the body once, on a reference frame pair
+(§3.1, by default the first frame of the first sequence); turn every frame into an offset vector
+(Eq. 3–4); reduce them by PCA (§3.2); regress the PCA coefficients from the semantic parameters
+(§3.3). 20 % of the frames (``test_fraction``) are held out before anything is fitted, so the
+model's manifest carries honest E_train / E_pred figures (Table 2); the PCA error curve (Table
+1) is measured on the training frames, in posed space, as the paper measures it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from clothlayer.association import associate
+from clothlayer.body.anny_model import AnnyBody, load_body_model
+from clothlayer.body.skinning import skin
+from clothlayer.constants import DEFAULT_N_FUZZY, HIDDEN_UNITS, VALIDATION_FRACTION
+from clothlayer.errors import ClothlayerError, ValidationError
+from clothlayer.features import (
+    MotionFeatures,
+    flatten_parameters,
+    parameter_columns,
+    select_moving_joints,
+)
+from clothlayer.metrics import mean_vertex_error_mm
+from clothlayer.model import ClothingModel
+from clothlayer.offsets import OffsetLayer
+from clothlayer.regression import ClothingRegressor
+from clothlayer.sequence import Dataset, Sequence
+from clothlayer.subspace import OffsetPCA
+from clothlayer.typed import BoolArray, FloatArray
+
+ProgressFn = Callable[[str, float], None]
+StopFn = Callable[[], bool]
+
+#: Component counts at which the posed-space error curve (Table 1) is reported.
+TABLE1_COMPONENTS = (1, 5, 10, 20, 40, 100)
+
+
+class TrainingCancelled(ClothlayerError):
+    """Raised when ``should_stop`` asked training to stop."""
+
+
+@dataclass
+class TrainingConfig:
+    """Hyper-parameters of a training run (stored in the model manifest).
+
+    Attributes
+    ----------
+    n_components : int or None
+        PCA components (paper: 40 for one subject in one garment, 100 for several);
+        None keeps them all.
+    target_error_mm : float or None
+        Instead of ``n_components``: the fewest components whose training error is below this.
+    n_fuzzy : int
+        n_f, body vertices per clothing vertex.
+    hidden_units : list of int
+        Hidden layer sizes (paper: 60, 80).
+    max_iterations : int
+        L-BFGS iteration cap.
+    validation_fraction : float
+        Share of training frames used for early stopping (paper: 20 %).
+    test_fraction : float
+        Share of each sequence's frames held out for E_pred (paper: 20 %).
+    parameter_noise : float
+        Std of Gaussian noise on per-sequence parameters, in units of their spread.
+    noise_copies : int
+        Noisy replicas of each training frame when per-sequence parameters exist.
+    reduce_parameters : dict of str to int
+        Per-sequence vector parameters to reduce by PCA first (e.g. ``{"material": 4}``).
+    reference_sequence : str or None
+        Sequence whose frame ``reference_frame`` is used for the association (default: first).
+    reference_frame : int
+    seed : int
+    """
+
+    n_components: int | None = 40
+    target_error_mm: float | None = None
+    n_fuzzy: int = DEFAULT_N_FUZZY
+    hidden_units: list[int] = field(default_factory=lambda: list(HIDDEN_UNITS))
+    max_iterations: int = 1500
+    validation_fraction: float = VALIDATION_FRACTION
+    test_fraction: float = 0.2
+    parameter_noise: float = 0.1
+    noise_copies: int = 4
+    reduce_parameters: dict[str, int] = field(default_factory=dict)
+    reference_sequence: str | None = None
+    reference_frame: int = 0
+    seed: int = 0
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> TrainingConfig:
+        """Build a config, refusing unknown keys and out-of-range values by name."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValidationError(f"unknown training option; known: {sorted(known)}",
+                                  field=f"config.{unknown[0]}", value=unknown[0])
+        config = cls(**dict(values))
+        config.validate()
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as JSON-ready data."""
+        return dataclasses.asdict(self)
+
+    def validate(self) -> None:
+        """Raise :class:`ValidationError` naming the first bad option."""
+        checks: list[tuple[str, bool]] = [
+            ("n_components", self.n_components is None
+             or (isinstance(self.n_components, int) and self.n_components >= 1)),
+            ("target_error_mm", self.target_error_mm is None or self.target_error_mm > 0),
+            ("n_fuzzy", isinstance(self.n_fuzzy, int) and 1 <= self.n_fuzzy <= 32),
+            ("hidden_units", len(self.hidden_units) >= 1
+             and all(isinstance(h, int) and h >= 1 for h in self.hidden_units)),
+            ("max_iterations", isinstance(self.max_iterations, int) and self.max_iterations >= 1),
+            ("validation_fraction", 0.0 <= self.validation_fraction < 1.0),
+            ("test_fraction", 0.0 <= self.test_fraction < 1.0),
+            ("parameter_noise", self.parameter_noise >= 0),
+            ("noise_copies", isinstance(self.noise_copies, int) and self.noise_copies >= 0),
+            ("reference_frame", isinstance(self.reference_frame, int)
+             and self.reference_frame >= 0),
+        ]
+        for name, ok in checks:
+            if not ok:
+                raise ValidationError("invalid training option", field=f"config.{name}",
+                                      value=getattr(self, name))
+
+
+@dataclass
+class PreparedSequence:
+    """A sequence turned into the arrays the fit needs."""
+
+    sequence: Sequence
+    transforms: FloatArray  # (T, J, 4, 4)
+    body_rest: FloatArray  # (V, 3)
+    offsets: FloatArray  # (T, n_C, 3)
+
+
+def _body_for(dataset: Dataset) -> AnnyBody:
+    names = {s.body.model for s in dataset.sequences}
+    if len(names) != 1:
+        raise ValidationError("all sequences of a dataset must use one body model",
+                              field="body.model", value=sorted(names))
+    body = load_body_model(names.pop())
+    for seq in dataset.sequences:
+        if seq.body.pose is None or seq.body.translation is None:
+            raise ValidationError(
+                "this body has meshes but no pose; supply shape and pose (body.npz) or run "
+                "body estimation first", file=seq.body.source or seq.name, field="body.pose",
+            )
+        if seq.body.pose.shape[1] != body.n_joints:
+            raise ValidationError(f"body pose must have {body.n_joints} joints for {body.name}",
+                                  file=seq.body.source or seq.name, field="body.pose",
+                                  value=int(seq.body.pose.shape[1]))
+    return body
+
+
+def associate_dataset(dataset: Dataset, body: AnnyBody, config: TrainingConfig) -> OffsetLayer:
+    """Fuzzy association on the reference frame pair (paper §3.1)."""
+    ref = dataset.sequences[0]
+    if config.reference_sequence is not None:
+        match = [s for s in dataset.sequences if s.name == config.reference_sequence]
+        if not match:
+            raise ValidationError("reference sequence not in the dataset",
+                                  field="config.reference_sequence",
+                                  value=config.reference_sequence)
+        ref = match[0]
+    k = config.reference_frame
+    if k >= ref.clothing.n_frames:
+        raise ValidationError("reference frame beyond the sequence", file=ref.name,
+                              field="config.reference_frame", value=k)
+    assert ref.body.pose is not None and ref.body.translation is not None
+    transforms = body.joint_transforms(ref.body.shape, ref.body.pose[k:k + 1],
+                                       ref.body.translation[k:k + 1])
+    body_posed = skin(body.skinning_weights, transforms, body.rest_vertices(ref.body.shape))[0]
+    assoc = associate(ref.clothing.vertices[k], ref.clothing.faces, body_posed, body.faces,
+                      n_f=config.n_fuzzy)
+    return OffsetLayer(assoc.indices, assoc.weights, body.skinning_weights)
+
+
+def prepare_sequences(
+    dataset: Dataset, body: AnnyBody, layer: OffsetLayer
+) -> list[PreparedSequence]:
+    """Offsets (Eq. 3–4) of every frame of every sequence."""
+    w_c = layer.cloth_weights
+    out = []
+    for seq in dataset.sequences:
+        assert seq.body.pose is not None and seq.body.translation is not None
+        transforms = body.joint_transforms(seq.body.shape, seq.body.pose, seq.body.translation)
+        rest = body.rest_vertices(seq.body.shape)
+        offsets = layer.extract(seq.clothing.vertices, transforms, rest, cloth_weights=w_c)
+        out.append(PreparedSequence(seq, transforms, rest, offsets))
+    return out
+
+
+def split_frames(n_frames: int, fraction: float, rng: np.random.Generator) -> BoolArray:
+    """Boolean mask of the held-out frames of one sequence (random, at least one kept)."""
+    n_test = int(round(fraction * n_frames))
+    n_test = min(n_test, n_frames - 1)
+    mask = np.zeros(n_frames, dtype=bool)
+    if n_test > 0:
+        mask[rng.choice(n_frames, size=n_test, replace=False)] = True
+    return mask
+
+
+def _parameter_matrix(
+    dataset: Dataset, names: list[str], config: TrainingConfig
+) -> tuple[list[FloatArray], list[str], dict[str, tuple[FloatArray, FloatArray]]]:
+    """Per-sequence parameter vectors, with the requested PCA reductions (§5.2)."""
+    unknown = sorted(set(config.reduce_parameters) - set(names))
+    if unknown:
+        raise ValidationError("cannot reduce an unknown parameter",
+                              field=f"config.reduce_parameters.{unknown[0]}", value=unknown[0])
+    reduction: dict[str, tuple[FloatArray, FloatArray]] = {}
+    for name, rank in config.reduce_parameters.items():
+        mat = np.stack([np.atleast_1d(np.asarray(s.parameters[name], dtype=np.float64))
+                        for s in dataset.sequences])
+        mean = mat.mean(axis=0)
+        _, _, vt = np.linalg.svd(mat - mean, full_matrices=False)
+        reduction[name] = (mean, vt[: min(rank, len(vt))])
+    rows: list[FloatArray] = []
+    columns: list[str] = []
+    for seq in dataset.sequences:
+        parts: list[FloatArray] = []
+        cols: list[str] = []
+        for name in names:
+            value = np.atleast_1d(np.asarray(seq.parameters[name], dtype=np.float64))
+            if name in reduction:
+                mean, comps = reduction[name]
+                parts.append(comps @ (value - mean))
+                cols.extend(f"{name}.pc{i}" for i in range(len(comps)))
+            else:
+                parts.append(value)
+                cols.extend(parameter_columns({name: seq.parameters[name]}, [name]))
+        rows.append(np.concatenate(parts) if parts else np.zeros(0))
+        columns = cols
+    return rows, columns, reduction
+
+
+def model_inputs(model: ClothingModel, pose: FloatArray, translation: FloatArray, fps: float,
+                 parameters: Mapping[str, Any]) -> FloatArray:
+    """γ of every frame for a trained model: motion features plus its per-sequence parameters.
+
+    Returns
+    -------
+    (T, P) float64
+    """
+    motion = model.features.compute(pose, translation, fps)
+    if not model.parameter_names:
+        if parameters:
+            flatten_parameters(parameters, [])  # raises on the first unknown name
+        return motion
+    values = []
+    for name in model.parameter_names:
+        flat = flatten_parameters({name: parameters[name]} if name in parameters else {},
+                                  [name])
+        if name in model.parameter_reduction:
+            mean, comps = model.parameter_reduction[name]
+            if flat.shape != mean.shape:
+                raise ValidationError(f"parameter must have {mean.size} values",
+                                      field=f"parameters.{name}", value=flat.size)
+            flat = comps @ (flat - mean)
+        values.append(flat)
+    flatten_parameters(parameters, model.parameter_names)  # unknown / missing names
+    per_seq = np.concatenate(values)
+    return np.concatenate([motion, np.broadcast_to(per_seq, (len(motion), per_seq.size))], axis=1)
+
+
+def train_model(
+    dataset: Dataset,
+    config: TrainingConfig | None = None,
+    *,
+    progress: ProgressFn | None = None,
+    should_stop: StopFn | None = None,
+) -> ClothingModel:
+    """Train a clothing model on a dataset.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        Sequences of one garment on one body model, with shape and pose.
+    config : TrainingConfig, optional
+    progress : callable(stage, fraction), optional
+        Called as the stages ``association``, ``offsets``, ``subspace``, ``regression``,
+        ``evaluation`` advance.
+    should_stop : callable, optional
+        Polled between steps; True raises :class:`TrainingCancelled`.
+
+    Returns
+    -------
+    ClothingModel
+    """
+    config = config or TrainingConfig()
+    config.validate()
+    started = time.perf_counter()
+
+    def report(stage: str, fraction: float) -> None:
+        if progress is not None:
+            progress(stage, fraction)
+        if should_stop is not None and should_stop():
+            raise TrainingCancelled("training was cancelled", field="stage", value=stage)
+
+    report("association", 0.0)
+    body = _body_for(dataset)
+    layer = associate_dataset(dataset, body, config)
+    w_c = layer.cloth_weights
+    report("offsets", 0.15)
+    prepared = prepare_sequences(dataset, body, layer)
+    n_c = dataset.sequences[0].clothing.n_vertices
+
+    rng = np.random.default_rng(config.seed)
+    test_masks = [split_frames(p.offsets.shape[0], config.test_fraction, rng) for p in prepared]
+    train_offsets = np.concatenate([p.offsets[~m] for p, m in zip(prepared, test_masks,
+                                                                   strict=True)])
+    x_train_off = train_offsets.reshape(len(train_offsets), -1)
+
+    report("subspace", 0.3)
+    full = OffsetPCA(n_components=None).fit(x_train_off)
+    if config.target_error_mm is not None:
+        pca = OffsetPCA(target_error_mm=config.target_error_mm).fit(x_train_off)
+    else:
+        k = min(config.n_components or full.n_components_, full.n_components_)
+        pca = OffsetPCA.from_arrays(_truncate(full, k))  # nested subspaces: no second fit
+    curve = full.error_curve(x_train_off)
+
+    def repose_all(offsets_flat: FloatArray, which: list[BoolArray]) -> list[FloatArray]:
+        out, start = [], 0
+        for p, mask in zip(prepared, which, strict=True):
+            count = int(mask.sum())
+            d = offsets_flat[start:start + count].reshape(count, n_c, 3)
+            out.append(layer.repose(d, p.transforms[mask], p.body_rest, cloth_weights=w_c))
+            start += count
+        return out
+
+    train_masks = [~m for m in test_masks]
+    truth_train = [p.sequence.clothing.vertices[m] for p, m in zip(prepared, train_masks,
+                                                                   strict=True)]
+
+    def posed_error(k: int) -> float:
+        sub = OffsetPCA.from_arrays(_truncate(full, k))
+        recon = sub.inverse_transform(sub.transform(x_train_off))
+        posed = repose_all(recon, train_masks)
+        return mean_vertex_error_mm(np.concatenate(posed), np.concatenate(truth_train))
+
+    table1_ks = sorted({k for k in TABLE1_COMPONENTS if k < full.n_components_}
+                       | {full.n_components_, pca.n_components_})
+    table1 = {str(k): posed_error(k) for k in table1_ks}
+
+    report("regression", 0.45)
+    names = sorted(dataset.sequences[0].parameters)
+    param_rows, param_cols, reduction = _parameter_matrix(dataset, names, config)
+    features = MotionFeatures(
+        tuple(select_moving_joints([p.sequence.body.pose for p in prepared  # type: ignore[misc]
+                                    ], body.joint_names)),
+        tuple(body.joint_names),
+    )
+    inputs = []
+    for p, row in zip(prepared, param_rows, strict=True):
+        pose, trans = p.sequence.body.pose, p.sequence.body.translation
+        assert pose is not None and trans is not None
+        motion = features.compute(pose, trans, p.sequence.clothing.fps)
+        inputs.append(np.concatenate([motion, np.broadcast_to(row, (len(motion), row.size))],
+                                     axis=1))
+    columns = features.names + param_cols
+    x_train = np.concatenate([x[m] for x, m in zip(inputs, train_masks, strict=True)])
+    a_train = pca.transform(x_train_off)
+    n_motion = len(features.names)
+    regressor = ClothingRegressor(
+        tuple(config.hidden_units), validation_fraction=config.validation_fraction,
+        max_iterations=config.max_iterations,
+        noise_columns=list(range(n_motion, len(columns))) if len(names) else [],
+        noise_std=config.parameter_noise, noise_copies=config.noise_copies,
+        random_state=config.seed,
+    )
+
+    def reg_progress(fraction: float) -> None:
+        report("regression", 0.45 + 0.45 * fraction)
+
+    regressor.fit(x_train, a_train, progress=reg_progress)
+
+    report("evaluation", 0.92)
+    pred_train = repose_all(pca.inverse_transform(regressor.predict(x_train)), train_masks)
+    e_train = mean_vertex_error_mm(np.concatenate(pred_train), np.concatenate(truth_train))
+    metrics: dict[str, Any] = {
+        "E_train_mm": e_train,
+        "pca_error_mm": table1,
+        "pca_offset_error_curve": {"k": curve["k"].tolist(),
+                                   "mean_error_mm": curve["mean_error_mm"].tolist()},
+        "n_train_frames": int(len(x_train)),
+        "n_test_frames": int(sum(m.sum() for m in test_masks)),
+        "regression_iterations": int(regressor.n_iterations_),
+    }
+    if any(m.any() for m in test_masks):
+        x_test = np.concatenate([x[m] for x, m in zip(inputs, test_masks, strict=True)])
+        pred_test = repose_all(pca.inverse_transform(regressor.predict(x_test)), test_masks)
+        truth_test = [p.sequence.clothing.vertices[m] for p, m in zip(prepared, test_masks,
+                                                                      strict=True)]
+        metrics["E_pred_mm"] = mean_vertex_error_mm(np.concatenate(pred_test),
+                                                    np.concatenate(truth_test))
+        # the subspace bound on the held-out frames: what a perfect regressor would reach
+        test_off = np.concatenate([p.offsets[m] for p, m in zip(prepared, test_masks,
+                                                                strict=True)])
+        flat = test_off.reshape(len(test_off), -1)
+        recon = repose_all(pca.inverse_transform(pca.transform(flat)), test_masks)
+        metrics["E_pca_test_mm"] = mean_vertex_error_mm(np.concatenate(recon),
+                                                        np.concatenate(truth_test))
+    x_all = np.concatenate(inputs)
+    ranges = {c: [float(lo), float(hi)] for c, lo, hi in
+              zip(columns, x_all.min(axis=0), x_all.max(axis=0), strict=True)}
+    metrics["train_seconds"] = time.perf_counter() - started
+    first = dataset.sequences[0].clothing
+    model = ClothingModel(
+        body_model=body.name, indices=layer.indices, weights=layer.weights, faces=first.faces,
+        pca=pca, regressor=regressor, features=features, parameter_names=names,
+        input_columns=columns, input_ranges=ranges, parameter_reduction=reduction,
+        uvs=first.uvs, face_uvs=first.face_uvs, fps=first.fps,
+        manifest={
+            "config": config.to_dict(),
+            "metrics": metrics,
+            "dataset": {"name": dataset.name,
+                        "sequences": [{"name": s.name, "frames": s.clothing.n_frames}
+                                      for s in dataset.sequences]},
+            "created_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        },
+    )
+    report("done", 1.0)
+    return model
+
+
+def _truncate(pca: OffsetPCA, k: int) -> dict[str, np.ndarray]:
+    """Arrays of the first ``k`` components of a fitted PCA (exact: nested subspaces)."""
+    arrays = dict(pca.to_arrays())
+    for key, value in arrays.items():
+        if key in ("components", "singular_values", "explained_variance"):
+            arrays[key] = value[:k]
+    if "n_components" in arrays:
+        arrays["n_components"] = np.asarray(k)
+    return arrays
