@@ -395,9 +395,7 @@ def _kernel_matrix(
     """A (m, n) sparse matrix, ``A[p, k] = exp(−d(k, sources[p])² / σ²)`` for ``d <= radius``."""
     rows, cols, dist = geodesic.limited_distances(graph, sources, radius)
     values = np.exp(-(dist**2) / sigma**2)
-    result: sparse.csr_matrix = sparse.csr_matrix(
-        (values, (rows, cols)), shape=(len(sources), n)
-    )
+    result: sparse.csr_matrix = sparse.csr_matrix((values, (rows, cols)), shape=(len(sources), n))
     return result
 
 
@@ -476,9 +474,7 @@ def _harmonic_fill(
         (np.concatenate([conductance, conductance]), (rows, cols)), shape=(n_c, n_c)
     )
     degree = np.asarray(adjacency.sum(axis=1)).ravel()
-    laplacian_uu = (
-        sparse.diags(degree[targets]) - adjacency[targets][:, targets]
-    ).tocsc()
+    laplacian_uu = (sparse.diags(degree[targets]) - adjacency[targets][:, targets]).tocsc()
     known_rows = sparse.csr_matrix(
         (
             weights[known].ravel(),
@@ -603,7 +599,8 @@ def fuzzy_association(
     n_f = int(n_f)
     if fill_unreached not in FILL_RULES:
         raise ValidationError(
-            f"fill_unreached must be one of {FILL_RULES}", field="fill_unreached",
+            f"fill_unreached must be one of {FILL_RULES}",
+            field="fill_unreached",
             value=fill_unreached,
         )
     sigma = _positive(sigma, "sigma")
