@@ -50,6 +50,8 @@ class Settings(BaseSettings):
     reaper_interval_seconds: float = 30.0
     #: Redis transport: an unacknowledged message is redelivered after this many seconds.
     broker_visibility_timeout: int = 3600
+    #: Prefix of every broker key (Redis), so that several deployments can share one server.
+    broker_key_prefix: str = ""
     #: A job is attempted at most this many times (the claim counts attempts).
     job_max_attempts: int = 5
 

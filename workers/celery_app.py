@@ -22,6 +22,8 @@ def make_celery(settings: Settings) -> Celery:
     transport_options: dict[str, Any] = {}
     if settings.resolved_broker_url.startswith("redis"):
         transport_options["visibility_timeout"] = settings.broker_visibility_timeout
+        if settings.broker_key_prefix:
+            transport_options["global_keyprefix"] = settings.broker_key_prefix
     app.conf.update(
         task_serializer="json",
         accept_content=["json"],

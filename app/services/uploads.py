@@ -17,7 +17,7 @@ import contextlib
 import fcntl
 import hashlib
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -42,7 +42,8 @@ from app.settings import Settings
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,creation-with-upload,termination,checksum,expiration"
-CHECKSUM_ALGORITHMS = ("sha256",)
+#: sha256 is the one we recommend; tus requires servers to accept sha1 too (tuspy defaults to it).
+CHECKSUM_ALGORITHMS = ("sha256", "sha1")
 
 
 def parse_metadata(header: str | None) -> dict[str, str]:
@@ -69,7 +70,8 @@ def parse_checksum(header: str | None) -> tuple[str, bytes] | None:
         return None
     algo, _, value = header.strip().partition(" ")
     if algo.lower() not in CHECKSUM_ALGORITHMS:
-        raise InvalidUpload(f"Upload-Checksum: unsupported algorithm {algo!r}; use sha256")
+        raise InvalidUpload(f"Upload-Checksum: unsupported algorithm {algo!r}; use sha256",
+                            headers={"Tus-Checksum-Algorithm": ",".join(CHECKSUM_ALGORITHMS)})
     try:
         return algo.lower(), base64.b64decode(value.strip(), validate=True)
     except binascii.Error:
@@ -146,7 +148,11 @@ class ChunkWriter:
     checksum: tuple[str, bytes] | None
     file: BinaryIO
     written: int = 0
-    hasher: Any = field(default_factory=hashlib.sha256)
+    hasher: Any = None
+
+    def __post_init__(self) -> None:
+        algo = self.checksum[0] if self.checksum else "sha256"
+        self.hasher = hashlib.new(algo)
 
     def write(self, data: bytes) -> None:
         if self.start + self.written + len(data) > self.length:

@@ -1,0 +1,279 @@
+"""A real service for tests: a database (PostgreSQL or SQLite), a broker (Redis or kombu's SQLite
+transport), the API over HTTP (uvicorn on a free port) and real Celery worker processes."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import uvicorn
+from sqlalchemy import create_engine, text
+
+from app.db import unit_of_work
+from app.migrate import upgrade
+from app.runtime import Runtime
+from app.services import auth
+from app.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[2]
+POSTGRES_URL = os.environ.get(
+    "CLOTHLAYER_TEST_POSTGRES_URL", "postgresql+psycopg2://root@127.0.0.1:5432/test"
+)
+REDIS_URL = os.environ.get("CLOTHLAYER_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+CORE_CACHE = Path.home() / ".cache" / "clothlayer"
+
+#: Short leases and intervals so that death, loss and re-delivery happen within seconds.
+FAST_JOB_SETTINGS: dict[str, Any] = {
+    "environment": "test",
+    "job_lease_seconds": 3.0,
+    "job_heartbeat_seconds": 0.5,
+    "job_requeue_after_seconds": 3.0,
+    "reaper_interval_seconds": 0.5,
+    "broker_visibility_timeout": 4,
+    "sync_wait_seconds": 60.0,
+    "log_json": True,
+    "log_level": "INFO",
+}
+
+
+def wait_until(condition: Callable[[], Any], timeout: float = 30.0, interval: float = 0.05,
+               message: str = "condition") -> Any:
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout}s waiting for {message}")
+        time.sleep(interval)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _admin_url(url: str) -> str:
+    return url.rsplit("/", 1)[0] + "/test" if not url.endswith("/test") else url
+
+
+@contextlib.contextmanager
+def postgres_database() -> Iterator[str]:
+    """A fresh PostgreSQL database for this session, dropped afterwards."""
+    name = f"clothlayer_test_{uuid.uuid4().hex[:10]}"
+    admin = create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    url = POSTGRES_URL.rsplit("/", 1)[0] + f"/{name}"
+    try:
+        yield url
+    finally:
+        with admin.connect() as conn:
+            conn.execute(text(
+                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = :n"
+            ), {"n": name})
+            conn.execute(text(f'DROP DATABASE IF EXISTS "{name}"'))
+        admin.dispose()
+
+
+def settings_env(values: dict[str, Any]) -> dict[str, str]:
+    return {f"CLOTHLAYER_{k.upper()}": str(v) for k, v in values.items() if v is not None}
+
+
+class UvicornThread:
+    """The API served over real HTTP from a thread of the test process."""
+
+    def __init__(self, app: Any) -> None:
+        self.port = free_port()
+        config = uvicorn.Config(app, host="127.0.0.1", port=self.port, log_level="warning",
+                                lifespan="off", timeout_keep_alive=30)
+        self.server = uvicorn.Server(config)
+        self.thread = threading.Thread(target=self.server.run, daemon=True)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self) -> UvicornThread:
+        self.thread.start()
+        wait_until(lambda: self.server.started, 15, message="uvicorn to start")
+        return self
+
+    def stop(self) -> None:
+        self.server.should_exit = True
+        self.thread.join(10)
+
+
+@dataclass
+class Worker:
+    """A real ``celery worker`` process (solo pool) on the environment's broker and database."""
+
+    env: dict[str, str]
+    log_path: Path
+    name: str = "w"
+    proc: subprocess.Popen[bytes] | None = None
+    _log: Any = None
+
+    def start(self) -> Worker:
+        self._log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "celery", "-A", "workers.celery_app", "worker",
+             "--pool=solo", "--concurrency=1", "-Q", "default,synthesis", "--without-gossip",
+             "--without-mingle", "--without-heartbeat", "-n", f"{self.name}-{uuid.uuid4().hex[:6]}@%h",
+             "--loglevel=INFO"],
+            cwd=ROOT, env=self.env, stdout=self._log, stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        return self
+
+    def kill(self) -> None:
+        """SIGKILL: the process dies mid-task without acknowledging anything."""
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(10)
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+
+@dataclass
+class ServiceEnv:
+    backend: str
+    values: dict[str, Any]
+    runtime: Runtime
+    tmp: Path
+    server: UvicornThread | None = None
+    workers: list[Worker] = field(default_factory=list)
+    admin_key: str = ""
+
+    @property
+    def url(self) -> str:
+        assert self.server is not None
+        return self.server.url
+
+    @property
+    def env(self) -> dict[str, str]:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("CLOTHLAYER_")}
+        env.update(settings_env(self.values))
+        env["PYTHONPATH"] = str(ROOT)
+        env["ANNY_CACHE_DIR"] = str(self.values.get("anny_cache_dir", ""))
+        env["WARP_CACHE_PATH"] = str(self.values.get("warp_cache_path", ""))
+        return env
+
+    def start_worker(self, name: str = "w") -> Worker:
+        worker = Worker(self.env, self.tmp / f"worker-{name}-{len(self.workers)}.log", name)
+        self.workers.append(worker.start())
+        return worker
+
+    def client(self, key: str | None = None, **kwargs: Any) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {key}"} if key else {}
+        return httpx.Client(base_url=self.url, headers=headers, timeout=120, **kwargs)
+
+    def new_studio(self, name: str) -> str:
+        """A studio with a member key; returns the key."""
+        with self.client(self.admin_key) as c:
+            studio = c.post("/v1/studios", json={"name": name})
+            assert studio.status_code == 201, studio.text
+            key = c.post(f"/v1/studios/{studio.json()['id']}/keys", json={"name": "k"})
+            assert key.status_code == 201, key.text
+            return str(key.json()["key"])
+
+    def close(self) -> None:
+        for w in self.workers:
+            w.stop()
+        if self.server is not None:
+            self.server.stop()
+        self.runtime.engine.dispose()
+
+
+@contextlib.contextmanager
+def service_env(
+    backend: str, tmp: Path, *, broker_url: str | None = None, **overrides: Any
+) -> Iterator[ServiceEnv]:
+    """Database + broker + data folders + migrations + API server + admin key."""
+    from app.main import create_app
+
+    with contextlib.ExitStack() as stack:
+        values: dict[str, Any] = {
+            **FAST_JOB_SETTINGS,
+            "data_dir": tmp / "data",
+            "store_dir": tmp / "store",
+            "anny_cache_dir": CORE_CACHE / "anny",
+            "warp_cache_path": CORE_CACHE / "warp",
+            "secret_key": uuid.uuid4().hex,
+        }
+        if backend == "postgres":
+            values["database_url"] = stack.enter_context(postgres_database())
+            values["broker_url"] = broker_url or REDIS_URL
+            values["broker_key_prefix"] = f"cltest-{uuid.uuid4().hex[:8]}:"
+        elif backend == "sqlite":
+            values["database_url"] = f"sqlite:///{tmp / 'data' / 'clothlayer.sqlite'}"
+            values["broker_url"] = broker_url or f"sqla+sqlite:///{tmp / 'data' / 'broker.sqlite'}"
+        else:
+            raise ValueError(backend)
+        values.update(overrides)
+        settings = Settings(**values)
+        runtime = Runtime(settings)
+        runtime.ensure_dirs()
+        upgrade(settings.resolved_database_url)
+        env = ServiceEnv(backend=backend, values=values, runtime=runtime, tmp=tmp)
+        stack.callback(env.close)
+        with unit_of_work(runtime.session_factory) as session:
+            env.admin_key = auth.bootstrap_admin(
+                session, studio_name="operators", pepper=settings.secret_key
+            ).secret
+        env.server = UvicornThread(create_app(runtime)).start()
+        yield env
+
+
+def wait_job(client: httpx.Client, job_id: str, timeout: float = 60.0,
+             states: tuple[str, ...] = ("succeeded", "failed", "cancelled")) -> dict[str, Any]:
+    def done() -> dict[str, Any] | None:
+        r = client.get(f"/v1/jobs/{job_id}")
+        assert r.status_code == 200, r.text
+        body: dict[str, Any] = r.json()
+        return body if body["state"] in states else None
+
+    return dict(wait_until(done, timeout, 0.1, message=f"job {job_id} to reach {states}"))
+
+
+def redis_server(port: int, tmp: Path) -> subprocess.Popen[bytes]:
+    exe = shutil.which("redis-server") or "redis-server"
+    proc = subprocess.Popen(
+        [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no",
+         "--daemonize", "no"],
+        stdout=open(tmp / f"redis-{port}.log", "ab"), stderr=subprocess.STDOUT,
+    )
+
+    def up() -> bool:
+        with contextlib.suppress(OSError), socket.create_connection(("127.0.0.1", port), 0.2):
+            return True
+        return False
+
+    wait_until(up, 10, message="redis-server")
+    return proc
