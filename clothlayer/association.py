@@ -390,10 +390,11 @@ def kernel_scale(
 
 
 def _kernel_matrix(
-    graph: Any, sources: IntArray, n: int, radius: float, sigma: float
+    graph: Any, vertices: FloatArray, sources: IntArray, radius: float, sigma: float
 ) -> sparse.csr_matrix:
     """A (m, n) sparse matrix, ``A[p, k] = exp(−d(k, sources[p])² / σ²)`` for ``d <= radius``."""
-    rows, cols, dist = geodesic.limited_distances(graph, sources, radius)
+    n = len(vertices)
+    rows, cols, dist = geodesic.limited_distances(graph, sources, radius, vertices=vertices)
     values = np.exp(-(dist**2) / sigma**2)
     result: sparse.csr_matrix = sparse.csr_matrix((values, (rows, cols)), shape=(len(sources), n))
     return result
@@ -612,8 +613,8 @@ def fuzzy_association(
     radius_c, sigma_c = kernel_scale(cv, cf, radius, sigma)
     radius_b, sigma_b = kernel_scale(bv, bf, radius, sigma)
 
-    a_c = _kernel_matrix(cloth_graph, sc, n_c, radius_c, sigma_c)
-    a_b = _kernel_matrix(body_graph, sb, n_b, radius_b, sigma_b)
+    a_c = _kernel_matrix(cloth_graph, cv, sc, radius_c, sigma_c)
+    a_b = _kernel_matrix(body_graph, bv, sb, radius_b, sigma_b)
     probability = (a_c.T @ a_b).tocsr()  # (n_C, n_B), Eq. 2
     probability.eliminate_zeros()
     indices, weights, counts = _row_top_k(probability, n_f)

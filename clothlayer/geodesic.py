@@ -29,6 +29,11 @@ from clothlayer.typed import FloatArray, IntArray
 #: bounds memory whatever the number of sources.
 DIJKSTRA_BLOCK_ENTRIES = 4_000_000
 
+#: Sources per block when Dijkstra runs on local subgraphs, and the grid cell (in multiples of the
+#: distance limit) that orders sources into spatially compact blocks.
+_LOCAL_BLOCK_SOURCES = 256
+_LOCAL_CELL_FACTOR = 4.0
+
 #: Graph weight given to zero-length edges (coincident vertices) so that csgraph keeps them.
 _MIN_EDGE_LENGTH_M = 1e-12
 
@@ -50,7 +55,12 @@ def unique_edges(faces: IntArray) -> IntArray:
     pairs = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     pairs = np.sort(pairs, axis=1)
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    result: IntArray = np.unique(pairs, axis=0)
+    if len(pairs) == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    # One int64 key per edge: a 1-D unique is ~10x faster than np.unique(axis=0).
+    base = int(pairs.max()) + 1
+    keys = np.unique(pairs[:, 0] * base + pairs[:, 1])
+    result: IntArray = np.stack([keys // base, keys % base], axis=1)
     return result
 
 
@@ -167,13 +177,17 @@ def surface_graph(
 
 
 def limited_distances(
-    graph: Any, sources: IntArray, limit: float
+    graph: Any, sources: IntArray, limit: float, *, vertices: FloatArray | None = None
 ) -> tuple[IntArray, IntArray, FloatArray]:
     """Shortest-path distances from each source to every vertex within ``limit``.
 
-    Runs ``scipy.sparse.csgraph.dijkstra(..., limit=limit)`` over blocks of sources, each block at
-    most :data:`DIJKSTRA_BLOCK_ENTRIES` dense entries, and keeps only the finite entries: memory
-    stays bounded for any number of sources.
+    Runs ``scipy.sparse.csgraph.dijkstra(..., limit=limit)`` over blocks of sources and keeps only
+    the finite entries. scipy fills a dense (block × vertices) array per call, so the cost would
+    grow as sources × vertices; with ``vertices`` given, sources are taken in spatial order and
+    each block runs on the subgraph of vertices inside its sources' bounding box grown by
+    ``limit``. That is exact: every graph edge is at least as long as the straight segment between
+    its ends (true of :func:`surface_graph`), so no path of length ``<= limit`` leaves the box.
+    Either way a block holds at most :data:`DIJKSTRA_BLOCK_ENTRIES` dense entries.
 
     Parameters
     ----------
@@ -183,6 +197,8 @@ def limited_distances(
         Source vertices (repeats allowed).
     limit : float
         Largest distance returned.
+    vertices : (n, 3) float, optional
+        Vertex positions of the graph, enabling the local subgraphs.
 
     Returns
     -------
@@ -195,17 +211,37 @@ def limited_distances(
     """
     sources = np.asarray(sources, dtype=np.int64)
     n = graph.shape[0]
+    graph = sparse.csr_matrix(graph)
     block = max(1, DIJKSTRA_BLOCK_ENTRIES // max(n, 1))
+    if vertices is not None:
+        block = min(block, _LOCAL_BLOCK_SOURCES)
+        # Spatially coherent blocks: sources sorted by the cell of a coarse grid.
+        cell = np.floor(vertices[sources] / (_LOCAL_CELL_FACTOR * max(limit, 1e-12)))
+        order = np.lexsort(cell.T[::-1])
+    else:
+        order = np.arange(len(sources))
     rows_out: list[IntArray] = []
     cols_out: list[IntArray] = []
     dist_out: list[FloatArray] = []
     for start in range(0, len(sources), block):
-        chunk = sources[start : start + block]
-        dist = csgraph.dijkstra(graph, directed=True, indices=chunk, limit=limit)
-        dist = np.atleast_2d(dist)
+        positions = order[start : start + block]
+        chunk = sources[positions]
+        local: IntArray
+        indices: IntArray
+        if vertices is not None:
+            lo = vertices[chunk].min(axis=0) - limit
+            hi = vertices[chunk].max(axis=0) + limit
+            local = np.flatnonzero(np.all((vertices >= lo) & (vertices <= hi), axis=1))
+            sub = graph[local][:, local]
+            indices = np.searchsorted(local, chunk)
+        else:
+            local = np.arange(n)
+            sub = graph
+            indices = chunk
+        dist = np.atleast_2d(csgraph.dijkstra(sub, directed=True, indices=indices, limit=limit))
         r, c = np.nonzero(np.isfinite(dist))
-        rows_out.append(r + start)
-        cols_out.append(c)
+        rows_out.append(positions[r])
+        cols_out.append(local[c])
         dist_out.append(dist[r, c])
     if not rows_out:
         empty_i = np.zeros(0, dtype=np.int64)

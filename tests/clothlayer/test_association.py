@@ -423,15 +423,29 @@ def test_graph_distances_bound_the_geodesic_and_diagonals_tighten_them() -> None
     assert errors[True] < 0.1
 
 
-def test_limited_distances_in_blocks_match_one_call(monkeypatch: pytest.MonkeyPatch) -> None:
-    verts, faces = _grid(0.1, 0.01)
+def _sorted_triplets(triplets: tuple) -> tuple:
+    rows, cols, dist = triplets
+    order = np.lexsort((cols, rows))
+    return rows[order], cols[order], dist[order]
+
+
+def test_limited_distances_in_blocks_and_local_subgraphs_match_one_call(
+    body: dict, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    verts, faces = body["vertices"], body["faces"]
     graph = geodesic.surface_graph(verts, faces)
-    sources = np.array([0, 5, 60, 60, 120])
-    whole = geodesic.limited_distances(graph, sources, 0.03)
-    monkeypatch.setattr(geodesic, "DIJKSTRA_BLOCK_ENTRIES", 2 * len(verts))
-    blocked = geodesic.limited_distances(graph, sources, 0.03)
-    for x, y in zip(whole, blocked, strict=True):
-        assert_array_equal(x, y)
+    sources = np.random.default_rng(0).integers(0, len(verts), size=600)
+    sources[:2] = sources[2]  # repeats allowed
+    limit = 0.08
+    whole = _sorted_triplets(geodesic.limited_distances(graph, sources, limit))
+    local = _sorted_triplets(geodesic.limited_distances(graph, sources, limit, vertices=verts))
+    monkeypatch.setattr(geodesic, "DIJKSTRA_BLOCK_ENTRIES", 7 * len(verts))
+    blocked = _sorted_triplets(geodesic.limited_distances(graph, sources, limit, vertices=verts))
+    assert len(whole[0]) > 5 * len(sources)
+    for result in (local, blocked):
+        assert_array_equal(result[0], whole[0])
+        assert_array_equal(result[1], whole[1])
+        assert_allclose(result[2], whole[2], rtol=1e-12)  # same paths, maybe summed differently
 
 
 # --- validation -------------------------------------------------------------------------------
