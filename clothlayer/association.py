@@ -365,8 +365,10 @@ def kernel_scale(
     ``factor = max(1, ADAPTIVE_EDGE_FACTOR · median_edge / radius)``; both ``radius`` and ``sigma``
     are multiplied by it. On a dense mesh (median edge ≤ radius / 1.5, i.e. ≤ 2 cm for the paper's
     3 cm) the factor is 1 and the paper's constants are used unchanged. On a coarse mesh the ball
-    always holds the centre's shorter edges' neighbours and the kernel keeps its shape
-    (``radius / σ`` fixed, so the weight at the ball's edge stays ``exp(−(radius/σ)²)``).
+    reaches every neighbour joined by an edge up to 1.5× the median length (most of the 1-ring),
+    and the kernel keeps its shape: ``radius / σ`` is fixed, so the weight at the ball's edge
+    stays ``exp(−(radius / σ)²)``. On Anny's 1,229-vertex topology (median edge 3.4 cm) this
+    gives a 5.0 cm radius and σ = 1.7 cm; on the default 13,718-vertex one (6 mm) the paper's.
 
     Parameters
     ----------
@@ -539,10 +541,16 @@ def fuzzy_association(
     1. *Fewer than ``n_f`` candidates* (a small kernel overlap): the row is padded with the
        Euclidean-nearest body vertices not already in it, at weight 0 — arrays stay rectangular,
        and a consumer that drops zero weights sees the same skinning.
-    2. *Not reached by any kernel* (``reached`` False, e.g. a skirt hem far from the legs): the
-       vertex inherits indices and weights of its geodesically nearest reached clothing vertex
-       (one multi-source Dijkstra over the clothing graph). The hem therefore moves with the
-       skirt above it rather than with whichever leg happens to be nearest in space.
+    2. *Not reached by any kernel* (``reached`` False, e.g. a skirt hem far from the legs), with
+       ``fill_unreached="harmonic"`` (default): the rows of the reached vertices, read as
+       distributions over body vertices, are extended harmonically over the clothing graph
+       (a discrete Dirichlet problem, one sparse LU solve; see :func:`_harmonic_fill`), and the
+       ``n_f`` strongest body vertices are kept. The hem thus moves with the skirt above it
+       rather than with whichever leg is nearest in space, and where the parts that follow the
+       left and the right thigh meet (front and back middle) it blends both: with ``n_f > 1``
+       no seam opens there (§4.1). ``fill_unreached="nearest"`` instead copies the row of the
+       geodesically nearest reached vertex (multi-source Dijkstra); it is simpler but keeps a
+       seam where the nearest vertex switches legs (the tests measure both).
     3. *A clothing component no kernel reaches at all* (a detached part, or no sparse pair): the
        ``n_f`` Euclidean-nearest body vertices, weighted ``exp(−(d² − d_min²) / σ_B²)`` so the
        nearest has the largest weight and the row never underflows to zero.
@@ -568,6 +576,8 @@ def fuzzy_association(
         Kernel width σ (paper: 1 cm) on dense meshes.
     radius : float
         Geodesic kernel radius (paper: 3 cm) on dense meshes.
+    fill_unreached : {"harmonic", "nearest"}
+        How vertices that no kernel reaches are filled (fallback 2).
 
     Returns
     -------
@@ -672,6 +682,8 @@ def associate(
     radius: float = FUZZY_RADIUS_M,
     max_distance: float = RAY_MAX_DISTANCE_M,
     body_normals: FloatArray | None = None,
+    occlusion: bool = True,
+    fill_unreached: str = "harmonic",
 ) -> Association:
     """Sparse then fuzzy dense association of one frame pair (paper §3.1).
 
@@ -695,6 +707,10 @@ def associate(
         Longest body ray (paper: 15 cm).
     body_normals : (n_B, 3) float, optional
         Outward body normals, computed if omitted.
+    occlusion : bool
+        Drop body rays that pass through the body before the clothing.
+    fill_unreached : {"harmonic", "nearest"}
+        How vertices that no kernel reaches are filled.
 
     Returns
     -------
@@ -708,6 +724,7 @@ def associate(
         body_faces,
         max_distance=max_distance,
         body_normals=body_normals,
+        occlusion=occlusion,
     )
     return fuzzy_association(
         cloth_vertices,
@@ -719,4 +736,5 @@ def associate(
         n_f=n_f,
         sigma=sigma,
         radius=radius,
+        fill_unreached=fill_unreached,
     )
