@@ -39,7 +39,6 @@ def body() -> dict[str, Any]:
     """Anny on the 1,229-vertex topology: rest mesh and, for a legs-apart pose, the per-vertex
     blended LBS transforms G (V, 4, 4) and the posed vertices."""
     anny = pytest.importorskip("anny")
-    import torch
     import warp as wp
 
     wp.config.log_level = wp.LOG_WARNING
@@ -65,7 +64,6 @@ def body() -> dict[str, Any]:
     posed = model(pose_parameters=pose, phenotype_kwargs={})["vertices"][0].numpy()
     assert_allclose(_apply(blended, vertices), posed, atol=1e-9)  # G is anny's own skinning
     assert posed[:, 0].max() > vertices[:, 0].max() + 0.03  # the legs really spread
-    del torch
     return {"vertices": vertices, "faces": faces, "G": blended, "posed": posed}
 
 
