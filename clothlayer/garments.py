@@ -258,9 +258,12 @@ def load_mhclo(path: str | Path) -> GarmentBinding:
     offsets_mh = data[:, 6:9]
     mesh = trimesh.load(path.parent / obj_name, process=False, maintain_order=True,
                         force="mesh")
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise FormatError("garment mesh is not a triangle mesh", file=obj_name)
     if len(mesh.vertices) != len(tri):
         raise FormatError(
-            f"garment mesh has {len(mesh.vertices)} vertices but the binding {len(tri)}",
+            f"garment mesh has {len(mesh.vertices)} vertices "
+            f"but the binding {len(tri)}",
             file=obj_name, field="verts", value=len(tri),
         )
     # MakeHuman axes (x, y, z) become Anny axes (x, -z, y): Anny's x/y/z scales come from

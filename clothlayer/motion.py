@@ -83,7 +83,7 @@ def walk(
     w = 2 * np.pi * p.cadence * t + p.phase
     pose = np.zeros((n_frames, len(joint_names), 3))
 
-    def rot(bone: str, axis: int, angle: FloatArray) -> None:
+    def rot(bone: str, axis: int, angle: FloatArray | float) -> None:
         if bone in index:
             pose[:, index[bone], axis] += angle
 

@@ -117,6 +117,7 @@ def generate_sequence(
     body: AnnyBody, binding: GarmentBinding, *, name: str, n_frames: int, fps: float = 30.0,
     motion: WalkParameters | None = None, shape: Mapping[str, float] | None = None,
     parameters: Mapping[str, float | list[float]] | None = None, dynamic: bool = True,
+    garment_body: AnnyBody | None = None,
 ) -> GeneratedSequence:
     """Pose a bound garment on a body under a walk; ground truth by construction.
 
@@ -134,19 +135,22 @@ def generate_sequence(
     parameters : mapping, optional
         Per-sequence semantic parameters to record.
     dynamic : bool
-        Add the motion-dependent deformation; False gives an exact offset layer.
+        Add the motion-dependent deformation; False gives plain skinning of the binding.
+    garment_body : AnnyBody, optional
+        The body topology the binding refers to, when it differs from the recorded body
+        (MakeHuman garments bind to ``anny-full``; both share Anny's skeleton).
     """
     shape = dict(shape or {})
     motion = motion or WalkParameters()
+    gbody = garment_body or body
     pose, translation = walk(body.joint_names, n_frames, fps, motion)
-    body_rest = body.rest_vertices(shape)
-    garment_rest = binding.rest_vertices(body_rest)
-    transforms = body.joint_transforms(shape, pose, translation)
+    garment_rest = binding.rest_vertices(gbody.rest_vertices(shape))
+    transforms = gbody.joint_transforms(shape, pose, translation)
     deformed = np.broadcast_to(garment_rest, (n_frames,) + garment_rest.shape)
     if dynamic:
         deformed = deformed + garment_dynamics(binding, garment_rest, body.joint_names, pose,
                                                translation, fps)
-    clothing = skin(binding.skinning_weights(body.skinning_weights), transforms, deformed)
+    clothing = skin(binding.skinning_weights(gbody.skinning_weights), transforms, deformed)
     seq = Sequence(
         name=name,
         clothing=MeshSequence(clothing, binding.faces, fps=fps, uvs=binding.uvs,
@@ -164,7 +168,8 @@ def training_motions(n: int, seed: int = 0) -> list[WalkParameters]:
     return [
         WalkParameters(
             speed=float(rng.uniform(0.5, 1.6)), cadence=float(rng.uniform(0.7, 1.1)),
-            hip_amplitude=float(rng.uniform(0.3, 0.55)), knee_amplitude=float(rng.uniform(0.4, 0.8)),
+            hip_amplitude=float(rng.uniform(0.3, 0.55)),
+            knee_amplitude=float(rng.uniform(0.4, 0.8)),
             arm_amplitude=float(rng.uniform(0.2, 0.45)), twist=float(rng.uniform(0.04, 0.12)),
             turn_rate=float(rng.uniform(-0.3, 0.3)), phase=float(rng.uniform(0, 2 * np.pi)),
         )

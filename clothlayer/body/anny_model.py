@@ -53,7 +53,7 @@ def _load_anny(topology: str) -> Any:
     import torch
     import warp
 
-    warp.config.quiet = True  # type: ignore[attr-defined]
+    warp.config.log_level = warp.LOG_WARNING  # type: ignore[attr-defined]
     model = anny.Anny(topology=topology)
     return model.to(torch.float64)
 
