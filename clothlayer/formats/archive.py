@@ -459,13 +459,6 @@ def open_container(source: PathLike | bytes, *, name: str | None = None,
     raise FormatError("not a folder, .zip or tar archive", file=label)
 
 
-def iter_members(container: Container, names: list[str]) -> Iterator[tuple[str, bytes]]:
-    """Yield ``(name, bytes)`` for the given members, one at a time, in the given order."""
-    for member in names:
-        yield member, container.read(member)
-
-
-
 @contextlib.contextmanager
 def atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
     """Open a temporary file next to ``path`` and ``os.replace`` it onto ``path`` on success.
