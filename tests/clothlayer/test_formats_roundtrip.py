@@ -329,3 +329,44 @@ def test_unknown_extensions(tmp_path: Path) -> None:
         read_mesh_sequence(tmp_path / "x.fbx")
     with pytest.raises(FormatError, match="unknown output"):
         write_sequence(tmp_path / "x.fbx", MeshSequence(V3[None], TRI))
+
+
+def test_sequence_reader_uses_the_fast_path_and_matches_trimesh(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import clothlayer.formats.mesh_sequence as ms
+
+    rng = np.random.default_rng(3)
+    frames = rng.normal(size=(5, 6, 3))
+    header = b"# exporter 1.0\nmtllib m.mtl\no cloth\n"
+    tail = (b"vt 0 0\nvt 1 0\nvt 1 1\nvt 0 1\nvn 0 0 1\nusemtl a\n"
+            b"f 1/1/1 2/2/1 3/3/1 4/4/1\nf 4/1/1 5/2/1 6/3/1\n")
+    blobs = [header + b"".join(b"v %.9f %.9f %.9f\n" % tuple(p) for p in f) + tail
+             for f in frames]
+    path = _frames_zip(tmp_path / "s.zip", blobs)
+    calls = []
+    real = ms.parse_obj
+    monkeypatch.setattr(ms, "parse_obj", lambda data, name="": calls.append(name) or real(
+        data, name=name))
+    seq = read_mesh_sequence(path)
+    assert calls == ["mesh_0.obj"], "later frames must go through the vertex-only path"
+    for k, blob in enumerate(blobs):
+        ref = trimesh.load(io.BytesIO(blob), file_type="obj", process=False,
+                           maintain_order=True)
+        np.testing.assert_array_equal(seq.vertices[k].view(np.int64),
+                                      np.asarray(ref.vertices).view(np.int64))
+    np.testing.assert_array_equal(seq.faces, [[0, 1, 2], [0, 2, 3], [3, 4, 5]])
+    assert seq.uvs is not None and seq.face_uvs is not None
+
+
+def test_ply_uvs_are_carried(tmp_path: Path) -> None:
+    header = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+              b"property float z\nproperty float s\nproperty float t\nelement face 1\n"
+              b"property list uchar int vertex_indices\nend_header\n")
+    data = header + b"0 0 0 0 0\n1 0 0 1 0\n0 1 0 0 1\n3 0 1 2\n"
+    mesh = parse_ply(data)
+    np.testing.assert_array_equal(mesh.vertices, V3)
+    assert mesh.uvs is not None
+    np.testing.assert_array_equal(mesh.uvs, [[0, 0], [1, 0], [0, 1]])
+    np.testing.assert_array_equal(mesh.face_uvs, TRI)
+    with pytest.raises(FormatError, match="PLY"):
+        parse_ply(b"not a ply")
