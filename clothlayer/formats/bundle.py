@@ -31,6 +31,8 @@ from clothlayer.formats.archive import (
     PathLike,
     ZipContainer,
     atomic_output,
+    is_tar_name,
+    open_container,
 )
 from clothlayer.formats.manifest import (
     FORMAT,
@@ -89,10 +91,19 @@ def _read_clothing(container: Container, names: list[str], entry: SequenceEntry,
                                       file=container.label, field=f"sequences[{i}].rest_mesh",
                                       value=rest_name)
             rest = container.read(rest_name)
+        lower = spec.lower()
+        if isinstance(container, FolderContainer) and (lower.endswith(".zip")
+                                                       or is_tar_name(lower)):
+            # a local archive is opened in place rather than read whole into memory
+            nested = open_container(container.path(spec), budget=budget)
+            try:
+                return read_frames(nested, mesh_members(nested.names()), fps=entry.fps)
+            finally:
+                nested.close()
         return read_mesh_bytes(container.read(spec), f"{container.label}/{spec}",
                                fps=entry.fps, rest_mesh=rest, budget=budget)
     prefix = spec + "/"
-    inside = [n for n in names if n.startswith(prefix) and "/" not in n[len(prefix):]]
+    inside = [n for n in names if n.startswith(prefix)]  # recursive, like an archive
     if inside:
         return read_frames(container, mesh_members(inside), fps=entry.fps)
     raise ValidationError("clothing file not found in the bundle", file=container.label,

@@ -21,6 +21,7 @@ round trip is exact to float32 precision only.
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -250,8 +251,15 @@ def read_glb_meshes(source: PathLike | bytes, *, name: str | None = None
         data = source if isinstance(source, bytes) else Path(source).read_bytes()
     except OSError as exc:
         raise FormatError(f"cannot read file: {exc.strerror}", file=label) from exc
-    if data[:4] != b"glTF":
+    if data[:4] != b"glTF" or len(data) < 12:
         raise FormatError("not a binary glTF file (bad magic)", file=label)
+    version, length = struct.unpack_from("<II", data, 4)
+    if version != 2:
+        raise FormatError("only glTF 2.0 binary files are supported", file=label,
+                          field="version", value=version)
+    if length != len(data):
+        raise FormatError(f"GLB header says {length} bytes but the file has {len(data)} "
+                          "(truncated?)", file=label, field="length", value=len(data))
     try:
         g = gl.GLTF2.load_from_bytes(data)
         blob = g.binary_blob() or b""

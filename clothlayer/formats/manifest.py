@@ -79,16 +79,15 @@ class _SchemaChecker:
     def check(self, value: Any, schema: dict[str, Any], path: tuple[str | int, ...]) -> None:
         schema = self.resolve(schema)
         if "anyOf" in schema:
-            errors = []
             for option in schema["anyOf"]:
                 try:
                     self.check(value, option, path)
                     break
-                except ValidationError as exc:
-                    errors.append(exc)
+                except ValidationError:
+                    continue
             else:
-                raise self.fail("must be a number or a non-empty list of numbers"
-                                if len(errors) == 2 else errors[0].message, path, value)
+                raise self.fail(f"must be {schema.get('description', 'of an allowed form')}",
+                                path, value)
         if "const" in schema and (value != schema["const"] or type(value) is bool):
             raise self.fail(f"must be {schema['const']!r}", path, value)
         if "enum" in schema and value not in schema["enum"]:

@@ -370,3 +370,14 @@ def test_ply_uvs_are_carried(tmp_path: Path) -> None:
     np.testing.assert_array_equal(mesh.face_uvs, TRI)
     with pytest.raises(FormatError, match="PLY"):
         parse_ply(b"not a ply")
+
+
+def test_corrupt_glb_is_a_format_error(tmp_path: Path) -> None:
+    write_sequence(tmp_path / "s.glb", MeshSequence(np.stack([V3, V3 + 1]), TRI))
+    data = (tmp_path / "s.glb").read_bytes()
+    for name, blob in (("cut.glb", data[: len(data) - 30]), ("junk.glb", b"glTF" + b"\0" * 8),
+                       ("text.glb", b"hello")):
+        (tmp_path / name).write_bytes(blob)
+        with pytest.raises(FormatError) as info:
+            read_mesh_sequence(tmp_path / name)
+        assert info.value.file == str(tmp_path / name)
