@@ -57,12 +57,14 @@ def _relabel(exc: ClothlayerError, file: str, frame: int | None) -> ClothlayerEr
 def mesh_members(names: list[str], pattern: str | None = None) -> list[str]:
     """The per-frame mesh files among container members, in natural order.
 
-    With ``pattern`` (an ``fnmatch`` glob on the member path), exactly the matching members.
+    With ``pattern`` (an ``fnmatch`` glob matched against the member's relative path or its
+    file name), exactly the matching members.
     Without, every ``.obj``/``.ply`` member except ``body_*`` files when others remain (those
     are the body frames :func:`write_sequence` writes next to the clothing).
     """
     if pattern is not None:
-        return [n for n in names if fnmatch.fnmatchcase(n, pattern)]
+        return [n for n in names if fnmatch.fnmatchcase(n, pattern)
+                or fnmatch.fnmatchcase(PurePosixPath(n).name, pattern)]
     meshes = [n for n in names if n.lower().endswith(MESH_SUFFIXES)]
     clothing = [n for n in meshes if not PurePosixPath(n).name.startswith(BODY_PREFIX)]
     return clothing or meshes
@@ -242,8 +244,9 @@ def read_mesh_sequence(
     rest_mesh : path, optional
         For ``.pc2``: the OBJ with faces and uvs (default ``<stem>.obj`` next to the cache).
     members : str, optional
-        ``fnmatch`` glob selecting the frame files inside a folder or archive
-        (e.g. ``"body_*.obj"``); default every ``.obj``/``.ply`` except ``body_*`` files.
+        ``fnmatch`` glob selecting the frame files inside a folder or archive, matched against
+        a member's relative path or its file name (e.g. ``"body_*.obj"``); default every
+        ``.obj``/``.ply`` except ``body_*`` files.
     max_total_bytes, max_ratio
         Zip-bomb limits: total decompressed bytes, and uncompressed/compressed ratio of any
         member over 1 MiB.
@@ -283,6 +286,9 @@ def read_mesh_sequence(
             container.close()
         return canonical(seq, units, up_axis)
     rest: bytes | None = None
+    if rest_mesh is not None and not lower.endswith(".pc2"):
+        raise ValidationError("rest_mesh is only for .pc2 point caches", file=label,
+                              field="rest_mesh", value=str(rest_mesh))
     if lower.endswith(".pc2"):
         rest_path = Path(rest_mesh) if rest_mesh is not None else p.with_suffix(".obj")
         if not rest_path.is_file():

@@ -302,9 +302,11 @@ def _face_error(message: str, lines: _Lines, starts: np.ndarray, i: int, name: s
 def parse_obj_vertices(data: bytes, n_vertices: int) -> FastVertices | None:
     """Vertex-only fast path: the positions of the ``v`` lines, without parsing faces.
 
-    Finds the ``v`` line starts with numpy on the raw bytes and parses the numbers with
-    numpy's C parser in one call. Gives bitwise the same float64 positions as
-    :func:`parse_obj` (same tokens, same parser).
+    Finds the run of ``v`` lines with bytes methods (numpy masks on
+    ``np.frombuffer(data, np.uint8)`` when the ``v`` lines are scattered between objects) and
+    parses all their numbers with numpy's C reader in one call: no Python loop over lines or
+    vertices. Gives bitwise the same float64 positions as :func:`parse_obj` (same tokens, same
+    parser) and as trimesh.
 
     Parameters
     ----------

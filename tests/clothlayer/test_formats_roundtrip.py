@@ -101,7 +101,7 @@ def test_obj_zip_folder_and_tar_round_trips_are_exact(seq: MeshSequence) -> None
             np.testing.assert_array_equal(back.vertices, seq.vertices)
             np.testing.assert_array_equal(back.faces, seq.faces)
             _same_corners_uv(back, seq)
-            body = read_mesh_sequence(d / source, members="*body_*.obj")
+            body = read_mesh_sequence(d / source, members="body_*.obj")
             np.testing.assert_array_equal(body.vertices, seq.vertices + 1)
     finally:
         shutil.rmtree(d)
@@ -321,6 +321,12 @@ def test_ply_frames_keep_vertex_order(tmp_path: Path) -> None:
         (folder / f"f_{k}.ply").write_bytes(trimesh.exchange.ply.export_ply(moved))
     seq = read_mesh_sequence(folder)
     np.testing.assert_allclose(seq.vertices[2], mesh.vertices + 2, atol=1e-6)
+
+
+def test_rest_mesh_only_for_pc2(tmp_path: Path) -> None:
+    write_sequence(tmp_path / "s.npz", MeshSequence(V3[None], TRI))
+    with pytest.raises(ValidationError, match="only for .pc2"):
+        read_mesh_sequence(tmp_path / "s.npz", rest_mesh=tmp_path / "r.obj")
 
 
 def test_unknown_extensions(tmp_path: Path) -> None:
