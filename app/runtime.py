@@ -11,7 +11,7 @@ from functools import cached_property
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.db import make_engine, make_session_factory
+from app.db import make_engine, make_read_session_factory, make_session_factory
 from app.queue import CeleryJobQueue, JobQueue
 from app.settings import Settings, get_settings
 from models_store import ModelStore
@@ -28,6 +28,10 @@ class Runtime:
     @cached_property
     def session_factory(self) -> sessionmaker[Session]:
         return make_session_factory(self.engine)
+
+    @cached_property
+    def read_session_factory(self) -> sessionmaker[Session]:
+        return make_read_session_factory(self.engine)
 
     @cached_property
     def queue(self) -> JobQueue:

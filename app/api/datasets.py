@@ -54,10 +54,10 @@ def _answer(session: SessionDep, runtime: RuntimeDep, principal: CurrentPrincipa
     """Small ingests are answered with their outcome; large ones with the job (202)."""
     session.commit()  # the job's message is sent on commit; then we may wait for it
     if size <= SYNC_INGEST_MAX_BYTES:
-        done = jobs.wait_for_job(runtime.session_factory, job.id,
+        done = jobs.wait_for_job(runtime.read_session_factory, job.id,
                                  runtime.settings.sync_wait_seconds)
         if done.state == "failed" and done.error and done.error.get("code") == "invalid_data":
-            raise InvalidData(done.error.get("detail") or done.error)
+            raise InvalidData(jobs.public_error(done.error))
         job = done
         if done.state == "succeeded":
             response.status_code = status.HTTP_201_CREATED

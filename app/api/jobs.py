@@ -47,7 +47,7 @@ def cancel_job(job_id: str, session: SessionDep, principal: CurrentPrincipal) ->
 
 
 def _snapshot(runtime: Runtime, job_id: str, after: int) -> tuple[JobRead, list[JobLogLineRead]]:
-    with runtime.session_factory() as session:
+    with runtime.read_session_factory() as session:
         job = jobs.get_job(session, _SYSTEM, job_id)
         lines = jobs.job_log(session, job_id, after)
         return (JobRead.model_validate(job), [JobLogLineRead.model_validate(x) for x in lines])

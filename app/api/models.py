@@ -116,14 +116,14 @@ def synthesize(name: str, ref: str, body: SynthesisCreate, response: Response,
                                             name, ref, body)
     session.commit()  # send the job, then wait for it
     if wait:
-        done = jobs.wait_for_job(runtime.session_factory, job.id, settings.sync_wait_seconds)
+        done = jobs.wait_for_job(runtime.read_session_factory, job.id, settings.sync_wait_seconds)
         if done.state == "succeeded":
             result = synthesis.result_for_job(session, done)
             if result is not None:
                 return _result(session, result)
         if done.state == "failed" and done.error:
             if done.error.get("code") in ("invalid_data", "invalid_request"):
-                raise InvalidData(done.error)
+                raise InvalidData(jobs.public_error(done.error))
         job = done
     response.status_code = status.HTTP_202_ACCEPTED
     return SynthesisAccepted(job=JobRead.model_validate(job))

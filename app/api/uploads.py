@@ -99,6 +99,8 @@ async def _receive(request: Request, session: SessionDep, settings: SettingsDep,
         content_type=request.headers.get("content-type"),
         checksum_header=request.headers.get("upload-checksum"),
     )
+    # No transaction stays open while the bytes arrive (on SQLite it would hold the write lock).
+    await run_in_threadpool(session.commit)
     complete, error = False, None
     buffer = bytearray()
     try:

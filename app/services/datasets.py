@@ -28,7 +28,7 @@ from app.repositories import uploads as uploads_repo
 from app.repositories.scope import Scope
 from app.schemas import DatasetCreate, SequenceCreate
 from app.services import jobs, uploads
-from app.services.jobs import JobContext, handler
+from app.services.jobs import JobContext, Recorder, handler
 from app.settings import Settings
 from models_store import sha256_file
 
@@ -184,21 +184,24 @@ def _problem(name: str, exc: Exception) -> dict[str, Any]:
 
 
 @handler("ingest")
-def ingest(session: Session, ctx: JobContext) -> dict[str, Any]:
+def ingest(ctx: JobContext) -> Recorder:
     from clothlayer import formats
     from clothlayer.errors import ClothlayerError
 
-    dataset = repo.get_dataset(session, Scope(ctx.studio_id), ctx.params["dataset_id"])
-    if dataset is None:
-        raise NotFound("the dataset was deleted")
-    out_dir = ctx.settings.sequences_dir / dataset.studio_id / dataset.id
+    with ctx.reading() as session:
+        dataset = repo.get_dataset(session, Scope(ctx.studio_id), ctx.params["dataset_id"])
+        if dataset is None:
+            raise NotFound("the dataset was deleted")
+        dataset_id, studio_id = dataset.id, dataset.studio_id
+    out_dir = ctx.settings.sequences_dir / studio_id / dataset_id
     out_dir.mkdir(parents=True, exist_ok=True)
     problems: list[dict[str, Any]] = []
     loaded: list[Any] = []
     ctx.progress("reading", 0.0, force=True)
     if "bundle_upload_id" in ctx.params:
-        path, _ = _upload_path(session, ctx, ctx.params["bundle_upload_id"])
         try:
+            with ctx.reading() as session:
+                path, _ = _upload_path(session, ctx, ctx.params["bundle_upload_id"])
             with _named(path, "bundle.zip") as named:
                 loaded = list(formats.read_bundle(named).sequences)
         except (ClothlayerError, AppError) as exc:
@@ -209,46 +212,58 @@ def ingest(session: Session, ctx: JobContext) -> dict[str, Any]:
             ctx.check()
             ctx.progress("reading", i / max(len(specs), 1))
             try:
-                loaded.append(_read_spec(session, ctx, spec))
+                with ctx.reading() as session:
+                    loaded.append(_read_spec(session, ctx, spec))
             except (ClothlayerError, AppError) as exc:
                 problems.append(_problem(spec["name"], exc))
-    taken = repo.sequence_names(session, dataset.id)
-    for seq in loaded:
-        if seq.name in taken:
-            problems.append({"sequence": seq.name, "message": "name already used in the dataset",
-                             "field": "name", "value": seq.name})
     if problems:
         raise IngestRejected({"message": f"{len(problems)} sequence(s) refused; nothing was "
                               "stored", "problems": problems})
-    written: list[Path] = []
+    written: list[tuple[Any, Path, str]] = []
     try:
-        rows = []
         for i, seq in enumerate(loaded):
             ctx.check()
             ctx.progress("writing", i / max(len(loaded), 1))
-            row = DatasetSequence(studio_id=dataset.studio_id, dataset_id=dataset.id,
-                                  name=seq.name, state="valid", ingest_job_id=ctx.job_id,
-                                  created_at=utcnow())
-            final = out_dir / f"{row.id or _new_id()}.npz"
-            row.id = final.stem
-            tmp = out_dir / f".{final.stem}.{ctx.attempt}.tmp.npz"
+            final = out_dir / f"{_new_id()}.npz"
+            tmp = out_dir / f".{final.stem}.tmp.npz"
             formats.write_sequence_npz(tmp, seq)
             os.replace(tmp, final)
-            written.append(final)
-            row.canonical_path = str(final.relative_to(ctx.settings.sequences_dir))
-            row.sha256 = sha256_file(final)
-            row.n_frames = int(seq.clothing.n_frames)
-            row.n_vertices = int(seq.clothing.n_vertices)
-            row.source = {"parameters": dict(seq.parameters)}
-            rows.append(repo.add_sequence(session, row))
-        session.flush()
+            written.append((seq, final, sha256_file(final)))
     except BaseException:
-        for path in written:
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
+        _remove([p for _, p, _ in written])
         raise
-    return {"dataset_id": dataset.id, "sequences": [r.id for r in rows],
-            "names": [r.name for r in rows]}
+
+    def record(session: Session) -> dict[str, Any]:
+        try:
+            taken = repo.sequence_names(session, dataset_id)
+            clash = [{"sequence": s.name, "message": "name already used in the dataset",
+                      "field": "name", "value": s.name} for s, _, _ in written if s.name in taken]
+            if clash:
+                raise IngestRejected({"message": "sequence names already used; nothing was "
+                                      "stored", "problems": clash})
+            rows = []
+            for seq, final, digest in written:
+                rows.append(repo.add_sequence(session, DatasetSequence(
+                    id=final.stem, studio_id=studio_id, dataset_id=dataset_id, name=seq.name,
+                    state="valid", ingest_job_id=ctx.job_id, created_at=utcnow(),
+                    canonical_path=str(final.relative_to(ctx.settings.sequences_dir)),
+                    sha256=digest, n_frames=int(seq.clothing.n_frames),
+                    n_vertices=int(seq.clothing.n_vertices),
+                    source={"parameters": dict(seq.parameters)},
+                )))
+        except BaseException:
+            _remove([p for _, p, _ in written])
+            raise
+        return {"dataset_id": dataset_id, "sequences": [r.id for r in rows],
+                "names": [r.name for r in rows]}
+
+    return record
+
+
+def _remove(paths: list[Path]) -> None:
+    for path in paths:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
 
 
 def _new_id() -> str:

@@ -3,22 +3,19 @@
 from __future__ import annotations
 
 import time
-from typing import Any
 
-from sqlalchemy.orm import Session
-
-from app.services.jobs import JobContext, handler
+from app.services.jobs import JobContext, Recorder, handler
 
 
 @handler("noop")
-def _noop(session: Session, ctx: JobContext) -> dict[str, Any]:
+def _noop(ctx: JobContext) -> Recorder:
     """Diagnostic: proves a worker takes jobs from the queue and writes to the database."""
     ctx.progress("noop", 1.0, force=True)
-    return {"worker": ctx.worker}
+    return lambda session: {"worker": ctx.worker}
 
 
 @handler("sleep")
-def _sleep(session: Session, ctx: JobContext) -> dict[str, Any]:
+def _sleep(ctx: JobContext) -> Recorder:
     """Diagnostic: holds a worker for ``seconds``, reporting progress; stops when cancelled."""
     seconds = float(ctx.params.get("seconds", 1.0))
     start = time.monotonic()
@@ -26,7 +23,7 @@ def _sleep(session: Session, ctx: JobContext) -> dict[str, Any]:
         ctx.check()
         ctx.progress("sleeping", elapsed / seconds if seconds else 1.0)
         time.sleep(min(0.05, seconds - elapsed))
-    return {"slept": seconds, "attempt": ctx.attempt}
+    return lambda session: {"slept": seconds, "attempt": ctx.attempt}
 
 
 def _register_domain_handlers() -> None:

@@ -10,6 +10,7 @@ flag is read by :meth:`JobContext.should_stop`, which the work calls often.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import socket
@@ -17,7 +18,7 @@ import threading
 import time
 import traceback
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import timedelta
 from typing import Any
@@ -192,9 +193,19 @@ class JobContext:
         if now - self._last_check < 0.2:
             return False
         self._last_check = now
-        with self.factory() as session:
+        with self.reading() as session:
             self._stop = repo.is_cancel_requested(session, self.job_id)
         return self._stop or self.lost
+
+    @contextlib.contextmanager
+    def reading(self) -> Iterator[Session]:
+        """A short read-only session for the work phase (no transaction is held while working)."""
+        session = self.runtime.read_session_factory() if self.runtime else self.factory()
+        try:
+            yield session
+        finally:
+            session.rollback()
+            session.close()
 
     def check(self) -> None:
         """Raise :class:`JobCancelled` (or :class:`JobLost`) when the work must stop."""
@@ -204,7 +215,11 @@ class JobContext:
             raise JobCancelled(self.job_id)
 
 
-Handler = Callable[[Session, JobContext], dict[str, Any]]
+#: The work of a job kind runs with no database transaction open (training may take an hour:
+#: no lock, no idle transaction, and on SQLite progress writes must not wait for it). It returns
+#: a *recorder*, called in the job's one unit of work together with the final state change.
+Recorder = Callable[[Session], dict[str, Any]]
+Handler = Callable[[JobContext], Recorder]
 _HANDLERS: dict[str, Handler] = {}
 
 
@@ -282,8 +297,9 @@ def run_job(runtime: Any, job_id: str) -> str:
         if work is None:
             raise InvalidRequest(f"no handler for job kind {ctx.kind!r}")
         try:
+            record = work(ctx)
             with unit_of_work(factory) as session:
-                result = work(session, ctx)
+                result = record(session)
                 if ctx.lost or not repo.finish(
                     session, job_id, worker=token, state="succeeded", now=utcnow(),
                     result=result,
@@ -325,12 +341,19 @@ def error_detail(exc: BaseException) -> dict[str, Any]:
         detail = dict(to_dict())
         return {"code": "invalid_data", "type": type(exc).__name__, **detail}
     if isinstance(exc, AppError):
-        return {"code": exc.code, "type": type(exc).__name__, "message": str(exc.detail),
-                "detail": exc.detail}
+        if isinstance(exc.detail, dict):
+            return {"message": str(exc.detail.get("message", exc.code)), **exc.detail,
+                    "code": exc.code, "type": type(exc).__name__}
+        return {"code": exc.code, "type": type(exc).__name__, "message": str(exc.detail)}
     return {
         "code": "internal_error", "type": type(exc).__name__, "message": str(exc),
         "trace": traceback.format_exception_only(exc)[-1].strip(),
     }
+
+
+def public_error(error: dict[str, Any]) -> dict[str, Any]:
+    """A failed job's error as an HTTP ``detail`` (without the internal bookkeeping keys)."""
+    return {k: v for k, v in error.items() if k not in ("code", "type", "trace")}
 
 
 # --- the reaper ------

@@ -25,7 +25,7 @@ from app.repositories import models as repo
 from app.repositories.scope import Scope
 from app.schemas import SynthesisCreate
 from app.services import datasets, jobs, training, uploads
-from app.services.jobs import JobContext, handler
+from app.services.jobs import JobContext, Recorder, handler
 from app.settings import Settings
 from models_store import ModelStore
 
@@ -159,42 +159,47 @@ def _motion(session: Session, ctx: JobContext, motion: dict[str, Any]) -> tuple[
 
 
 @handler("synthesize")
-def synthesize(session: Session, ctx: JobContext) -> dict[str, Any]:
+def synthesize(ctx: JobContext) -> Recorder:
+    from app.models import new_id
     from clothlayer import formats
     from clothlayer.synthesis import synthesize as core_synthesize
 
-    existing = repo.result_for_job(session, ctx.job_id)
-    if existing is not None:
-        return {"result_id": existing.id, "warnings": existing.warnings}
+    with ctx.reading() as session:
+        existing = repo.result_for_job(session, ctx.job_id)
+        if existing is not None:
+            done = {"result_id": existing.id, "warnings": existing.warnings}
+            return lambda _session: done
+        version = repo.get_version_by_id(session, ctx.params["version_id"])
+        if version is None:
+            raise NotFound("the model version is gone")
+        version_id, number = version.id, version.number
+        request = ctx.params["request"]
+        pose, translation, fps = _motion(session, ctx, request["motion"])
     store: ModelStore = ctx.runtime.store
-    version = repo.get_version_by_id(session, ctx.params["version_id"])
-    if version is None:
-        raise NotFound("the model version is gone")
-    request = ctx.params["request"]
     ctx.progress("loading model", 0.1, force=True)
-    model = _load_model(store, ctx.studio_id, ctx.params["model"], version.number)
-    pose, translation, fps = _motion(session, ctx, request["motion"])
+    model = _load_model(store, ctx.studio_id, ctx.params["model"], number)
     ctx.check()
     ctx.progress("synthesizing", 0.3)
     out = core_synthesize(model, pose=pose, translation=translation, shape=request["shape"],
                           parameters=request["parameters"], fps=fps,
                           include_body=request.get("include_body", False))
     result = SynthesisResultRecord(
-        studio_id=ctx.studio_id, model_version_id=version.id, job_id=ctx.job_id,
+        id=new_id(), studio_id=ctx.studio_id, model_version_id=version_id, job_id=ctx.job_id,
         n_frames=int(out.clothing.n_frames), n_vertices=int(out.clothing.n_vertices),
         warnings=list(out.warnings),
     )
-    from app.models import new_id
-
-    result.id = new_id()
     directory = result_dir(ctx.settings, result)
     directory.mkdir(parents=True, exist_ok=True)
     ctx.progress("writing", 0.9)
     _write_atomic(directory / "clothing.npz", lambda p: formats.write_sequence(p, out.clothing))
     if out.body is not None:
         _write_atomic(directory / "body.npz", lambda p: formats.write_sequence(p, out.body))
-    repo.add_result(session, result)
-    return {"result_id": result.id, "warnings": list(out.warnings)}
+
+    def record(session: Session) -> dict[str, Any]:
+        repo.add_result(session, result)
+        return {"result_id": result.id, "warnings": list(out.warnings)}
+
+    return record
 
 
 def _write_atomic(path: Path, write: Any) -> None:

@@ -22,7 +22,7 @@ from app.repositories import models as repo
 from app.repositories.scope import Scope
 from app.schemas import VersionCreate
 from app.services import datasets, jobs
-from app.services.jobs import JobCancelled, JobContext, handler
+from app.services.jobs import JobCancelled, JobContext, Recorder, handler
 from models_store import AliasNotFound, ModelStore, StoreError, VersionNotFound
 from models_store.store import _NAME_RE
 
@@ -134,7 +134,7 @@ def _load_dataset(session: Session, ctx: JobContext) -> Any:
 
 
 @handler("train")
-def train(session: Session, ctx: JobContext) -> dict[str, Any]:
+def train(ctx: JobContext) -> Recorder:
     from clothlayer.training import TrainingCancelled, TrainingConfig, train_model
 
     store: ModelStore = ctx.runtime.store
@@ -143,7 +143,8 @@ def train(session: Session, ctx: JobContext) -> dict[str, Any]:
     published = store.find_by_key(studio, name, key)
     if published is None:
         store.clean_staging(key=key)  # leftovers of an attempt killed mid-write
-        dataset = _load_dataset(session, ctx)
+        with ctx.reading() as session:
+            dataset = _load_dataset(session, ctx)
         ctx.log(f"training on {len(dataset.sequences)} sequence(s)")
         try:
             model = train_model(dataset, config, progress=ctx.progress,
@@ -160,20 +161,26 @@ def train(session: Session, ctx: JobContext) -> dict[str, Any]:
                 "config": config.to_dict(),
                 "code_version": core_manifest.get("code_version"),
                 "metrics": core_manifest.get("metrics", {}),
+                "parameter_names": core_manifest.get("parameter_names", []),
+                "parameter_ranges": core_manifest.get("input_ranges", {}),
                 "created_by": ctx.params.get("requested_by"),
                 "created_at": utcnow().isoformat(),
                 "job_id": ctx.job_id,
             })
     else:
         ctx.log(f"version {published.number} was already published by an earlier attempt")
-    existing = repo.version_for_job(session, ctx.job_id)
-    if existing is None:
-        created = published.manifest.get("created_at")
-        repo.add_version(session, ModelVersion(
-            studio_id=studio, model_id=ctx.params["model_id"], number=published.number,
-            job_id=ctx.job_id, dataset_id=ctx.params["dataset_id"],
-            dataset_hash=ctx.params["dataset_hash"] or "", manifest=published.manifest,
-            created_at=datetime.fromisoformat(created) if created else utcnow(),
-        ))
-    return {"model": name, "version": published.number,
-            "metrics": published.manifest.get("metrics", {})}
+    version = published
+
+    def record(session: Session) -> dict[str, Any]:
+        if repo.version_for_job(session, ctx.job_id) is None:
+            created = version.manifest.get("created_at")
+            repo.add_version(session, ModelVersion(
+                studio_id=studio, model_id=ctx.params["model_id"], number=version.number,
+                job_id=ctx.job_id, dataset_id=ctx.params["dataset_id"],
+                dataset_hash=ctx.params["dataset_hash"] or "", manifest=version.manifest,
+                created_at=datetime.fromisoformat(created) if created else utcnow(),
+            ))
+        return {"model": name, "version": version.number,
+                "metrics": version.manifest.get("metrics", {})}
+
+    return record
