@@ -141,7 +141,12 @@ def read_frames(container: Container, names: list[str], *, fps: float | None = N
     del first_data
     out = np.empty((len(names), n, 3))
     out[0] = first.vertices
-    for i, (member, data) in enumerate(_prefetch(container, names[1:]), start=1):
+    members = _prefetch(container, names[1:])
+    for i in range(1, len(names)):
+        try:
+            member, data = next(members)
+        except ClothlayerError as exc:  # unreadable member: keep its archive/member location
+            raise _relabel(exc, exc.file or where(names[i]), i) from exc
         try:
             fast = parse_obj_vertices(data, n) if fast0 is not None else None
             if fast is not None and fast0 is not None and fast.rest == fast0.rest:

@@ -202,3 +202,18 @@ def test_zip_symlink_member_refused(tmp_path: Path) -> None:
         zf.writestr(info, "/etc/passwd")
     with pytest.raises(FormatError, match="symlink"):
         read_mesh_sequence(path)
+
+
+def test_corrupt_member_read_ahead_in_the_background_names_it(tmp_path: Path) -> None:
+    frames = {f"mesh_{k}.obj": _frame(k) * 20 for k in range(6)}
+    path = _zip(tmp_path / "s.zip", frames)
+    data = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as zf:
+        info = zf.getinfo("mesh_4.obj")
+    start = info.header_offset + 30 + len("mesh_4.obj") + 10
+    data[start:start + 20] = bytes(20)
+    path.write_bytes(bytes(data))
+    with pytest.raises(FormatError, match="corrupt|truncated") as err:
+        read_mesh_sequence(path)
+    assert err.value.value == "mesh_4.obj" and err.value.file == str(path)
+    assert err.value.frame == 4
