@@ -1,0 +1,93 @@
+# Production layout: the same code as `clothlayer serve`, on PostgreSQL and Redis by settings.
+# Scale out with more workers (on this or other machines) against the same Redis, database and
+# shared store volume:  docker compose up -d --scale worker=4
+x-clothlayer-env: &clothlayer-env
+  CLOTHLAYER_ENVIRONMENT: production
+  CLOTHLAYER_DATABASE_URL: postgresql+psycopg2://clothlayer:${POSTGRES_PASSWORD:-change-me}@postgres:5432/clothlayer
+  CLOTHLAYER_BROKER_URL: redis://redis:6379/0
+  CLOTHLAYER_SECRET_KEY: ${CLOTHLAYER_SECRET_KEY:?set CLOTHLAYER_SECRET_KEY to a long random string}
+  CLOTHLAYER_DATA_DIR: /data
+  CLOTHLAYER_STORE_DIR: /store
+  CLOTHLAYER_MAX_UPLOAD_BYTES: "17179869184"
+  # Longer than the longest training step between two heartbeats; re-delivery after a worker
+  # death comes from the lease + reaper, so this only bounds Redis' own re-delivery.
+  CLOTHLAYER_BROKER_VISIBILITY_TIMEOUT: "7200"
+  CLOTHLAYER_JOB_LEASE_SECONDS: "120"
+  CLOTHLAYER_JOB_HEARTBEAT_SECONDS: "15"
+
+services:
+  postgres:
+    image: postgres:15
+    environment:
+      POSTGRES_USER: clothlayer
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-change-me}
+      POSTGRES_DB: clothlayer
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U clothlayer -d clothlayer"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
+  redis:
+    image: redis:7
+    # The job rows are the truth; the reaper re-sends what a Redis restart loses, so Redis
+    # needs no persistence. Keep AOF on anyway to shorten recovery.
+    command: ["redis-server", "--appendonly", "yes"]
+    volumes:
+      - redisdata:/data
+    healthcheck:
+      test: ["CMD", "redis-cli", "ping"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
+  api:
+    build: .
+    image: clothlayer:latest
+    environment: *clothlayer-env
+    ports:
+      - "8000:8000"
+    volumes:
+      - data:/data
+      - store:/store
+    depends_on:
+      postgres: {condition: service_healthy}
+      redis: {condition: service_healthy}
+    healthcheck:
+      test: ["CMD", "curl", "-fsS", "http://127.0.0.1:8000/readyz"]
+      interval: 10s
+      timeout: 5s
+      retries: 6
+      start_period: 30s
+    restart: unless-stopped
+
+  worker:
+    image: clothlayer:latest
+    environment: *clothlayer-env
+    command: ["celery", "-A", "workers.celery_app", "worker", "--concurrency=1",
+              "-Q", "default,synthesis", "--without-gossip", "--loglevel=INFO"]
+    volumes:
+      - data:/data
+      - store:/store
+      - corecache:/cache
+    depends_on:
+      api: {condition: service_healthy}
+    healthcheck:
+      test: ["CMD-SHELL", "celery -A workers.celery_app inspect ping -d celery@$$HOSTNAME -t 5"]
+      interval: 30s
+      timeout: 15s
+      retries: 3
+      start_period: 60s
+    stop_grace_period: 60s
+    restart: unless-stopped
+
+volumes:
+  pgdata:
+  redisdata:
+  data:
+  store:
+  corecache:

@@ -1,0 +1,2607 @@
+components:
+  schemas:
+    AliasRead:
+      properties:
+        alias:
+          title: Alias
+          type: string
+        model:
+          title: Model
+          type: string
+        version:
+          title: Version
+          type: integer
+      required:
+      - model
+      - alias
+      - version
+      title: AliasRead
+      type: object
+    AliasSet:
+      additionalProperties: false
+      properties:
+        version:
+          minimum: 1.0
+          title: Version
+          type: integer
+      required:
+      - version
+      title: AliasSet
+      type: object
+    BundleAdd:
+      additionalProperties: false
+      properties:
+        upload_id:
+          description: a finished upload of a dataset bundle (zip)
+          title: Upload Id
+          type: string
+      required:
+      - upload_id
+      title: BundleAdd
+      type: object
+    DatasetCreate:
+      additionalProperties: false
+      properties:
+        description:
+          default: ''
+          maxLength: 5000
+          title: Description
+          type: string
+        name:
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$
+          title: Name
+          type: string
+      required:
+      - name
+      title: DatasetCreate
+      type: object
+    DatasetList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/DatasetRead'
+          title: Items
+          type: array
+      required:
+      - items
+      title: DatasetList
+      type: object
+    DatasetRead:
+      properties:
+        content_hash:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Content Hash
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        description:
+          title: Description
+          type: string
+        id:
+          title: Id
+          type: string
+        name:
+          title: Name
+          type: string
+        sequences:
+          default: []
+          items:
+            $ref: '#/components/schemas/SequenceRead'
+          title: Sequences
+          type: array
+      required:
+      - id
+      - name
+      - description
+      - created_at
+      title: DatasetRead
+      type: object
+    DiagnosticJobCreate:
+      additionalProperties: false
+      properties:
+        kind:
+          enum:
+          - noop
+          - sleep
+          title: Kind
+          type: string
+        params:
+          additionalProperties: true
+          title: Params
+          type: object
+      required:
+      - kind
+      title: DiagnosticJobCreate
+      type: object
+    Error:
+      properties:
+        detail:
+          description: 'what went wrong; for invalid_data: message, file, frame, field, value (or a list
+            of problems)'
+        error:
+          description: stable code, e.g. not_found, invalid_data
+          type: string
+      required:
+      - error
+      - detail
+      title: Error
+      type: object
+    HealthRead:
+      properties:
+        checks:
+          additionalProperties:
+            type: string
+          default: {}
+          title: Checks
+          type: object
+        status:
+          title: Status
+          type: string
+      required:
+      - status
+      title: HealthRead
+      type: object
+    IngestAccepted:
+      properties:
+        dataset:
+          $ref: '#/components/schemas/DatasetRead'
+        job:
+          $ref: '#/components/schemas/JobRead'
+      required:
+      - job
+      - dataset
+      title: IngestAccepted
+      type: object
+    JobDetail:
+      properties:
+        attempts:
+          title: Attempts
+          type: integer
+        cancel_requested:
+          title: Cancel Requested
+          type: boolean
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        error:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Error
+        finished_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Finished At
+        id:
+          title: Id
+          type: string
+        kind:
+          title: Kind
+          type: string
+        log:
+          default: []
+          items:
+            $ref: '#/components/schemas/JobLogLineRead'
+          title: Log
+          type: array
+        progress:
+          title: Progress
+          type: number
+        result:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Result
+        stage:
+          title: Stage
+          type: string
+        started_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Started At
+        state:
+          enum:
+          - queued
+          - running
+          - succeeded
+          - failed
+          - cancelled
+          title: State
+          type: string
+        studio_id:
+          title: Studio Id
+          type: string
+        updated_at:
+          format: date-time
+          title: Updated At
+          type: string
+      required:
+      - id
+      - studio_id
+      - kind
+      - state
+      - stage
+      - progress
+      - result
+      - error
+      - attempts
+      - cancel_requested
+      - created_at
+      - started_at
+      - finished_at
+      - updated_at
+      title: JobDetail
+      type: object
+    JobList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/JobRead'
+          title: Items
+          type: array
+      required:
+      - items
+      title: JobList
+      type: object
+    JobLogLineRead:
+      properties:
+        at:
+          format: date-time
+          title: At
+          type: string
+        id:
+          title: Id
+          type: integer
+        level:
+          title: Level
+          type: string
+        message:
+          title: Message
+          type: string
+      required:
+      - id
+      - at
+      - level
+      - message
+      title: JobLogLineRead
+      type: object
+    JobRead:
+      properties:
+        attempts:
+          title: Attempts
+          type: integer
+        cancel_requested:
+          title: Cancel Requested
+          type: boolean
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        error:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Error
+        finished_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Finished At
+        id:
+          title: Id
+          type: string
+        kind:
+          title: Kind
+          type: string
+        progress:
+          title: Progress
+          type: number
+        result:
+          anyOf:
+          - additionalProperties: true
+            type: object
+          - type: 'null'
+          title: Result
+        stage:
+          title: Stage
+          type: string
+        started_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Started At
+        state:
+          enum:
+          - queued
+          - running
+          - succeeded
+          - failed
+          - cancelled
+          title: State
+          type: string
+        studio_id:
+          title: Studio Id
+          type: string
+        updated_at:
+          format: date-time
+          title: Updated At
+          type: string
+      required:
+      - id
+      - studio_id
+      - kind
+      - state
+      - stage
+      - progress
+      - result
+      - error
+      - attempts
+      - cancel_requested
+      - created_at
+      - started_at
+      - finished_at
+      - updated_at
+      title: JobRead
+      type: object
+    KeyCreate:
+      additionalProperties: false
+      properties:
+        name:
+          default: ''
+          maxLength: 200
+          title: Name
+          type: string
+        role:
+          default: member
+          enum:
+          - member
+          - admin
+          title: Role
+          type: string
+      title: KeyCreate
+      type: object
+    KeyCreated:
+      properties:
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        id:
+          title: Id
+          type: string
+        key:
+          description: the API key; shown only this once
+          title: Key
+          type: string
+        last_used_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Last Used At
+        name:
+          title: Name
+          type: string
+        prefix:
+          title: Prefix
+          type: string
+        revoked_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Revoked At
+        role:
+          title: Role
+          type: string
+        studio_id:
+          title: Studio Id
+          type: string
+      required:
+      - id
+      - studio_id
+      - name
+      - role
+      - prefix
+      - created_at
+      - revoked_at
+      - last_used_at
+      - key
+      title: KeyCreated
+      type: object
+    KeyRead:
+      properties:
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        id:
+          title: Id
+          type: string
+        last_used_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Last Used At
+        name:
+          title: Name
+          type: string
+        prefix:
+          title: Prefix
+          type: string
+        revoked_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Revoked At
+        role:
+          title: Role
+          type: string
+        studio_id:
+          title: Studio Id
+          type: string
+      required:
+      - id
+      - studio_id
+      - name
+      - role
+      - prefix
+      - created_at
+      - revoked_at
+      - last_used_at
+      title: KeyRead
+      type: object
+    ModelList:
+      properties:
+        items:
+          items:
+            $ref: '#/components/schemas/ModelRead'
+          title: Items
+          type: array
+      required:
+      - items
+      title: ModelList
+      type: object
+    ModelRead:
+      properties:
+        aliases:
+          additionalProperties:
+            type: integer
+          title: Aliases
+          type: object
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        name:
+          title: Name
+          type: string
+        versions:
+          items:
+            type: integer
+          title: Versions
+          type: array
+      required:
+      - name
+      - created_at
+      - versions
+      - aliases
+      title: ModelRead
+      type: object
+    MotionArrays:
+      additionalProperties: false
+      properties:
+        fps:
+          default: 30.0
+          exclusiveMinimum: 0.0
+          maximum: 1000.0
+          title: Fps
+          type: number
+        pose:
+          description: (T, J, 3) joint rotation vectors
+          items:
+            items:
+              items:
+                type: number
+              type: array
+            type: array
+          title: Pose
+          type: array
+        translation:
+          description: (T, 3) root translation, metres
+          items:
+            items:
+              type: number
+            type: array
+          title: Translation
+          type: array
+      required:
+      - pose
+      - translation
+      title: MotionArrays
+      type: object
+    MotionInput:
+      additionalProperties: false
+      description: 'Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence.'
+      properties:
+        arrays:
+          anyOf:
+          - $ref: '#/components/schemas/MotionArrays'
+          - type: 'null'
+        bvh_upload_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Bvh Upload Id
+        fps:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000.0
+            type: number
+          - type: 'null'
+          title: Fps
+        sequence_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Sequence Id
+      title: MotionInput
+      type: object
+    ResultRead:
+      properties:
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        downloads:
+          additionalProperties:
+            type: string
+          title: Downloads
+          type: object
+        id:
+          title: Id
+          type: string
+        model:
+          title: Model
+          type: string
+        n_frames:
+          title: N Frames
+          type: integer
+        n_vertices:
+          title: N Vertices
+          type: integer
+        version:
+          title: Version
+          type: integer
+        warnings:
+          items:
+            type: string
+          title: Warnings
+          type: array
+      required:
+      - id
+      - model
+      - version
+      - n_frames
+      - n_vertices
+      - warnings
+      - created_at
+      - downloads
+      title: ResultRead
+      type: object
+    SequenceCreate:
+      additionalProperties: false
+      properties:
+        body_upload_id:
+          description: a finished upload of the body (.npz, see docs/dataset-format.md)
+          title: Body Upload Id
+          type: string
+        clothing_upload_id:
+          description: 'a finished upload: OBJ/PLY zip or tar, NPZ, PC2'
+          title: Clothing Upload Id
+          type: string
+        format:
+          anyOf:
+          - enum:
+            - zip
+            - tar
+            - npz
+            - pc2
+            type: string
+          - type: 'null'
+          description: 'clothing file format; default: from the upload''s filename'
+          title: Format
+        fps:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000.0
+            type: number
+          - type: 'null'
+          title: Fps
+        name:
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$
+          title: Name
+          type: string
+        parameters:
+          additionalProperties:
+            anyOf:
+            - type: number
+            - items:
+                type: number
+              type: array
+          description: per-sequence semantic parameters (material, fit...)
+          title: Parameters
+          type: object
+        rest_mesh_upload_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: rest mesh for PC2 caches
+          title: Rest Mesh Upload Id
+        units:
+          default: m
+          enum:
+          - m
+          - cm
+          - mm
+          title: Units
+          type: string
+        up_axis:
+          default: z
+          enum:
+          - y
+          - z
+          title: Up Axis
+          type: string
+      required:
+      - name
+      - clothing_upload_id
+      - body_upload_id
+      title: SequenceCreate
+      type: object
+    SequenceRead:
+      properties:
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        id:
+          title: Id
+          type: string
+        n_frames:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: N Frames
+        n_vertices:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: N Vertices
+        name:
+          title: Name
+          type: string
+        sha256:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Sha256
+        state:
+          title: State
+          type: string
+      required:
+      - id
+      - name
+      - state
+      - sha256
+      - n_frames
+      - n_vertices
+      - created_at
+      title: SequenceRead
+      type: object
+    SequencesAdd:
+      additionalProperties: false
+      properties:
+        sequences:
+          items:
+            $ref: '#/components/schemas/SequenceCreate'
+          maxItems: 1000
+          minItems: 1
+          title: Sequences
+          type: array
+      required:
+      - sequences
+      title: SequencesAdd
+      type: object
+    StudioCreate:
+      additionalProperties: false
+      properties:
+        name:
+          maxLength: 200
+          minLength: 1
+          title: Name
+          type: string
+      required:
+      - name
+      title: StudioCreate
+      type: object
+    StudioRead:
+      properties:
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        id:
+          title: Id
+          type: string
+        name:
+          title: Name
+          type: string
+      required:
+      - id
+      - name
+      - created_at
+      title: StudioRead
+      type: object
+    SynthesisAccepted:
+      properties:
+        job:
+          $ref: '#/components/schemas/JobRead'
+        warnings:
+          default: []
+          items:
+            type: string
+          title: Warnings
+          type: array
+      required:
+      - job
+      title: SynthesisAccepted
+      type: object
+    SynthesisCreate:
+      additionalProperties: false
+      properties:
+        include_body:
+          default: false
+          title: Include Body
+          type: boolean
+        motion:
+          $ref: '#/components/schemas/MotionInput'
+        parameters:
+          additionalProperties:
+            anyOf:
+            - type: number
+            - items:
+                type: number
+              type: array
+          description: semantic parameters by the names used in training
+          title: Parameters
+          type: object
+        shape:
+          additionalProperties:
+            type: number
+          description: body shape (phenotypes)
+          title: Shape
+          type: object
+      required:
+      - motion
+      title: SynthesisCreate
+      type: object
+    UploadRead:
+      properties:
+        completed_at:
+          anyOf:
+          - format: date-time
+            type: string
+          - type: 'null'
+          title: Completed At
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        expires_at:
+          format: date-time
+          title: Expires At
+          type: string
+        filename:
+          title: Filename
+          type: string
+        id:
+          title: Id
+          type: string
+        length:
+          title: Length
+          type: integer
+        offset:
+          title: Offset
+          type: integer
+        state:
+          title: State
+          type: string
+        upload_metadata:
+          additionalProperties: true
+          title: Upload Metadata
+          type: object
+      required:
+      - id
+      - length
+      - offset
+      - state
+      - filename
+      - upload_metadata
+      - created_at
+      - expires_at
+      - completed_at
+      title: UploadRead
+      type: object
+    VersionCreate:
+      additionalProperties: false
+      properties:
+        config:
+          additionalProperties: true
+          description: training options (clothlayer TrainingConfig)
+          title: Config
+          type: object
+        dataset_id:
+          title: Dataset Id
+          type: string
+      required:
+      - dataset_id
+      title: VersionCreate
+      type: object
+    VersionRead:
+      properties:
+        aliases:
+          default: []
+          items:
+            type: string
+          title: Aliases
+          type: array
+        created_at:
+          format: date-time
+          title: Created At
+          type: string
+        dataset_hash:
+          title: Dataset Hash
+          type: string
+        dataset_id:
+          title: Dataset Id
+          type: string
+        job_id:
+          title: Job Id
+          type: string
+        manifest:
+          additionalProperties: true
+          default: {}
+          title: Manifest
+          type: object
+        model:
+          title: Model
+          type: string
+        number:
+          title: Number
+          type: integer
+      required:
+      - number
+      - model
+      - job_id
+      - dataset_id
+      - dataset_hash
+      - created_at
+      title: VersionRead
+      type: object
+    WhoAmI:
+      properties:
+        key_id:
+          title: Key Id
+          type: string
+        role:
+          title: Role
+          type: string
+        studio_id:
+          title: Studio Id
+          type: string
+      required:
+      - key_id
+      - studio_id
+      - role
+      title: WhoAmI
+      type: object
+info:
+  description: 'Learn the clothing layer of dressed-human mesh sequences and synthesize new ones.
+
+
+    Authenticate with `Authorization: Bearer <key>`. Every error is JSON
+
+    `{"error": "<code>", "detail": ...}`; data errors (code `invalid_data`) carry the file, frame,
+
+    field and value concerned. See docs/api.md for a walk-through.
+
+    '
+  title: clothlayer
+  version: 0.1.0
+openapi: 3.1.0
+paths:
+  /healthz:
+    get:
+      operationId: healthz_healthz_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HealthRead'
+          description: Successful Response
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Healthz
+      tags:
+      - operations
+  /metrics:
+    get:
+      operationId: metrics_metrics_get
+      responses:
+        '200':
+          content:
+            text/plain: {}
+          description: Successful Response
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Metrics
+      tags:
+      - operations
+  /readyz:
+    get:
+      operationId: readyz_readyz_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HealthRead'
+          description: Successful Response
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+        '503':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/HealthRead'
+          description: Service Unavailable
+      summary: Readyz
+      tags:
+      - operations
+  /v1/datasets:
+    get:
+      operationId: list_datasets_v1_datasets_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DatasetList'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: List Datasets
+      tags:
+      - datasets
+    post:
+      operationId: create_dataset_v1_datasets_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DatasetCreate'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DatasetRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Dataset
+      tags:
+      - datasets
+  /v1/datasets/{dataset_id}:
+    get:
+      operationId: get_dataset_v1_datasets__dataset_id__get
+      parameters:
+      - in: path
+        name: dataset_id
+        required: true
+        schema:
+          title: Dataset Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DatasetRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Dataset
+      tags:
+      - datasets
+  /v1/datasets/{dataset_id}/bundle:
+    post:
+      operationId: add_bundle_v1_datasets__dataset_id__bundle_post
+      parameters:
+      - in: path
+        name: dataset_id
+        required: true
+        schema:
+          title: Dataset Id
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/BundleAdd'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/IngestAccepted'
+          description: ingested
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/IngestAccepted'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Add Bundle
+      tags:
+      - datasets
+  /v1/datasets/{dataset_id}/sequences:
+    post:
+      operationId: add_sequences_v1_datasets__dataset_id__sequences_post
+      parameters:
+      - in: path
+        name: dataset_id
+        required: true
+        schema:
+          title: Dataset Id
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/SequencesAdd'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/IngestAccepted'
+          description: ingested
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/IngestAccepted'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Add Sequences
+      tags:
+      - datasets
+  /v1/jobs:
+    get:
+      operationId: list_jobs_v1_jobs_get
+      parameters:
+      - in: query
+        name: state
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: State
+      - in: query
+        name: kind
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Kind
+      - in: query
+        name: limit
+        required: false
+        schema:
+          default: 100
+          maximum: 1000
+          minimum: 1
+          title: Limit
+          type: integer
+      - in: query
+        name: offset
+        required: false
+        schema:
+          default: 0
+          minimum: 0
+          title: Offset
+          type: integer
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobList'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: List Jobs
+      tags:
+      - jobs
+    post:
+      description: 'Diagnostic jobs for operators: ``noop`` (is a worker there?) and ``sleep``.'
+      operationId: create_diagnostic_job_v1_jobs_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DiagnosticJobCreate'
+        required: true
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Diagnostic Job
+      tags:
+      - jobs
+  /v1/jobs/{job_id}:
+    get:
+      operationId: get_job_v1_jobs__job_id__get
+      parameters:
+      - in: path
+        name: job_id
+        required: true
+        schema:
+          title: Job Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobDetail'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Job
+      tags:
+      - jobs
+  /v1/jobs/{job_id}/cancel:
+    post:
+      operationId: cancel_job_v1_jobs__job_id__cancel_post
+      parameters:
+      - in: path
+        name: job_id
+        required: true
+        schema:
+          title: Job Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Cancel Job
+      tags:
+      - jobs
+  /v1/jobs/{job_id}/events:
+    get:
+      description: 'Progress as server-sent events until the job finishes (``event: end``).'
+      operationId: job_events_v1_jobs__job_id__events_get
+      parameters:
+      - in: path
+        name: job_id
+        required: true
+        schema:
+          title: Job Id
+          type: string
+      - in: query
+        name: poll
+        required: false
+        schema:
+          default: 0.5
+          maximum: 10
+          minimum: 0.05
+          title: Poll
+          type: number
+      responses:
+        '200':
+          content:
+            text/event-stream: {}
+          description: 'server-sent events: ''job'', ''log'', ''end'''
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Job Events
+      tags:
+      - jobs
+  /v1/jobs/{job_id}/result:
+    get:
+      operationId: job_result_v1_jobs__job_id__result_get
+      parameters:
+      - in: path
+        name: job_id
+        required: true
+        schema:
+          title: Job Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ResultRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Job Result
+      tags:
+      - models
+  /v1/keys:
+    get:
+      operationId: list_keys_v1_keys_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                items:
+                  $ref: '#/components/schemas/KeyRead'
+                title: Response List Keys V1 Keys Get
+                type: array
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: List Keys
+      tags:
+      - studios
+  /v1/keys/{key_id}:
+    delete:
+      operationId: revoke_key_v1_keys__key_id__delete
+      parameters:
+      - in: path
+        name: key_id
+        required: true
+        schema:
+          title: Key Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/KeyRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Revoke Key
+      tags:
+      - studios
+  /v1/me:
+    get:
+      operationId: whoami_v1_me_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/WhoAmI'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Whoami
+      tags:
+      - studios
+  /v1/models:
+    get:
+      operationId: list_models_v1_models_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ModelList'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: List Models
+      tags:
+      - models
+  /v1/models/{name}:
+    get:
+      operationId: get_model_v1_models__name__get
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ModelRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Model
+      tags:
+      - models
+  /v1/models/{name}/aliases/{alias}:
+    delete:
+      operationId: delete_alias_v1_models__name__aliases__alias__delete
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      - in: path
+        name: alias
+        required: true
+        schema:
+          title: Alias
+          type: string
+      responses:
+        '204':
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Delete Alias
+      tags:
+      - models
+    put:
+      operationId: set_alias_v1_models__name__aliases__alias__put
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      - in: path
+        name: alias
+        required: true
+        schema:
+          title: Alias
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/AliasSet'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AliasRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Set Alias
+      tags:
+      - models
+  /v1/models/{name}/versions:
+    get:
+      operationId: list_versions_v1_models__name__versions_get
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                items:
+                  $ref: '#/components/schemas/VersionRead'
+                title: Response List Versions V1 Models  Name  Versions Get
+                type: array
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: List Versions
+      tags:
+      - models
+    post:
+      description: Train a new version on a dataset; the job's result names the version number.
+      operationId: create_version_v1_models__name__versions_post
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/VersionCreate'
+        required: true
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Version
+      tags:
+      - models
+  /v1/models/{name}/versions/{ref}:
+    get:
+      operationId: get_version_v1_models__name__versions__ref__get
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      - in: path
+        name: ref
+        required: true
+        schema:
+          title: Ref
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/VersionRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Version
+      tags:
+      - models
+  /v1/models/{name}/versions/{ref}/synthesize:
+    post:
+      description: Synchronous up to ``sync_max_frames`` frames (default 300); otherwise 202 with a job.
+      operationId: synthesize_v1_models__name__versions__ref__synthesize_post
+      parameters:
+      - in: path
+        name: name
+        required: true
+        schema:
+          title: Name
+          type: string
+      - in: path
+        name: ref
+        required: true
+        schema:
+          title: Ref
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/SynthesisCreate'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ResultRead'
+          description: Successful Response
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SynthesisAccepted'
+          description: 'long request: poll the job'
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Synthesize
+      tags:
+      - models
+  /v1/results/{result_id}:
+    get:
+      operationId: get_result_v1_results__result_id__get
+      parameters:
+      - in: path
+        name: result_id
+        required: true
+        schema:
+          title: Result Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ResultRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Result
+      tags:
+      - models
+  /v1/results/{result_id}/files/{fmt}:
+    get:
+      description: '``npz``, ``zip`` (OBJ per frame), ``pc2`` or ``glb``.'
+      operationId: download_v1_results__result_id__files__fmt__get
+      parameters:
+      - in: path
+        name: result_id
+        required: true
+        schema:
+          title: Result Id
+          type: string
+      - in: path
+        name: fmt
+        required: true
+        schema:
+          title: Fmt
+          type: string
+      responses:
+        '200':
+          content:
+            application/octet-stream: {}
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Download
+      tags:
+      - models
+  /v1/studios:
+    get:
+      operationId: list_studios_v1_studios_get
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                items:
+                  $ref: '#/components/schemas/StudioRead'
+                title: Response List Studios V1 Studios Get
+                type: array
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: List Studios
+      tags:
+      - studios
+    post:
+      operationId: create_studio_v1_studios_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/StudioCreate'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudioRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Studio
+      tags:
+      - studios
+  /v1/studios/{studio_id}:
+    get:
+      operationId: get_studio_v1_studios__studio_id__get
+      parameters:
+      - in: path
+        name: studio_id
+        required: true
+        schema:
+          title: Studio Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudioRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Studio
+      tags:
+      - studios
+  /v1/studios/{studio_id}/keys:
+    post:
+      operationId: create_key_v1_studios__studio_id__keys_post
+      parameters:
+      - in: path
+        name: studio_id
+        required: true
+        schema:
+          title: Studio Id
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/KeyCreate'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/KeyCreated'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Key
+      tags:
+      - studios
+  /v1/uploads:
+    options:
+      operationId: tus_options_v1_uploads_options
+      parameters:
+      - in: query
+        name: upload_id
+        required: false
+        schema:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Upload Id
+      responses:
+        '204':
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Tus Options
+      tags:
+      - uploads
+    post:
+      operationId: tus_create_v1_uploads_post
+      responses:
+        '201':
+          description: created; Location names the upload
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
+            (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Tus Create
+      tags:
+      - uploads
+  /v1/uploads/{upload_id}:
+    delete:
+      operationId: tus_delete_v1_uploads__upload_id__delete
+      parameters:
+      - in: path
+        name: upload_id
+        required: true
+        schema:
+          title: Upload Id
+          type: string
+      responses:
+        '204':
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Tus Delete
+      tags:
+      - uploads
+    get:
+      description: 'Not part of tus: the upload''s state as JSON.'
+      operationId: upload_info_v1_uploads__upload_id__get
+      parameters:
+      - in: path
+        name: upload_id
+        required: true
+        schema:
+          title: Upload Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/UploadRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Upload Info
+      tags:
+      - uploads
+    head:
+      operationId: tus_head_v1_uploads__upload_id__head
+      parameters:
+      - in: path
+        name: upload_id
+        required: true
+        schema:
+          title: Upload Id
+          type: string
+      responses:
+        '200':
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Tus Head
+      tags:
+      - uploads
+    patch:
+      operationId: tus_patch_v1_uploads__upload_id__patch
+      parameters:
+      - in: path
+        name: upload_id
+        required: true
+        schema:
+          title: Upload Id
+          type: string
+      responses:
+        '204':
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Upload-Offset does not match (codes: conflict)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '460':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'checksum mismatch; the chunk was discarded (codes: checksum_mismatch)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Tus Patch
+      tags:
+      - uploads
