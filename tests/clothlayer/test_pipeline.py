@@ -115,9 +115,9 @@ NEW_MOTION = WalkParameters(speed=1.1, cadence=0.85, hip_amplitude=0.4, knee_amp
 def _transfer_error(body_name: str, binding, garment_body=None) -> tuple[float, float]:  # type: ignore[no-untyped-def]
     """Train on shape A (neutral), synthesize on SHAPE_B under a new motion; error vs truth."""
     body = load_body_model(body_name)
-    gen = [generate_sequence(body, binding, name=f"w{i}", n_frames=60, motion=m,
+    gen = [generate_sequence(body, binding, name=f"w{i}", n_frames=40, motion=m,
                              garment_body=garment_body).sequence
-           for i, m in enumerate(training_motions(3, seed=1))]
+           for i, m in enumerate(training_motions(6, seed=1))]
     model = train_model(Dataset(tuple(gen)), TrainingConfig(n_components=20))
     truth = generate_sequence(body, binding, name="b", n_frames=40, motion=NEW_MOTION,
                               shape=SHAPE_B, garment_body=garment_body).sequence
