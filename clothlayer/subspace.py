@@ -21,8 +21,9 @@ subtracting the mean on the fly; no centred copy of ``X`` ever exists:
     re-orthonormalised (Cholesky QR), so ``components_`` is always orthonormal to ~1e-13.
 ``"randomized"``
     Randomized subspace iteration (Halko, Martinsson and Tropp 2011, Algorithm 4.4) with
-    ``k + 10`` probe vectors and QR re-orthonormalisation after every product with ``X_c`` or
-    ``X_cᵀ``, each product one streamed pass. For large ``N`` when only ``k ≪ N`` components are
+    ``k + 10`` probe vectors, the basis re-conditioned by pivoted LU after every product with
+    ``X_c`` or ``X_cᵀ`` and orthonormalised by QR at the end; each product is one pass over
+    ``X``. For large ``N`` when only ``k ≪ N`` components are
     wanted.
 ``"auto"``
     ``"gram"`` unless ``n_components`` is given and ``N`` is large (see :func:`_choose_solver`).
@@ -60,7 +61,8 @@ _POWER_ITERATIONS_LARGE_K = 4
 #: which costs k²·D more flops (negligible for k = 40, about a second Gram product for k = N).
 _ORTHO_LOSS_TOL = 1e-13
 #: ``"auto"`` uses the exact Gram solver up to this many frames: below it the N² D Gram product
-#: costs no more than the (2q + 2) streamed passes of the randomized solver (bench/bench_pca.py).
+#: costs no more than the 2q + 3 passes of the randomized solver. Measured at D = 30,000, k = 40
+#: on 2 shared cores: Gram 2.0 s vs randomized 7.5 s at N = 2,000; 75 s vs 32 s at N = 5,000.
 _AUTO_GRAM_MAX_FRAMES = 3000
 
 
@@ -619,6 +621,25 @@ def _blocks(X: FloatArray, block: int) -> Iterator[tuple[slice, FloatArray]]:
         yield cols, xb
 
 
+def _views(X: FloatArray, block: int, *, check: bool) -> Iterator[tuple[slice, FloatArray]]:
+    """Yield ``(columns, X[:, columns])`` as views: float64 input is not copied, and is then read
+    whole (a view of a memmap only maps pages; unless ``check``, which allocates a mask per
+    block). Products with the centred block are formed as
+    ``X_b @ M - 1 (mean_b @ M)``, which avoids a copy per block and per pass; the cancellation
+    costs eps·|mean|/|X_c| in relative accuracy, negligible for offsets."""
+    n_features = X.shape[1]
+    if X.dtype == np.float64 and not check:
+        block = n_features  # a view costs no memory: one BLAS call per product, as in-core
+    for j0 in range(0, n_features, block):
+        cols = slice(j0, min(j0 + block, n_features))
+        xv = X[:, cols]
+        if xv.dtype != np.float64:
+            xv = xv.astype(np.float64)
+        if check:
+            _check_finite(xv, "X", col0=j0)
+        yield cols, xv
+
+
 def _fit_gram(
     X: FloatArray, block: int, k: int | None
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
@@ -653,9 +674,10 @@ def _fit_gram(
     # Pass 2: V = Λ^{-1/2} Uᵀ X_c, one column block at a time.
     scaled = evecs / sing  # (N, r)
     comps = np.empty((sing.size, n_features))
-    for cols, xb in _blocks(X, block):
-        xb -= mean[cols]
-        comps[:, cols] = scaled.T @ xb
+    # Uᵀ1 ≈ 0 for the centred Gram matrix, so the mean term is a tiny correction.
+    scaled_sum = scaled.sum(axis=0)
+    for cols, xv in _views(X, block, check=False):
+        comps[:, cols] = scaled.T @ xv - np.outer(scaled_sum, mean[cols])
     coef = evecs * sing
     if evals[0] * _EPS / evals[-1] > _ORTHO_LOSS_TOL:
         comps, coef = _reorthonormalise(comps, coef)
@@ -724,28 +746,37 @@ def _fit_randomized(
 
     z = np.empty((n_features, n_probe))
     for _ in range(n_iter):
-        for cols, xb in _blocks(X, block):  # Z = X_cᵀ Q
-            xb -= mean[cols]
-            z[cols] = xb.T @ q
-        z = _orth(z)
+        q_sum = q.sum(axis=0)
+        for cols, xv in _views(X, block, check=False):  # Z = X_cᵀ Q
+            z[cols] = xv.T @ q - np.outer(mean[cols], q_sum)
+        z = _normalise(z)
         y = np.zeros((n_frames, z.shape[1]))
-        for cols, xb in _blocks(X, block):  # Y = X_c Z
-            xb -= mean[cols]
-            y += xb @ z[cols]
-        q = _orth(y)
+        for cols, xv in _views(X, block, check=False):  # Y = X_c Z
+            y += xv @ z[cols]
+        y -= mean @ z
+        q = _normalise(y)
+    q = _orth(q)
 
     # B = Qᵀ X_c (l × D), whose small SVD gives the components.
     b = np.empty((q.shape[1], n_features))
-    for cols, xb in _blocks(X, block):
-        xb -= mean[cols]
-        b[:, cols] = q.T @ xb
+    q_sum = q.sum(axis=0)
+    for cols, xv in _views(X, block, check=False):
+        b[:, cols] = q.T @ xv - np.outer(q_sum, mean[cols])
     u_b, sing, vt = scipy.linalg.svd(b, full_matrices=False, lapack_driver="gesdd")
     keep = sing**2 > _degenerate_eigenvalue(sing[0] ** 2, raw_ss, n_frames, n_features)
     keep[k:] = False
     comps = vt[keep]
     # Q Ũ Σ would skip a pass but is the projection onto span(Q), not onto the components:
     # project exactly so that fit_transform(X) equals fit(X).transform(X).
-    return mean, _project(X, block, mean, comps), comps, sing[keep], total_ss
+    return mean, _project(X, block, mean, comps, check=False), comps, sing[keep], total_ss
+
+
+def _normalise(a: FloatArray) -> FloatArray:
+    """Well-conditioned basis of ``span(a)`` between power iterations: the L factor of a
+    pivoted LU, cheaper than QR on a tall (D, l) matrix (as scikit-learn does; Halko et al.
+    only need the span kept well conditioned, orthonormality is restored by the final QR)."""
+    lower: FloatArray = scipy.linalg.lu(a, permute_l=True, check_finite=False)[0]
+    return lower
 
 
 def _orth(a: FloatArray) -> FloatArray:
@@ -764,12 +795,14 @@ def _fix_signs(comps: FloatArray, coef: FloatArray) -> tuple[FloatArray, FloatAr
     return comps * signs[:, None], coef * signs
 
 
-def _project(X: FloatArray, block: int, mean: FloatArray, comps: FloatArray) -> FloatArray:
+def _project(
+    X: FloatArray, block: int, mean: FloatArray, comps: FloatArray, *, check: bool = True
+) -> FloatArray:
     """``(X - mean) @ comps.T`` accumulated over column blocks."""
     out = np.zeros((X.shape[0], comps.shape[0]))
-    for cols, xb in _blocks(X, block):
-        xb -= mean[cols]
-        out += xb @ comps[:, cols].T
+    for cols, xv in _views(X, block, check=check):
+        out += xv @ comps[:, cols].T
+    out -= mean @ comps.T
     return out
 
 
