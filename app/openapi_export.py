@@ -45,7 +45,7 @@ def openapi_document() -> dict[str, Any]:
     schemas.pop("ValidationError", None)
     ref = {"$ref": "#/components/schemas/Error"}
     for path, item in doc["paths"].items():
-        for method, op in item.items():
+        for op in item.values():
             responses = op.setdefault("responses", {})
             for status, text in _COMMON.items():
                 if status == "401" and path in ("/healthz", "/readyz", "/metrics"):
