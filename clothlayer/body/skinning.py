@@ -14,8 +14,11 @@ from scipy import sparse
 
 from clothlayer.typed import FloatArray, IntArray
 
-#: Frames per chunk when blending: bounds the (chunk, n, 4, 4) temporaries to a few hundred MB.
-_FRAME_CHUNK = 256
+#: Frames per chunk when skinning: the (n, chunk, 3, 4) blend of a 10k-vertex garment then
+#: stays a few MB and is consumed while still in cache (8 measured fastest of 8, 32, 64).
+_FRAME_CHUNK = 8
+#: Unposing solves 3x3 systems per point; larger chunks amortise LAPACK's per-call overhead.
+_UNSKIN_CHUNK = 64
 
 
 def association_matrix(indices: IntArray, weights: FloatArray, n_body: int) -> sparse.csr_matrix:
@@ -62,6 +65,25 @@ def transfer_weights(
     return sparse.csr_matrix(s @ skinning_weights)
 
 
+def _dense_columns(weights: sparse.csr_matrix) -> tuple[FloatArray, IntArray]:
+    """The non-zero columns of skinning weights as a dense (n, J') matrix and their indices.
+
+    A garment is skinned by a few of the body's joints (a skirt by ~15 of Anny's 104), so a
+    dense BLAS product over those columns beats a sparse product over all of them.
+    """
+    w = sparse.csr_matrix(weights)
+    cols = np.unique(w.indices)
+    return np.asarray(w[:, cols].toarray()), cols
+
+
+def _blend_affine(dense: FloatArray, cols: IntArray, joint_transforms: FloatArray) -> FloatArray:
+    """Blended 3x4 affine parts, laid out (n, T, 3, 4) for the products that follow."""
+    t = joint_transforms.shape[0]
+    per_joint = joint_transforms[:, cols, :3, :].reshape(t, len(cols), 12)
+    flat = np.ascontiguousarray(per_joint.transpose(1, 0, 2)).reshape(len(cols), t * 12)
+    return (dense @ flat).reshape(dense.shape[0], t, 3, 4)
+
+
 def blend_transforms(weights: sparse.csr_matrix, joint_transforms: FloatArray) -> FloatArray:
     """Per-point blended transforms ``G = W T`` for every frame.
 
@@ -76,15 +98,13 @@ def blend_transforms(weights: sparse.csr_matrix, joint_transforms: FloatArray) -
     -------
     (T, n, 4, 4) float64
     """
-    t, j = joint_transforms.shape[:2]
-    # (J, T*16): one sparse-dense product for all frames.
-    flat = np.ascontiguousarray(joint_transforms.reshape(t, j, 16).transpose(1, 0, 2)).reshape(
-        j, t * 16
-    )
-    blended = weights @ flat  # (n, T*16)
-    return np.ascontiguousarray(
-        np.asarray(blended).reshape(-1, t, 4, 4).transpose(1, 0, 2, 3)
-    )
+    dense, cols = _dense_columns(weights)
+    affine = _blend_affine(dense, cols, joint_transforms)  # (n, T, 3, 4)
+    t, n = joint_transforms.shape[0], dense.shape[0]
+    out = np.zeros((t, n, 4, 4))
+    out[..., :3, :] = affine.transpose(1, 0, 2, 3)
+    out[..., 3, 3] = 1.0
+    return out
 
 
 def apply_transforms(transforms: FloatArray, points: FloatArray) -> FloatArray:
@@ -138,12 +158,19 @@ def skin(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: FloatAr
     (T, n, 3) float64
     """
     t = joint_transforms.shape[0]
-    out = np.empty((t, weights.shape[0], 3))
+    dense, cols = _dense_columns(weights)
+    out = np.empty((t, dense.shape[0], 3))
     per_frame = np.ndim(rest) == 3
     for start in range(0, t, _FRAME_CHUNK):
         stop = min(start + _FRAME_CHUNK, t)
-        g = blend_transforms(weights, joint_transforms[start:stop])
-        out[start:stop] = apply_transforms(g, rest[start:stop] if per_frame else rest)
+        m = _blend_affine(dense, cols, joint_transforms[start:stop])  # (n, t', 3, 4)
+        p = rest[start:stop].transpose(1, 0, 2) if per_frame else rest[:, None, :]
+        # x = A p + b as three multiply-adds: numpy's einsum for this is 5x slower
+        x = m[..., 0] * p[..., 0:1]
+        x += m[..., 1] * p[..., 1:2]
+        x += m[..., 2] * p[..., 2:3]
+        x += m[..., 3]
+        out[start:stop] = x.transpose(1, 0, 2)
     return out
 
 
@@ -164,9 +191,11 @@ def unskin(
         The points in the standard pose.
     """
     t = joint_transforms.shape[0]
+    dense, cols = _dense_columns(weights)
     out = np.empty_like(posed, dtype=np.float64)
-    for start in range(0, t, _FRAME_CHUNK):
-        stop = min(start + _FRAME_CHUNK, t)
-        g = blend_transforms(weights, joint_transforms[start:stop])
-        out[start:stop] = invert_transforms(g, posed[start:stop])
+    for start in range(0, t, _UNSKIN_CHUNK):
+        stop = min(start + _UNSKIN_CHUNK, t)
+        m = _blend_affine(dense, cols, joint_transforms[start:stop])  # (n, t', 3, 4)
+        rhs = posed[start:stop].transpose(1, 0, 2) - m[..., 3]
+        out[start:stop] = np.linalg.solve(m[..., :3], rhs[..., None])[..., 0].transpose(1, 0, 2)
     return out

@@ -1,0 +1,44 @@
+"""Shared set-up of the benchmarks: a dense garment on Anny's default body, timing helpers."""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+os.environ.setdefault("ANNY_CACHE_DIR", str(Path.home() / ".cache/clothlayer/anny"))
+os.environ.setdefault("WARP_CACHE_PATH", str(Path.home() / ".cache/clothlayer/warp"))
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = Path(os.environ.get("CLOTHLAYER_SHARED_DIR", REPO.parent / "shared"))
+
+
+def best_of(fn: Callable[[], object], repeat: int = 3) -> float:
+    """Best wall time of ``repeat`` runs, seconds (the machine is shared and noisy)."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def median_of(fn: Callable[[], object], repeat: int = 5) -> float:
+    """Median wall time of ``repeat`` runs, seconds."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def dense_skirt(body, n_rings: int = 100, n_around: int = 100):  # type: ignore[no-untyped-def]
+    """A 10k-vertex skirt bound to ``body`` (n_rings * n_around vertices)."""
+    from clothlayer.garments import procedural_skirt
+
+    rest = body.rest_vertices({})
+    return procedural_skirt(rest, body.faces, body.joint_names, body.skinning_weights,
+                            n_rings=n_rings, n_around=n_around)

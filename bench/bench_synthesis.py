@@ -1,0 +1,57 @@
+"""Synthesis throughput for a 10k-vertex garment with 100 components, after loading.
+
+Prints frames per second of :func:`clothlayer.synthesis.synthesize` (γ -> coefficients ->
+offsets -> reposed garment) and, measured in the same run, of the bound: one matrix product of
+the same shape as the PCA decoding, ``(T, 100) @ (100, 3 n_C)``. Encoding (training) is
+excluded. Run: ``.venv/bin/python bench/bench_synthesis.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from _common import best_of, dense_skirt
+
+from clothlayer.body import load_body_model
+from clothlayer.motion import WalkParameters, walk
+from clothlayer.sequence import Dataset
+from clothlayer.synthesis import synthesize
+from clothlayer.synthetic import generate_sequence, training_motions
+from clothlayer.training import TrainingConfig, train_model
+
+
+def main() -> None:
+    body = load_body_model("anny:anny")
+    binding = dense_skirt(body)
+    rng = np.random.default_rng(0)
+    seqs = []
+    for i, m in enumerate(training_motions(4, seed=0)):
+        seq = generate_sequence(body, binding, name=f"w{i}", n_frames=40, motion=m).sequence
+        # 0.5 mm capture noise so the subspace really has 100 components to decode
+        noisy = seq.clothing.with_vertices(
+            seq.clothing.vertices + rng.normal(scale=5e-4, size=seq.clothing.vertices.shape))
+        seqs.append(type(seq)(seq.name, noisy, seq.body))
+    model = train_model(Dataset(tuple(seqs)), TrainingConfig(n_components=100, test_fraction=0.0,
+                                                      max_iterations=100))
+    k = model.pca.n_components_
+    n_frames = 1000
+    pose, translation = walk(body.joint_names, n_frames, 30.0, WalkParameters(speed=1.2))
+    synthesize(model, pose=pose[:10], translation=translation[:10])  # warm caches
+    t_synth = best_of(lambda: synthesize(model, pose=pose, translation=translation))
+    t_fk = best_of(lambda: body.joint_transforms({}, pose, translation))
+    coeffs = np.random.default_rng(0).normal(size=(n_frames, k))
+    comps = model.pca.components_
+    t_matmul = best_of(lambda: coeffs @ comps)
+    print(f"garment: {model.n_vertices} vertices, {k} components, {n_frames} frames")
+    print(f"{'step':<40}{'seconds':>10}{'frames/s':>12}")
+    print(f"{'synthesize (all steps)':<40}{t_synth:>10.3f}{n_frames / t_synth:>12.0f}")
+    print(f"{'  of which body kinematics (anny FK)':<40}{t_fk:>10.3f}{n_frames / t_fk:>12.0f}")
+    garment = t_synth - t_fk
+    print(f"{'  garment (gamma->coeffs->offsets->LBS)':<40}{garment:>10.3f}"
+          f"{n_frames / garment:>12.0f}")
+    print(f"{'bound: one (T,k)@(k,3n) product':<40}{t_matmul:>10.3f}{n_frames / t_matmul:>12.0f}")
+    print(f"ratio synthesis / bound: {t_synth / t_matmul:.1f}x the time of one product "
+          f"(target: >= 1000 frames/s)")
+
+
+if __name__ == "__main__":
+    main()
