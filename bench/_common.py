@@ -37,8 +37,6 @@ def median_of(fn: Callable[[], object], repeat: int = 5) -> float:
 
 def dense_skirt(body, n_rings: int = 100, n_around: int = 100):  # type: ignore[no-untyped-def]
     """A 10k-vertex skirt bound to ``body`` (n_rings * n_around vertices)."""
-    from clothlayer.garments import procedural_skirt
+    from clothlayer.synthetic import make_garment
 
-    rest = body.rest_vertices({})
-    return procedural_skirt(rest, body.faces, body.joint_names, body.skinning_weights,
-                            n_rings=n_rings, n_around=n_around)
+    return make_garment(body, "skirt", resolution=(n_rings, n_around))

@@ -40,8 +40,8 @@ SWING_PER_TWIST = 0.03
 WRINKLE_PER_RAD = 0.02
 
 
-def make_garment(body: AnnyBody, garment: str, shape: Mapping[str, float] | None = None
-                 ) -> GarmentBinding:
+def make_garment(body: AnnyBody, garment: str, shape: Mapping[str, float] | None = None,
+                 resolution: tuple[int, int] | None = None) -> GarmentBinding:
     """A procedural garment built on (and bound to) a body shape.
 
     Parameters
@@ -50,10 +50,15 @@ def make_garment(body: AnnyBody, garment: str, shape: Mapping[str, float] | None
     garment : {"skirt", "shirt"}
     shape : mapping, optional
         The shape it is built on (neutral if omitted).
+    resolution : (int, int), optional
+        Skirt rings and vertices per ring (default 16 x 48); ``(100, 100)`` gives the
+        10k-vertex garment of the benchmarks. The shirt follows the body's resolution.
     """
     rest = body.rest_vertices(shape or {})
     if garment == "skirt":
-        return procedural_skirt(rest, body.faces, body.joint_names, body.skinning_weights)
+        rings, around = resolution or (16, 48)
+        return procedural_skirt(rest, body.faces, body.joint_names, body.skinning_weights,
+                                n_rings=rings, n_around=around)
     if garment == "shirt":
         return procedural_shirt(rest, body.faces)
     raise ValidationError(f"unknown garment; expected one of {GARMENTS}", field="garment",
@@ -181,6 +186,7 @@ def generate_dataset(
     n_sequences: int = 2, n_frames: int = 40, topology: str = "notoes_collapse10pc",
     garment: str = "skirt", seed: int = 0, *, fps: float = 30.0,
     shape: Mapping[str, float] | None = None, dynamic: bool = True,
+    resolution: tuple[int, int] | None = None,
 ) -> Dataset:
     """A small dataset: one garment on one Anny body under ``n_sequences`` different walks.
 
@@ -196,9 +202,11 @@ def generate_dataset(
         Body shape (neutral by default).
     dynamic : bool
         Motion-dependent deformation on top of skinning.
+    resolution : (int, int), optional
+        Skirt resolution, see :func:`make_garment`.
     """
     body = load_body_model(f"anny:{topology}")
-    binding = make_garment(body, garment, shape)
+    binding = make_garment(body, garment, shape, resolution)
     sequences = tuple(
         generate_sequence(body, binding, name=f"walk_{i:02d}", n_frames=n_frames, fps=fps,
                           motion=m, shape=shape, dynamic=dynamic).sequence

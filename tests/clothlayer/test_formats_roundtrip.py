@@ -139,7 +139,9 @@ def test_glb_round_trip_and_trimesh_loads_it(seq: MeshSequence) -> None:
         assert back.fps == pytest.approx(seq.fps)
         _same_corners_uv(back, seq, atol=1e-6)
         meshes = read_glb_meshes(d / "s.glb")
-        np.testing.assert_allclose(meshes["body"].vertices, body.vertices, atol=1e-5)
+        # float32 storage: the bound scales with the magnitude, as for the clothing above
+        body_scale = np.abs(body.vertices).max() + 1
+        np.testing.assert_allclose(meshes["body"].vertices, body.vertices, atol=4e-7 * body_scale)
         scene = trimesh.load(d / "s.glb")
         assert len(scene.geometry) == 2
     finally:
