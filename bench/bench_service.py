@@ -70,7 +70,8 @@ def make_model(env, key: str, tmp: Path, topology: str) -> tuple[object, dict]:
     from clothlayer.motion import WalkParameters, walk
     from clothlayer.synthetic import generate_dataset
 
-    ds = generate_dataset(n_sequences=2, n_frames=40, topology=topology, garment="skirt", seed=0)
+    ds = generate_dataset(n_sequences=2, n_frames=40, topology=topology, garment="skirt", seed=0,
+                          resolution=(100, 100))  # the 10k-vertex garment of the issue
     with env.client(key) as c:
         items = []
         for seq in ds.sequences:

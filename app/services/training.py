@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.db import utcnow
 from app.errors import Conflict, InvalidRequest, NotFound
-from app.models import ClothingModelRecord, Job, ModelVersion
+from app.models import AliasChange, ClothingModelRecord, Job, ModelVersion
 from app.queue import JobQueue
 from app.repositories import datasets as datasets_repo
 from app.repositories import models as repo
@@ -57,6 +57,11 @@ def request_version(
     *, requested_by: str,
 ) -> Job:
     check_name("model name", name)
+    # refuse unknown or out-of-range training options now (422 naming the option) instead of
+    # failing the job later; clothlayer.training imports no torch at module level
+    from clothlayer.training import TrainingConfig
+
+    TrainingConfig.from_dict(data.config or {})
     dataset = datasets.get_dataset(session, scope, data.dataset_id)
     sequences = datasets_repo.sequences(session, dataset.id)
     if not any(s.state == "valid" for s in sequences):
@@ -93,23 +98,38 @@ def resolve_version(
 
 
 def set_alias(
-    session: Session, store: ModelStore, scope: Scope, name: str, alias: str, number: int
-) -> None:
+    session: Session, store: ModelStore, scope: Scope, name: str, alias: str, number: int,
+    *, actor: str | None = None, via: str = "api",
+) -> AliasChange:
+    """Point ``alias`` at version ``number``; every change is kept in the audit trail."""
     record = get_model(session, scope, name)
     check_name("alias", alias)
     if alias.isdigit() or alias in RESERVED_ALIASES:
         raise InvalidRequest(f"{alias!r} cannot be an alias (numbers and 'latest' are reserved)")
     if repo.get_version(session, record.id, number) is None:
         raise NotFound(f"model {name!r} has no version {number}")
+    before = aliases(store, record).get(alias)
     store.set_alias(record.studio_id, record.name, alias, number)
+    return repo.add_alias_change(session, AliasChange(
+        studio_id=record.studio_id, model_id=record.id, alias=alias, from_version=before,
+        to_version=number, key_id=actor, via=via, at=utcnow(),
+    ))
 
 
-def delete_alias(session: Session, store: ModelStore, scope: Scope, name: str, alias: str) -> None:
+def delete_alias(
+    session: Session, store: ModelStore, scope: Scope, name: str, alias: str,
+    *, actor: str | None = None, via: str = "api",
+) -> None:
     record = get_model(session, scope, name)
+    before = aliases(store, record).get(alias)
     try:
         store.delete_alias(record.studio_id, record.name, check_name("alias", alias))
     except AliasNotFound:
         raise NotFound(f"model {name!r} has no alias {alias!r}") from None
+    repo.add_alias_change(session, AliasChange(
+        studio_id=record.studio_id, model_id=record.id, alias=alias, from_version=before,
+        to_version=None, key_id=actor, via=via, at=utcnow(),
+    ))
 
 
 def aliases(store: ModelStore, record: ClothingModelRecord) -> dict[str, int]:
