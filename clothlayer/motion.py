@@ -106,3 +106,10 @@ def walk(
     translation = np.cumsum(step, axis=0) - step[0]
     translation[:, 2] = 0.015 * np.sin(2 * w) * min(p.speed, 2.0)
     return pose, translation
+
+
+# BVH import lives in its own module; re-exported here because the service reads motions
+# through ``clothlayer.motion``. Importing it does not import torch.
+from clothlayer.bvh import Motion, motion_from_arrays, read_bvh  # noqa: E402
+
+__all__ = ["Motion", "WalkParameters", "motion_from_arrays", "read_bvh", "walk"]

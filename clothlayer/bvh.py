@@ -1,0 +1,734 @@
+"""Motion import: BVH files retargeted onto Anny, and per-frame pose arrays for its rig.
+
+A BVH file is parsed into a skeleton (joint tree, offsets, channels) and a frame table, and the
+world rotation of every joint is computed for all frames at once with
+:class:`scipy.spatial.transform.Rotation` (the loop runs over the ~30 joints, never over frames).
+
+Retargeting aligns rest poses bone by bone. Anny's ``local-ref`` parameterisation composes,
+for a bone ``c`` of parent ``p``, ``G_c = G_p D_c``, where ``G_c`` is the bone's world rotation
+away from its reference orientation and ``D_c`` is the pose parameter. For a BVH joint ``b``
+mapped onto ``c``, with world rotation ``Q_b(t)`` (expressed in Anny's axes), we set
+``G_c(t) = Q_b(t) A_c``: ``A_c`` is the smallest rotation carrying Anny's reference bone
+direction onto the BVH rest bone direction, so at the BVH rest pose Anny takes the BVH rest
+pose, and every bone direction follows the capture. Torso bones (root, spine, neck, head) are
+aligned as whole frames (``A_c = I``): both skeletons stand upright facing the same way, and
+Anny keeps its natural spine curve. Unmapped bones carry no rotation of their own
+(``D_c = I``), then ``D_c = G_p^T G_c`` for every bone.
+
+The CMU clips (and MotionBuilder-style names such as Anny's ``cmu_mb`` rig, or Mixamo's after
+its ``mixamorig:`` prefix) share one 31-joint tree; both naming schemes are recognised.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from clothlayer.constants import UNIT_SCALE
+from clothlayer.errors import FormatError, ValidationError
+from clothlayer.typed import FloatArray, IntArray
+
+if TYPE_CHECKING:
+    from clothlayer.body.anny_model import AnnyBody
+
+#: BVH joint name (CMU ASF-derived or MotionBuilder/``cmu_mb`` style) -> Anny default-rig bone.
+CMU_TO_ANNY: dict[str, str] = {
+    "Hips": "root",
+    "LeftHip": "upperleg01.L", "LeftUpLeg": "upperleg01.L",
+    "LeftKnee": "lowerleg01.L", "LeftLeg": "lowerleg01.L",
+    "LeftAnkle": "foot.L", "LeftFoot": "foot.L",
+    "RightHip": "upperleg01.R", "RightUpLeg": "upperleg01.R",
+    "RightKnee": "lowerleg01.R", "RightLeg": "lowerleg01.R",
+    "RightAnkle": "foot.R", "RightFoot": "foot.R",
+    "lowerback": "spine05", "LowerBack": "spine05",
+    "Chest": "spine03", "Spine": "spine03",
+    "Chest2": "spine01", "Spine1": "spine01",
+    "lowerneck": "neck01", "Neck": "neck01",  # CMU "Neck" is cmu_mb "Neck1": see _CMU_SHIFT
+    "Neck1": "neck02",
+    "Head": "head",
+    "LeftCollar": "clavicle.L", "LeftShoulder": "clavicle.L",
+    "LeftArm": "upperarm01.L", "LeftElbow": "lowerarm01.L", "LeftForeArm": "lowerarm01.L",
+    "LeftWrist": "wrist.L", "LeftHand": "wrist.L",
+    "RightCollar": "clavicle.R", "RightShoulder": "clavicle.R",
+    "RightArm": "upperarm01.R", "RightElbow": "lowerarm01.R", "RightForeArm": "lowerarm01.R",
+    "RightWrist": "wrist.R", "RightHand": "wrist.R",
+}
+
+#: In CMU (ASF-derived) files these names mean the next joint down the chain:
+#: CMU ``Neck`` is cmu_mb ``Neck1``, CMU ``LeftShoulder`` is cmu_mb ``LeftArm``.
+_CMU_SHIFT: dict[str, str] = {
+    "Neck": "neck02", "LeftShoulder": "upperarm01.L", "RightShoulder": "upperarm01.R",
+}
+
+#: Anny bones whose rest alignment is the whole frame (A = I) rather than a bone direction.
+_FRAME_ALIGNED = ("root", "spine05", "spine04", "spine03", "spine02", "spine01",
+                  "neck01", "neck02", "neck03", "head")
+
+#: The Anny joint whose head ends each aligned bone (its direction is head -> this head).
+_ANNY_BONE_END: dict[str, str] = {
+    "upperleg01.L": "lowerleg01.L", "lowerleg01.L": "foot.L", "foot.L": "toe3-1.L",
+    "upperleg01.R": "lowerleg01.R", "lowerleg01.R": "foot.R", "foot.R": "toe3-1.R",
+    "clavicle.L": "upperarm01.L", "upperarm01.L": "lowerarm01.L",
+    "lowerarm01.L": "wrist.L", "wrist.L": "finger3-1.L",
+    "clavicle.R": "upperarm01.R", "upperarm01.R": "lowerarm01.R",
+    "lowerarm01.R": "wrist.R", "wrist.R": "finger3-1.R",
+}
+
+#: Without these the motion cannot drive a walking body.
+_REQUIRED_BONES = ("root", "upperleg01.L", "upperleg01.R", "lowerleg01.L", "lowerleg01.R")
+
+#: Rotation carrying Y-up coordinates to Z-up, (x, y, z) -> (x, -z, y); det +1, no mirroring.
+Y_UP_TO_Z_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+_AXIS = {"X": 0, "Y": 1, "Z": 2}
+
+
+@dataclass(frozen=True)
+class BvhSkeleton:
+    """The HIERARCHY block of a BVH file.
+
+    Attributes
+    ----------
+    names : list of str
+        Joint names in file order (End Sites excluded).
+    parents : (J,) int64
+        Parent index of every joint, -1 for the root.
+    offsets : (J, 3) float64
+        Offset of each joint from its parent, file units and axes.
+    channels : list of list of str
+        Channel names per joint, in file order (``Xposition``, ``Zrotation``...).
+    end_offsets : (J, 3) float64
+        Offset of a joint's End Site, zero where it has none.
+    """
+
+    names: list[str]
+    parents: IntArray
+    offsets: FloatArray
+    channels: list[list[str]]
+    end_offsets: FloatArray
+
+    @property
+    def n_channels(self) -> int:
+        """Number of values per frame."""
+        return sum(len(c) for c in self.channels)
+
+    def children(self, j: int) -> list[int]:
+        """Indices of joint ``j``'s children."""
+        return [int(c) for c in np.flatnonzero(self.parents == j)]
+
+
+@dataclass(frozen=True)
+class BvhClip:
+    """A parsed BVH file in its own units and axes.
+
+    Attributes
+    ----------
+    skeleton : BvhSkeleton
+    frames : (T, C) float64
+        The MOTION table, one row per frame.
+    frame_time : float
+        Seconds per frame.
+    source : str
+    """
+
+    skeleton: BvhSkeleton
+    frames: FloatArray
+    frame_time: float
+    source: str = ""
+
+    @property
+    def fps(self) -> float:
+        """Frames per second."""
+        return 1.0 / self.frame_time
+
+    def local_transforms(self) -> tuple[Rotation, FloatArray]:
+        """Local rotations and translations of every joint for every frame.
+
+        Returns
+        -------
+        rotations : Rotation of shape (J, T)
+            Flattened joint-major: entry ``j * T + t``.
+        translations : (J, T, 3) float64
+            The joint's offset, or its position channels where it has them.
+        """
+        sk = self.skeleton
+        n_t = self.frames.shape[0]
+        rots = []
+        trans = np.broadcast_to(sk.offsets[:, None, :], (len(sk.names), n_t, 3)).copy()
+        col = 0
+        for j, chans in enumerate(sk.channels):
+            seq = ""
+            cols: list[int] = []
+            for c in chans:
+                kind = c[1:]
+                if kind == "position":
+                    trans[j, :, _AXIS[c[0]]] = self.frames[:, col]
+                else:
+                    seq += c[0]
+                    cols.append(col)
+                col += 1
+            if seq:
+                # BVH composes its rotation channels in file order about the moving axes:
+                # R = R_1 R_2 R_3, an intrinsic sequence (scipy's upper-case letters).
+                rots.append(Rotation.from_euler(seq, self.frames[:, cols], degrees=True))
+            else:
+                rots.append(Rotation.identity(n_t))
+        return Rotation.concatenate(rots), trans
+
+    def world_transforms(self) -> tuple[FloatArray, FloatArray]:
+        """World rotation matrices and positions of every joint, all frames at once.
+
+        Returns
+        -------
+        rotations : (T, J, 3, 3) float64
+        positions : (T, J, 3) float64
+            File units and axes.
+        """
+        sk = self.skeleton
+        n_t, n_j = self.frames.shape[0], len(sk.names)
+        local_rot, local_t = self.local_transforms()
+        local = local_rot.as_matrix().reshape(n_j, n_t, 3, 3)
+        world = np.empty((n_j, n_t, 3, 3))
+        pos = np.empty((n_j, n_t, 3))
+        for j in range(n_j):  # parents come first in a BVH file; vectorised over frames
+            p = sk.parents[j]
+            if p < 0:
+                world[j] = local[j]
+                pos[j] = local_t[j]
+            else:
+                world[j] = world[p] @ local[j]
+                pos[j] = pos[p] + np.einsum("tab,tb->ta", world[p], local_t[j])
+        return world.transpose(1, 0, 2, 3), pos.transpose(1, 0, 2)
+
+
+def _read_text(path_or_bytes: str | Path | bytes) -> tuple[str, str]:
+    if isinstance(path_or_bytes, bytes | bytearray):
+        data, source = bytes(path_or_bytes), "<bytes>"
+    else:
+        source = str(path_or_bytes)
+        try:
+            data = Path(path_or_bytes).read_bytes()
+        except OSError as exc:
+            raise FormatError(f"cannot read BVH file: {exc}", file=source) from exc
+    try:
+        return data.decode("utf-8"), source
+    except UnicodeDecodeError:
+        return data.decode("latin-1"), source
+
+
+def _floats(tokens: list[str], line_no: int, source: str, what: str) -> list[float]:
+    try:
+        values = [float(t) for t in tokens]
+    except ValueError:
+        raise FormatError(f"line {line_no}: {what} holds a non-number", file=source,
+                          field=what, value=" ".join(tokens)) from None
+    if not np.isfinite(values).all():
+        raise FormatError(f"line {line_no}: {what} is not finite", file=source, field=what,
+                          value=" ".join(tokens))
+    return values
+
+
+def parse_bvh(path_or_bytes: str | Path | bytes) -> BvhClip:
+    """Parse a BVH file (any channel order, position channels on any joint).
+
+    Parameters
+    ----------
+    path_or_bytes : str, Path or bytes
+
+    Returns
+    -------
+    BvhClip
+
+    Raises
+    ------
+    FormatError
+        For a malformed hierarchy or motion block, naming the line and field.
+    """
+    text, source = _read_text(path_or_bytes)
+    lines = text.splitlines()
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[list[str]] = []
+    end_offsets: list[list[float]] = []
+    stack: list[int] = []  # joint indices; -2 marks an End Site
+    pending: str | None = None
+    i = 0
+    if not lines or lines[0].strip().upper() != "HIERARCHY":
+        raise FormatError("line 1: a BVH file starts with HIERARCHY", file=source,
+                          field="HIERARCHY", value=lines[0][:40] if lines else "")
+    i = 1
+    while i < len(lines):
+        line_no = i + 1
+        tok = lines[i].split()
+        i += 1
+        if not tok:
+            continue
+        key = tok[0].upper()
+        if key in ("ROOT", "JOINT"):
+            if len(tok) < 2:
+                raise FormatError(f"line {line_no}: {tok[0]} without a name", file=source,
+                                  field=tok[0])
+            if key == "ROOT" and names:
+                raise FormatError(f"line {line_no}: only one ROOT is supported", file=source,
+                                  field="ROOT", value=tok[1])
+            if key == "JOINT" and not stack:
+                raise FormatError(f"line {line_no}: JOINT outside the ROOT", file=source,
+                                  field="JOINT", value=tok[1])
+            pending = " ".join(tok[1:])
+        elif key == "END":
+            pending = "<end>"
+        elif key == "{":
+            if pending is None:
+                raise FormatError(f"line {line_no}: '{{' without a joint", file=source,
+                                  field="{")
+            if pending == "<end>":
+                stack.append(-2)
+            else:
+                parent = next((s for s in reversed(stack) if s >= 0), -1)
+                if pending in names:
+                    raise FormatError(f"line {line_no}: joint name used twice", file=source,
+                                      field="JOINT", value=pending)
+                names.append(pending)
+                parents.append(parent)
+                offsets.append([0.0, 0.0, 0.0])
+                channels.append([])
+                end_offsets.append([0.0, 0.0, 0.0])
+                stack.append(len(names) - 1)
+            pending = None
+        elif key == "}":
+            if not stack:
+                raise FormatError(f"line {line_no}: unbalanced '}}'", file=source, field="}")
+            stack.pop()
+        elif key == "OFFSET":
+            if not stack or len(tok) != 4:
+                raise FormatError(f"line {line_no}: OFFSET needs 3 numbers inside a joint",
+                                  file=source, field="OFFSET", value=lines[i - 1].strip())
+            values = _floats(tok[1:], line_no, source, "OFFSET")
+            if stack[-1] == -2:
+                owner = next((s for s in reversed(stack) if s >= 0), -1)
+                if owner >= 0:
+                    end_offsets[owner] = values
+            else:
+                offsets[stack[-1]] = values
+        elif key == "CHANNELS":
+            if not stack or stack[-1] < 0:
+                raise FormatError(f"line {line_no}: CHANNELS outside a joint", file=source,
+                                  field="CHANNELS")
+            try:
+                n = int(tok[1])
+            except (IndexError, ValueError):
+                raise FormatError(f"line {line_no}: CHANNELS needs a count", file=source,
+                                  field="CHANNELS", value=lines[i - 1].strip()) from None
+            chans = tok[2:]
+            if len(chans) != n:
+                raise FormatError(f"line {line_no}: CHANNELS says {n} but lists {len(chans)}",
+                                  file=source, field="CHANNELS", value=lines[i - 1].strip())
+            for c in chans:
+                if not re.fullmatch(r"[XYZ](position|rotation)", c, flags=re.IGNORECASE):
+                    raise FormatError(f"line {line_no}: unknown channel", file=source,
+                                      field="CHANNELS", value=c)
+            channels[stack[-1]] = [c[0].upper() + c[1:].lower() for c in chans]
+        elif key == "MOTION":
+            break
+        else:
+            raise FormatError(f"line {line_no}: unexpected keyword in HIERARCHY", file=source,
+                              field="HIERARCHY", value=tok[0])
+    else:
+        raise FormatError("the file has no MOTION block", file=source, field="MOTION")
+    if stack:
+        raise FormatError("the HIERARCHY is not closed (missing '}')", file=source,
+                          field="HIERARCHY")
+    if not names:
+        raise FormatError("the HIERARCHY has no ROOT", file=source, field="ROOT")
+    skeleton = BvhSkeleton(names, np.asarray(parents, dtype=np.int64),
+                           np.asarray(offsets, dtype=np.float64), channels,
+                           np.asarray(end_offsets, dtype=np.float64))
+
+    def header(prefix: str) -> tuple[int, str]:
+        nonlocal i
+        while i < len(lines) and not lines[i].strip():
+            i += 1
+        if i >= len(lines) or not lines[i].strip().lower().startswith(prefix.lower()):
+            raise FormatError(f"line {i + 1}: expected '{prefix}'", file=source, field=prefix,
+                              value=lines[i].strip()[:40] if i < len(lines) else "<eof>")
+        i += 1
+        return i, lines[i - 1].split(":", 1)[1].strip()
+
+    line_no, value = header("Frames:")
+    try:
+        n_frames = int(value)
+    except ValueError:
+        raise FormatError(f"line {line_no}: Frames is not an integer", file=source,
+                          field="Frames", value=value) from None
+    line_no, value = header("Frame Time:")
+    try:
+        frame_time = float(value)
+    except ValueError:
+        frame_time = float("nan")
+    if not (np.isfinite(frame_time) and frame_time > 0):
+        raise FormatError(f"line {line_no}: Frame Time must be a positive number",
+                          file=source, field="Frame Time", value=value)
+    first_row = i
+    n_ch = skeleton.n_channels
+    numbered = [(k + 1, ln.split()) for k, ln in enumerate(lines[first_row:], start=first_row)]
+    numbered = [(k, row) for k, row in numbered if row]
+    lengths = np.fromiter((len(row) for _, row in numbered), dtype=np.int64, count=len(numbered))
+    wrong = np.flatnonzero(lengths != n_ch)
+    if wrong.size:
+        k = int(wrong[0])
+        raise FormatError(
+            f"line {numbered[k][0]}: a frame has {lengths[k]} values but the hierarchy "
+            f"declares {n_ch} channels", file=source, frame=k, field="MOTION",
+            value=int(lengths[k]))
+    if len(numbered) != n_frames or n_frames == 0:
+        raise FormatError(f"Frames says {n_frames} but the file holds {len(numbered)} rows",
+                          file=source, field="Frames", value=n_frames)
+    try:
+        table = np.array([row for _, row in numbered], dtype=np.float64).reshape(n_frames, n_ch)
+    except ValueError:
+        for k, (line_no, row) in enumerate(numbered):  # error path only: find the bad row
+            try:
+                [float(x) for x in row]
+            except ValueError:
+                raise FormatError(f"line {line_no}: a frame holds a non-number", file=source,
+                                  frame=k, field="MOTION") from None
+        raise
+    if not np.isfinite(table).all():
+        row, colm = np.argwhere(~np.isfinite(table))[0]
+        raise FormatError(f"line {numbered[int(row)][0]}: value is not finite",
+                          file=source, frame=int(row), field=_channel_name(skeleton, int(colm)))
+    return BvhClip(skeleton, table, frame_time, source)
+
+
+def _channel_name(skeleton: BvhSkeleton, column: int) -> str:
+    col = 0
+    for name, chans in zip(skeleton.names, skeleton.channels, strict=True):
+        if column < col + len(chans):
+            return f"{name}.{chans[column - col]}"
+        col += len(chans)
+    return f"column {column}"
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A motion for an Anny body: one pose and root translation per frame.
+
+    Attributes
+    ----------
+    pose : (T, J, 3) float64
+        Local rotations (rotation vectors, Anny ``local-ref``) for the body's J joints.
+    translation : (T, 3) float64
+        Root translation, metres, Z-up.
+    fps : float
+    joint_map : dict of str to str
+        Source joint -> Anny bone actually used (empty for pose arrays).
+    body_model : str
+        The body the pose was made for (``"anny:<topology>"``).
+    source : str
+    """
+
+    pose: FloatArray
+    translation: FloatArray
+    fps: float
+    joint_map: dict[str, str] = field(default_factory=dict)
+    body_model: str = "anny:anny"
+    source: str = ""
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames T."""
+        return int(self.pose.shape[0])
+
+
+def motion_from_arrays(
+    pose: FloatArray, translation: FloatArray, *, fps: float = 30.0,
+    body: AnnyBody | None = None, source: str = "",
+) -> Motion:
+    """Wrap per-frame pose arrays for the rig as a :class:`Motion`, validated.
+
+    Parameters
+    ----------
+    pose : (T, J, 3) float
+        Rotation vectors in the body's joint order.
+    translation : (T, 3) float
+        Root translation, metres, Z-up.
+    fps : float
+    body : AnnyBody, optional
+        Only its joint count is checked; default ``anny:anny`` (104 joints).
+
+    Raises
+    ------
+    ValidationError
+        For wrong shapes, non-finite values or a non-positive frame rate.
+    """
+    n_joints = body.n_joints if body is not None else 104
+    p = np.asarray(pose, dtype=np.float64)
+    t = np.asarray(translation, dtype=np.float64)
+    src = source or None
+    if p.ndim != 3 or p.shape[1:] != (n_joints, 3) or p.shape[0] == 0:
+        raise ValidationError(f"pose must have shape (frames, {n_joints}, 3)", file=src,
+                              field="pose", value=tuple(p.shape))
+    if t.shape != (p.shape[0], 3):
+        raise ValidationError(f"translation must have shape ({p.shape[0]}, 3)", file=src,
+                              field="translation", value=tuple(t.shape))
+    for name, arr in (("pose", p), ("translation", t)):
+        if not np.isfinite(arr).all():
+            frame = int(np.argwhere(~np.isfinite(arr.reshape(len(arr), -1)))[0, 0])
+            raise ValidationError("value is not finite", file=src, frame=frame, field=name)
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValidationError("fps must be positive", file=src, field="fps", value=fps)
+    name = body.name if body is not None else "anny:anny"
+    return Motion(p, t, float(fps), {}, name, source)
+
+
+def _resolve_joint_map(skeleton: BvhSkeleton, joint_map: Mapping[str, str] | None,
+                       anny_joints: list[str], source: str) -> dict[str, str]:
+    """BVH joint -> Anny bone for the joints of this file that can drive a bone."""
+    names = [n.split(":")[-1] for n in skeleton.names]  # mixamorig:Hips -> Hips
+    if joint_map is not None:
+        bad = sorted(set(joint_map.values()) - set(anny_joints))
+        if bad:
+            raise FormatError("joint_map names a bone Anny does not have", file=source,
+                              field="joint_map", value=bad[0])
+        unknown = sorted(set(joint_map) - set(names) - set(skeleton.names))
+        if unknown:
+            raise FormatError("joint_map names a joint the BVH file does not have",
+                              file=source, field="joint_map", value=unknown[0])
+        mapping = {k.split(":")[-1]: v for k, v in joint_map.items()}
+    else:
+        # CMU ASF-derived files name their arm and neck joints one step off the cmu_mb names:
+        # a "LeftShoulder" without a "LeftArm" is the upper arm, a "Neck" below "lowerneck"
+        # the upper neck.
+        shifted = {"Neck": "lowerneck" in names, "LeftShoulder": "LeftArm" not in names,
+                   "RightShoulder": "RightArm" not in names}
+        mapping = {}
+        for n in names:
+            if shifted.get(n, False):
+                mapping[n] = _CMU_SHIFT[n]
+            elif n in CMU_TO_ANNY:
+                mapping[n] = CMU_TO_ANNY[n]
+    used: dict[str, str] = {}
+    for n in names:
+        bone = mapping.get(n)
+        if bone is not None and bone in anny_joints and bone not in used.values():
+            used[n] = bone
+    missing = [b for b in _REQUIRED_BONES if b not in used.values()]
+    if missing:
+        raise FormatError(
+            f"the BVH skeleton has no joint for Anny's {missing}; known joint names are the "
+            "CMU and MotionBuilder ones (Hips, LeftUpLeg/LeftHip, LeftLeg/LeftKnee, ...); pass "
+            "joint_map= for other skeletons", file=source, field="HIERARCHY",
+            value=skeleton.names[:8])
+    return used
+
+
+def _bone_direction(skeleton: BvhSkeleton, j: int) -> FloatArray:
+    """Rest direction of joint ``j``'s segment: first non-zero offset down its first child."""
+    k = j
+    while True:
+        kids = skeleton.children(k)
+        if not kids:
+            return skeleton.end_offsets[k]
+        k = kids[0]
+        if np.linalg.norm(skeleton.offsets[k]) > 1e-9:
+            return skeleton.offsets[k]
+
+
+def _align(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Smallest rotation matrices carrying directions ``a`` onto ``b``, (n, 3) -> (n, 3, 3)."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    axis = np.cross(a, b)
+    s = np.linalg.norm(axis, axis=-1, keepdims=True)
+    c = np.sum(a * b, axis=-1, keepdims=True)
+    angle = np.arctan2(s, c)
+    rotvec = np.where(s > 1e-12, axis / np.maximum(s, 1e-12) * angle, 0.0)
+    return np.asarray(Rotation.from_rotvec(rotvec).as_matrix())
+
+
+def continuous_rotvecs(matrices: FloatArray) -> FloatArray:
+    """Rotation vectors that vary continuously over frames.
+
+    A rotation of angle near π has two nearby rotation vectors (``r`` and
+    ``r - 2π r/|r|``); picking the one closer to the previous frame's keeps the pose
+    parameters free of jumps. The loop runs over frames (each step depends on the previous
+    one) and is vectorised over joints.
+
+    Parameters
+    ----------
+    matrices : (T, J, 3, 3) float
+
+    Returns
+    -------
+    (T, J, 3) float64
+    """
+    n_t, n_j = matrices.shape[:2]
+    rv = Rotation.from_matrix(matrices.reshape(-1, 3, 3)).as_rotvec().reshape(n_t, n_j, 3)
+    angle = np.linalg.norm(rv, axis=-1, keepdims=True)
+    alt = rv - 2 * np.pi * rv / np.maximum(angle, 1e-12)
+    for t in range(1, n_t):
+        prev = rv[t - 1]
+        closer = (np.linalg.norm(alt[t] - prev, axis=-1) < np.linalg.norm(rv[t] - prev, axis=-1))
+        rv[t] = np.where(closer[:, None], alt[t], rv[t])
+        alt[t] = rv[t] - 2 * np.pi * rv[t] / np.maximum(
+            np.linalg.norm(rv[t], axis=-1, keepdims=True), 1e-12)
+    return rv
+
+
+def _reference_skeleton(body: AnnyBody, shape: Mapping[str, float]) -> FloatArray:
+    """World head positions of Anny's bones in the zero pose, ``(J, 3)``."""
+    import torch
+
+    m = body.torch_model()
+    identity = torch.eye(4, dtype=torch.float64).repeat(1, body.n_joints, 1, 1)
+    with torch.no_grad():
+        out = m(pose_parameters=identity,
+                phenotype_kwargs=dict(zip(body.shape_names, body.shape_vector(shape),
+                                          strict=True)))
+    return np.asarray(out["bone_poses"][0, :, :3, 3].cpu().numpy(), dtype=np.float64)
+
+
+def _reference_root_orientation(body: AnnyBody) -> FloatArray:
+    ref = body.torch_model().reference_bone_orientations
+    if ref is None:
+        return np.eye(3)
+    return np.asarray(ref[0].detach().cpu().numpy(), dtype=np.float64)
+
+
+def retarget(
+    clip: BvhClip, body: AnnyBody, *, units: str = "m", up_axis: str = "y",
+    joint_map: Mapping[str, str] | None = None, shape: Mapping[str, float] | None = None,
+) -> Motion:
+    """Retarget a parsed BVH clip onto an Anny body (see the module docstring).
+
+    Parameters
+    ----------
+    clip : BvhClip
+    body : AnnyBody
+    units : {"m", "cm", "mm"}
+        Units of the file.
+    up_axis : {"y", "z"}
+        Up axis of the file; Y-up files are turned Z-up by (x, y, z) -> (x, -z, y), which
+        takes a BVH actor facing +Z to Anny's facing (−Y).
+    joint_map : mapping, optional
+        BVH joint -> Anny bone, for skeletons with other names.
+    shape : mapping, optional
+        The Anny shape the translation is scaled for (neutral by default).
+
+    Returns
+    -------
+    Motion
+        Translation: the hips path scaled by Anny's leg length over the BVH skeleton's,
+        starting at the horizontal origin, with Anny's feet on its rest-pose floor when the
+        BVH hips are at their rest height.
+    """
+    if units not in UNIT_SCALE:
+        raise ValidationError("unknown length unit", field="units", value=units)
+    if up_axis not in ("y", "z"):
+        raise ValidationError("up axis must be 'y' or 'z'", field="up_axis", value=up_axis)
+    sk = clip.skeleton
+    mapping = _resolve_joint_map(sk, joint_map, body.joint_names, clip.source)
+    conv = Y_UP_TO_Z_UP if up_axis == "y" else np.eye(3)
+    world, positions = clip.world_transforms()
+    world = conv @ world @ conv.T  # (T, Jb, 3, 3) in Anny's axes
+    positions = positions @ conv.T * UNIT_SCALE[units]
+    offsets = sk.offsets @ conv.T * UNIT_SCALE[units]
+    ends = sk.end_offsets @ conv.T * UNIT_SCALE[units]
+    bvh_index = {n.split(":")[-1]: j for j, n in enumerate(sk.names)}
+    anny_index = {n: j for j, n in enumerate(body.joint_names)}
+    heads = _reference_skeleton(body, shape or {})
+
+    n_t, n_j = clip.frames.shape[0], body.n_joints
+    targets: dict[int, FloatArray] = {}
+    for bvh_name, bone in mapping.items():
+        jb, ja = bvh_index[bvh_name], anny_index[bone]
+        if bone in _FRAME_ALIGNED or bone not in _ANNY_BONE_END:
+            align = np.eye(3)
+        else:
+            d_bvh = _bone_direction(
+                BvhSkeleton(sk.names, sk.parents, offsets, sk.channels, ends), jb)
+            d_anny = heads[anny_index[_ANNY_BONE_END[bone]]] - heads[ja]
+            if np.linalg.norm(d_bvh) < 1e-9:
+                align = np.eye(3)
+            else:
+                align = _align(d_anny[None], d_bvh[None])[0]
+        targets[ja] = world[:, jb] @ align  # G_c(t) = Q_b(t) A_c
+    g = np.empty((n_t, n_j, 3, 3))
+    local = np.empty((n_t, n_j, 3, 3))
+    parents = body.joint_parents
+    for j in range(n_j):  # Anny lists parents before children
+        p = parents[j]
+        g_parent = np.broadcast_to(np.eye(3), (n_t, 3, 3)) if p < 0 else g[:, p]
+        g[:, j] = targets.get(j, g_parent)
+        local[:, j] = np.swapaxes(g_parent, -1, -2) @ g[:, j]  # D_c = G_p^T G_c
+    u0 = _reference_root_orientation(body)
+    local[:, 0] = u0 @ g[:, 0]  # root: G_0 = U_0^T D_0
+    pose = continuous_rotvecs(local)
+
+    # translation: the hips path scaled by Anny's leg length over the BVH skeleton's. The BVH
+    # floor is where its lowest foot joint goes (1st percentile over frames and both feet);
+    # a BVH foot joint on its floor puts Anny's foot joint at its zero-pose height.
+    root_b = bvh_index[next(k for k, v in mapping.items() if v == "root")]
+    feet = [k for k, v in mapping.items() if v in ("foot.L", "foot.R")]
+    end_bone = "foot.L" if feet else "lowerleg01.L"
+    if not feet:
+        feet = [k for k, v in mapping.items() if v in ("lowerleg01.L", "lowerleg01.R")]
+    feet_b = [bvh_index[k] for k in feet]
+    rest_world = np.zeros((len(sk.names), 3))
+    for j in range(len(sk.names)):
+        p = sk.parents[j]
+        rest_world[j] = offsets[j] + (rest_world[p] if p >= 0 else 0.0)
+    bvh_leg = float(rest_world[root_b, 2] - rest_world[feet_b, 2].mean())
+    anny_leg = float(heads[0, 2] - heads[anny_index[end_bone], 2])
+    if not bvh_leg > 1e-6:
+        raise FormatError("the BVH rest pose does not stand upright (hips not above the feet);"
+                          " check up_axis", file=clip.source, field="up_axis", value=up_axis)
+    scale = anny_leg / bvh_leg
+    floor = float(np.percentile(positions[:, feet_b, 2], 1.0))
+    hips = positions[:, root_b]
+    translation = scale * hips
+    translation[:, :2] -= translation[0, :2]
+    translation[:, 2] = scale * (hips[:, 2] - floor) - anny_leg + heads[0, 2]
+    return Motion(pose, translation, clip.fps, dict(mapping), body.name, clip.source)
+
+
+def read_bvh(
+    path_or_bytes: str | Path | bytes, *, body: AnnyBody | None = None, units: str = "m",
+    up_axis: str = "y", joint_map: Mapping[str, str] | None = None,
+) -> Motion:
+    """Read a BVH file and retarget it onto an Anny body.
+
+    Parameters
+    ----------
+    path_or_bytes : str, Path or bytes
+    body : AnnyBody, optional
+        Default ``load_body_model("anny:anny")``.
+    units : {"m", "cm", "mm"}
+    up_axis : {"y", "z"}
+    joint_map : mapping, optional
+        BVH joint -> Anny bone for skeletons whose names are neither CMU's nor
+        MotionBuilder's.
+
+    Returns
+    -------
+    Motion
+        ``.pose (T, J, 3)``, ``.translation (T, 3)`` metres Z-up, ``.fps``, ``.joint_map``.
+
+    Raises
+    ------
+    FormatError
+        Malformed file, missing required joints, non-finite values.
+    """
+    clip = parse_bvh(path_or_bytes)
+    if body is None:
+        from clothlayer.body.anny_model import load_body_model
+
+        body = load_body_model("anny:anny")
+    return retarget(clip, body, units=units, up_axis=up_axis, joint_map=joint_map)
