@@ -8,6 +8,7 @@ from typing import Annotated
 from fastapi import Depends, Request
 from sqlalchemy.orm import Session
 
+from app.db import unit_of_work
 from app.errors import Forbidden
 from app.queue import JobQueue
 from app.runtime import Runtime
@@ -31,15 +32,8 @@ def get_db(runtime: RuntimeDep) -> Iterator[Session]:
     ``scope="function"`` makes the commit happen before the response is sent, so a client that
     acts on the response sees the data, and jobs are enqueued (after commit) before it returns.
     """
-    session = runtime.session_factory()
-    try:
+    with unit_of_work(runtime.session_factory) as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 SessionDep = Annotated[Session, Depends(get_db, scope="function")]
