@@ -1,5 +1,72 @@
 components:
   schemas:
+    AliasChangeRead:
+      properties:
+        alias:
+          title: Alias
+          type: string
+        at:
+          format: date-time
+          title: At
+          type: string
+        from_version:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: From Version
+        id:
+          title: Id
+          type: integer
+        key_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Key Id
+        model_id:
+          title: Model Id
+          type: string
+        to_version:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          title: To Version
+        via:
+          title: Via
+          type: string
+      required:
+      - id
+      - model_id
+      - alias
+      - from_version
+      - to_version
+      - key_id
+      - via
+      - at
+      title: AliasChangeRead
+      type: object
+    AliasPromote:
+      additionalProperties: false
+      description: 'Move an alias after confirmation: ``expected_current`` is the version the admin saw.'
+      properties:
+        alias:
+          default: production
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$
+          title: Alias
+          type: string
+        expected_current:
+          anyOf:
+          - type: integer
+          - type: 'null'
+          description: 'the version the alias points at now (null: unset); 409 if not'
+          title: Expected Current
+        version:
+          minimum: 1.0
+          title: Version
+          type: integer
+      required:
+      - version
+      title: AliasPromote
+      type: object
     AliasRead:
       properties:
         alias:
@@ -936,6 +1003,328 @@ info:
   version: 0.1.0
 openapi: 3.1.0
 paths:
+  /dashboard/api/jobs:
+    post:
+      description: 'Queue a diagnostic job (``noop``: is a worker there? ``sleep``: progress and cancel).'
+      operationId: run_diagnostic_dashboard_api_jobs_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/DiagnosticJobCreate'
+        required: true
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Run Diagnostic
+      tags:
+      - dashboard
+  /dashboard/api/jobs/{job_id}/cancel:
+    post:
+      operationId: cancel_job_dashboard_api_jobs__job_id__cancel_post
+      parameters:
+      - in: path
+        name: job_id
+        required: true
+        schema:
+          title: Job Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Cancel Job
+      tags:
+      - dashboard
+  /dashboard/api/jobs/{job_id}/retry:
+    post:
+      description: A new job with the inputs of a failed or cancelled one (409 otherwise).
+      operationId: retry_job_dashboard_api_jobs__job_id__retry_post
+      parameters:
+      - in: path
+        name: job_id
+        required: true
+        schema:
+          title: Job Id
+          type: string
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/JobRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Retry Job
+      tags:
+      - dashboard
+  /dashboard/api/keys/{key_id}:
+    delete:
+      operationId: revoke_key_dashboard_api_keys__key_id__delete
+      parameters:
+      - in: path
+        name: key_id
+        required: true
+        schema:
+          title: Key Id
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/KeyRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Revoke Key
+      tags:
+      - dashboard
+  /dashboard/api/models/{model_id}/promote:
+    post:
+      description: Move an alias (``production`` by default) to a version, recorded in the audit trail.
+      operationId: promote_dashboard_api_models__model_id__promote_post
+      parameters:
+      - in: path
+        name: model_id
+        required: true
+        schema:
+          title: Model Id
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/AliasPromote'
+        required: true
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/AliasChangeRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Promote
+      tags:
+      - dashboard
+  /dashboard/api/studios:
+    post:
+      operationId: create_studio_dashboard_api_studios_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/StudioCreate'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/StudioRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Studio
+      tags:
+      - dashboard
+  /dashboard/api/studios/{studio_id}/keys:
+    post:
+      description: The new key is in this answer only; the dashboard shows it once.
+      operationId: create_key_dashboard_api_studios__studio_id__keys_post
+      parameters:
+      - in: path
+        name: studio_id
+        required: true
+        schema:
+          title: Studio Id
+          type: string
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/KeyCreate'
+        required: true
+      responses:
+        '201':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/KeyCreated'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Key
+      tags:
+      - dashboard
   /healthz:
     get:
       operationId: healthz_healthz_get

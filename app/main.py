@@ -13,7 +13,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app import metrics
+from app import dashboard, metrics
 from app.api import datasets, jobs, models, ops, studios, uploads
 from app.errors import AppError, error_body
 from app.logs import configure_logging, request_id_var
@@ -36,6 +36,7 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
     app.state.runtime = runtime
     for module in (ops, studios, uploads, datasets, jobs, models):
         app.include_router(module.router)
+    dashboard.install(app)
     _install_error_handlers(app)
 
     @app.middleware("http")

@@ -168,3 +168,37 @@ class SynthesisResultRecord(Base):
     n_vertices: Mapped[int] = mapped_column(Integer)
     warnings: Mapped[list[str]] = mapped_column(JSON, default=list)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class DashboardSession(Base):
+    """A browser session of the admin dashboard, opened by presenting an admin key once.
+
+    The cookie holds a random token; only its HMAC is stored. The CSRF token is per session and
+    sent back by the pages in a header or form field on every state-changing request.
+    """
+
+    __tablename__ = "dashboard_sessions"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=new_id)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    key_id: Mapped[str] = mapped_column(ForeignKey("api_keys.id", ondelete="CASCADE"), index=True)
+    csrf_token: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
+    expires_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+
+
+class AliasChange(Base):
+    """Audit trail of model aliases: who moved which alias, from which version to which."""
+
+    __tablename__ = "alias_changes"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    studio_id: Mapped[str] = mapped_column(ForeignKey("studios.id"), index=True)
+    model_id: Mapped[str] = mapped_column(ForeignKey("clothing_models.id"), index=True)
+    alias: Mapped[str] = mapped_column(String(128))
+    #: None when the alias did not exist before (set) or no longer exists (deleted).
+    from_version: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    to_version: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    key_id: Mapped[str | None] = mapped_column(String(32), nullable=True)
+    via: Mapped[str] = mapped_column(String(16), default="api")  # | "dashboard"
+    at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)

@@ -264,3 +264,26 @@ class SynthesisAccepted(BaseModel):
 class HealthRead(BaseModel):
     status: str
     checks: dict[str, str] = {}
+
+
+# --- dashboard actions ------
+
+class AliasPromote(Strict):
+    """Move an alias after confirmation: ``expected_current`` is the version the admin saw."""
+
+    alias: str = Field(default="production", pattern=NAME_PATTERN)
+    version: int = Field(ge=1)
+    expected_current: int | None = Field(
+        default=None, description="the version the alias points at now (null: unset); 409 if not"
+    )
+
+
+class AliasChangeRead(Read):
+    id: int
+    model_id: str
+    alias: str
+    from_version: int | None
+    to_version: int | None
+    key_id: str | None
+    via: str
+    at: datetime

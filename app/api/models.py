@@ -85,14 +85,15 @@ def get_version(name: str, ref: str, session: SessionDep, store: StoreDep,
 @router.put("/v1/models/{name}/aliases/{alias}", response_model=AliasRead)
 def set_alias(name: str, alias: str, body: AliasSet, session: SessionDep, store: StoreDep,
               principal: CurrentPrincipal) -> AliasRead:
-    training.set_alias(session, store, principal.scope, name, alias, body.version)
+    training.set_alias(session, store, principal.scope, name, alias, body.version,
+                       actor=principal.key_id)
     return AliasRead(model=name, alias=alias, version=body.version)
 
 
 @router.delete("/v1/models/{name}/aliases/{alias}", status_code=204, response_class=Response)
 def delete_alias(name: str, alias: str, session: SessionDep, store: StoreDep,
                  principal: CurrentPrincipal) -> Response:
-    training.delete_alias(session, store, principal.scope, name, alias)
+    training.delete_alias(session, store, principal.scope, name, alias, actor=principal.key_id)
     return Response(status_code=204)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.models import ClothingModelRecord, ModelVersion, SynthesisResultRecord
+from app.models import AliasChange, ClothingModelRecord, ModelVersion, SynthesisResultRecord
 from app.repositories.scope import Scope
 
 
@@ -81,3 +81,28 @@ def get_result(session: Session, scope: Scope, result_id: str) -> SynthesisResul
 def result_for_job(session: Session, job_id: str) -> SynthesisResultRecord | None:
     stmt = select(SynthesisResultRecord).where(SynthesisResultRecord.job_id == job_id)
     return session.scalars(stmt).first()
+
+
+def add_alias_change(session: Session, change: AliasChange) -> AliasChange:
+    session.add(change)
+    session.flush()
+    return change
+
+
+def alias_changes(session: Session, model_id: str, limit: int = 100) -> list[AliasChange]:
+    stmt = (
+        select(AliasChange).where(AliasChange.model_id == model_id)
+        .order_by(AliasChange.at.desc(), AliasChange.id.desc()).limit(limit)
+    )
+    return list(session.scalars(stmt))
+
+
+def results_for_model(session: Session, model_id: str, limit: int = 20
+                      ) -> list[SynthesisResultRecord]:
+    stmt = (
+        select(SynthesisResultRecord)
+        .join(ModelVersion, ModelVersion.id == SynthesisResultRecord.model_version_id)
+        .where(ModelVersion.model_id == model_id)
+        .order_by(SynthesisResultRecord.created_at.desc()).limit(limit)
+    )
+    return list(session.scalars(stmt))
