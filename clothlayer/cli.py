@@ -57,8 +57,12 @@ def _parse_assignments(items: Sequence[str] | None, what: str) -> dict[str, Any]
 
 def _motion_from_args(args: argparse.Namespace, joint_names: list[str]
                       ) -> tuple[np.ndarray, np.ndarray, float]:
-    from clothlayer.motion import WalkParameters, walk
+    from clothlayer.motion import WalkParameters, read_bvh, walk
 
+    if args.bvh:
+        motion = read_bvh(Path(args.bvh))
+        step = max(1, int(args.every))
+        return motion.pose[::step], motion.translation[::step], motion.fps / step
     if args.motion:
         from clothlayer.formats import read_body
 
@@ -292,6 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--out", required=True,
                        help="output file: .glb, .npz, .zip (OBJ per frame) or .pc2")
     synth.add_argument("--motion", help="body .npz with pose and translation")
+    synth.add_argument("--bvh", help="a BVH clip (CMU skeleton), retargeted onto Anny")
+    synth.add_argument("--every", type=int, default=1,
+                       help="keep every Nth BVH frame (120 fps mocap -> 30 fps with 4)")
     synth.add_argument("--walk", nargs="*", metavar="NAME=VALUE",
                        help="procedural walk options (speed=1.2 cadence=0.9 ...)")
     synth.add_argument("--frames", type=int, default=60, help="frames of a procedural walk")

@@ -13,7 +13,7 @@ from clothlayer.cli import main
 from clothlayer.formats import read_glb_sequence, read_mesh_sequence, write_bundle
 from clothlayer.synthetic import generate_dataset
 
-from ..conftest import SMALL_TOPOLOGY
+from ..conftest import SHARED, SMALL_TOPOLOGY
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +46,14 @@ def test_train_synthesize_evaluate(bundle: Path, tmp_path: Path, capsys) -> None
     assert main(["synthesize", str(model), "--frames", "5", "--out", str(npz)]) == 0
     assert json.loads(capsys.readouterr().out)["out"] == str(npz)
     assert read_mesh_sequence(npz).n_frames == 5
+
+    bvh = SHARED / "data/motion/cmu/scaled_131_01.bvh"
+    if bvh.is_file():
+        out = tmp_path / "cmu.zip"
+        assert main(["synthesize", str(model), "--bvh", str(bvh), "--every", "40",
+                     "--out", str(out)]) == 0
+        assert json.loads(capsys.readouterr().out)["frames"] == 25  # 994 frames / 40
+        assert read_mesh_sequence(out).n_frames == 25
 
     assert main(["evaluate", str(model), str(bundle)]) == 0
     report = json.loads(capsys.readouterr().out)
