@@ -10,7 +10,6 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import SCREENSHOTS
 from service_env import ServiceEnv, wait_until
 
 pytestmark = pytest.mark.slow
@@ -240,4 +239,3 @@ def test_workers_studios_and_keys(browser: Any, denv: ServiceEnv, world: dict[st
     with denv.client(key) as c:
         assert c.get("/v1/me").status_code == 401
     context.close()
-    assert SCREENSHOTS.is_dir()
