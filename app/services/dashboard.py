@@ -238,7 +238,8 @@ class VersionView:
     aliases: list[str]
     metrics: dict[str, Any]
     lineage: dict[str, Any]
-    ranges: dict[str, list[float]]
+    ranges: dict[str, list[float]]  # semantic parameters (material, fit...)
+    input_ranges: dict[str, list[float]]  # the motion features the regressor saw
     curve: dict[str, list[float]] | None
 
 
@@ -263,8 +264,13 @@ def _version_view(session: Session, v: ModelVersion, aliases: dict[str, int]) ->
         "code_version": m.get("code_version"), "created_by": m.get("created_by"),
         "job_id": v.job_id,
     }
+    names = tuple(m.get("parameter_names") or ())
+    ranges = dict(m.get("parameter_ranges") or {})
+    semantic = {k: r for k, r in ranges.items() if k in names or k.startswith(
+        tuple(f"{n}." for n in names) + tuple(f"{n}[" for n in names))}
+    motion = {k: r for k, r in ranges.items() if k not in semantic}
     return VersionView(v, [a for a, n in aliases.items() if n == v.number], metrics, lineage,
-                       dict(m.get("parameter_ranges") or {}), curve)
+                       semantic, motion, curve)
 
 
 def model_overview(session: Session, store: ModelStore, record: ClothingModelRecord
