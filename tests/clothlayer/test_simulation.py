@@ -1,0 +1,185 @@
+"""Cloth simulation with newton's VBD solver: stability, materials, validation, held-out data.
+
+CI-sized: a 256-vertex skirt on the 1,229-vertex Anny for a few dozen frames. The first run
+compiles warp kernels (about a minute, cached in ``WARP_CACHE_PATH``); later runs take well
+under two minutes for the whole module.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("newton", reason="the simulation extra (newton) is not installed")
+
+from clothlayer.errors import ValidationError
+from clothlayer.metrics import mean_vertex_error_mm
+from clothlayer.motion import WalkParameters, walk
+from clothlayer.simulation import (
+    MATERIAL_PRESETS,
+    Material,
+    SimulationCase,
+    SimulationExploded,
+    _check_frame,
+    material,
+    simulate_dataset,
+    simulate_garment,
+    sized_skirt,
+    skirt_fit,
+    unique_edges,
+)
+from clothlayer.synthesis import synthesize
+from clothlayer.training import TrainingConfig, train_model
+
+pytestmark = pytest.mark.slow
+
+N_RINGS, N_AROUND = 8, 32
+FPS = 30.0
+#: A 20-frame preroll lets the skirt settle before the walk: the material response of a settled
+#: skirt is smooth enough to interpolate, that of one still collapsing from its A-line is not.
+SIM = {"substeps": 10, "iterations": 5, "preroll_frames": 20}
+#: Noise on the per-sequence parameters (in units of their spread) smooths the regression
+#: between the few training materials / sizes (§5.2); 0.1 overfits them.
+NOISE = {"parameter_noise": 0.5, "noise_copies": 8}
+
+
+@pytest.fixture(scope="module")
+def motion(small_body):  # type: ignore[no-untyped-def]
+    return walk(small_body.joint_names, 24, FPS, WalkParameters(speed=0.7))
+
+
+@pytest.fixture(scope="module")
+def rest(small_body):  # type: ignore[no-untyped-def]
+    return small_body.rest_vertices({})
+
+
+@pytest.fixture(scope="module")
+def skirt(small_body, rest):  # type: ignore[no-untyped-def]
+    return sized_skirt(small_body, rest, length=0.45, width=1.6, n_rings=N_RINGS,
+                       n_around=N_AROUND)
+
+
+@pytest.fixture(scope="module")
+def runs(small_body, skirt, motion):  # type: ignore[no-untyped-def]
+    pose, translation = motion
+    return {name: simulate_garment(small_body, skirt, pose=pose, translation=translation,
+                                   fps=FPS, material=MATERIAL_PRESETS[name], name=name, **SIM)
+            for name in ("silk", "denim")}
+
+
+def test_tiny_simulation_stays_finite_outside_the_body_and_near_rest_lengths(
+        runs, skirt) -> None:  # type: ignore[no-untyped-def]
+    for result in runs.values():
+        v = result.clothing.vertices
+        assert v.shape == (24, skirt.n_vertices, 3)
+        assert np.isfinite(v).all()
+        # the contact thickness is 5 mm: nothing sinks further than that into the body
+        assert result.penetration_mm.max() < 5.0
+        assert result.inside_fraction.mean() < 0.02
+        lo, mean, hi = result.stretch.T
+        assert np.all(np.abs(mean - 1.0) < 0.03)
+        assert hi.max() < 1.2 and lo.min() > 0.8
+        # the cloth actually moved with the walk (the waistband rides along)
+        assert np.linalg.norm(v[-1].mean(0) - v[0].mean(0)) > 0.4
+
+
+def test_two_materials_give_measurably_different_sequences(runs) -> None:  # type: ignore[no-untyped-def]
+    diff = np.linalg.norm(runs["silk"].clothing.vertices - runs["denim"].clothing.vertices,
+                          axis=-1).mean(axis=1) * 1000.0
+    assert diff.mean() > 5.0, diff
+
+
+def test_materials_refuse_unknown_names_and_out_of_range_values() -> None:
+    with pytest.raises(ValidationError, match="material.stiffness"):
+        Material.from_dict({"stiffness": 100.0})
+    with pytest.raises(ValidationError, match=r"material.density.*-0.1"):
+        Material(density=-0.1)
+    with pytest.raises(ValidationError, match="material.bend_stiffness"):
+        Material.from_dict({"bend_stiffness": 1e3})
+    with pytest.raises(ValidationError, match="material.friction"):
+        Material(friction=float("nan"))
+    with pytest.raises(ValidationError, match="unobtainium"):
+        material("unobtainium")
+    silkier = material({"preset": "silk", "density": 0.1})
+    assert silkier.density == 0.1
+    assert silkier.bend_stiffness == MATERIAL_PRESETS["silk"].bend_stiffness
+    assert len(silkier.to_vector()) == len(Material.names())
+
+
+def test_an_exploding_frame_is_reported_with_its_index(skirt) -> None:  # type: ignore[no-untyped-def]
+    edges = unique_edges(skirt.faces)
+    x = np.zeros((skirt.n_vertices, 3)) + np.arange(skirt.n_vertices)[:, None] * 0.01
+    rest_len = np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1)
+    box = (np.full(3, -1.0), np.full(3, 10.0))
+    _check_frame(x, 3, edges, rest_len, *box, "ok")
+    bad = x.copy()
+    bad[7] = np.nan
+    with pytest.raises(SimulationExploded, match="frame 7|vertex 7") as info:
+        _check_frame(bad, 7, edges, rest_len, *box, "nan")
+    assert info.value.frame == 7
+    stretched = x * 5.0
+    with pytest.raises(SimulationExploded, match="stretched") as info:
+        _check_frame(stretched, 2, edges, rest_len, np.full(3, -100.0), np.full(3, 100.0), "s")
+    assert info.value.frame == 2 and info.value.field == "stretch"
+
+
+def test_sizes_are_ratios_to_body_measurements(small_body, rest) -> None:  # type: ignore[no-untyped-def]
+    short = skirt_fit(sized_skirt(small_body, rest, length=0.3, width=1.4,
+                                  n_rings=N_RINGS, n_around=N_AROUND), small_body, rest,
+                      N_AROUND)
+    long = skirt_fit(sized_skirt(small_body, rest, length=0.6, width=2.0,
+                                 n_rings=N_RINGS, n_around=N_AROUND), small_body, rest,
+                     N_AROUND)
+    assert short["length"] == pytest.approx(0.3, abs=0.02)
+    assert long["length"] == pytest.approx(0.6, abs=0.02)
+    assert 1.2 < short["width"] < long["width"] < 3.0
+    with pytest.raises(ValidationError, match="fit.width"):
+        sized_skirt(small_body, rest, width=0.5)
+
+
+def _held_out_beats_nearest(small_body, cases, motion, held, parameters, config, tmp_path):  # type: ignore[no-untyped-def]
+    pose, translation = motion
+    sim = simulate_dataset(small_body, cases, pose=pose, translation=translation, fps=FPS,
+                           parameters=parameters, bundle=tmp_path / "sim.zip", **SIM)
+    assert (tmp_path / "sim.zip").stat().st_size > 0
+    train = [s for s in sim.dataset.sequences if s.name != held]
+    truth = next(s for s in sim.dataset.sequences if s.name == held)
+    from clothlayer.sequence import Dataset
+
+    model = train_model(Dataset(tuple(train)), config)
+    pred = synthesize(model, pose=pose, translation=translation, fps=FPS,
+                      parameters=truth.parameters).clothing.vertices
+    error = mean_vertex_error_mm(pred, truth.clothing.vertices)
+    nearest = min(mean_vertex_error_mm(s.clothing.vertices, truth.clothing.vertices)
+                  for s in train)
+    return error, nearest
+
+
+def test_held_out_material_is_predicted_closer_than_the_nearest_training_sequence(
+        small_body, skirt, motion, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    silk, denim = MATERIAL_PRESETS["silk"].to_dict(), MATERIAL_PRESETS["denim"].to_dict()
+    cases = []
+    for i, t in enumerate(np.linspace(0.0, 1.0, 5)):
+        values = {k: float(silk[k] ** (1 - t) * denim[k] ** t) for k in silk}
+        cases.append(SimulationCase(f"mat_{i}", skirt, Material(**values)))
+    # the grid lies on a line in log-material space: one PCA component spans it
+    config = TrainingConfig(n_components=20, test_fraction=0.0, reduce_parameters={"material": 1},
+                            max_iterations=800, **NOISE)
+    error, nearest = _held_out_beats_nearest(small_body, cases, motion, "mat_2", ("material",),
+                                             config, tmp_path)
+    assert error < nearest, (error, nearest)
+
+
+def test_held_out_size_is_predicted_closer_than_the_nearest_training_sequence(
+        small_body, rest, motion, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    cases = []
+    for i, (length, width) in enumerate([(0.35, 1.4), (0.40, 1.6), (0.45, 1.8), (0.50, 2.0),
+                                         (0.55, 2.2)]):
+        g = sized_skirt(small_body, rest, length=length, width=width, n_rings=N_RINGS,
+                        n_around=N_AROUND)
+        cases.append(SimulationCase(f"size_{i}", g, MATERIAL_PRESETS["cotton"],
+                                    fit=skirt_fit(g, small_body, rest, N_AROUND)))
+    config = TrainingConfig(n_components=20, test_fraction=0.0, max_iterations=800, **NOISE)
+    error, nearest = _held_out_beats_nearest(small_body, cases, motion, "size_2", ("fit",),
+                                             config, tmp_path)
+    assert error < nearest, (error, nearest)
