@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, JSONResponse
 
 from app.api.deps import (
     CurrentPrincipal,
@@ -109,9 +109,9 @@ def _result(session: SessionDep, result: SynthesisResultRecord) -> ResultRead:
 @router.post("/v1/models/{name}/versions/{ref}/synthesize", response_model=ResultRead,
              responses={202: {"model": SynthesisAccepted,
                               "description": "long request: poll the job"}})
-def synthesize(name: str, ref: str, body: SynthesisCreate, response: Response,
+def synthesize(name: str, ref: str, body: SynthesisCreate,
                session: SessionDep, queue: QueueDep, store: StoreDep, settings: SettingsDep,
-               runtime: RuntimeDep, principal: CurrentPrincipal) -> ResultRead | SynthesisAccepted:
+               runtime: RuntimeDep, principal: CurrentPrincipal) -> ResultRead | JSONResponse:
     """Synchronous up to ``sync_max_frames`` frames (default 300); otherwise 202 with a job."""
     job, wait = synthesis.request_synthesis(session, queue, store, principal.scope, settings,
                                             name, ref, body)
@@ -126,8 +126,9 @@ def synthesize(name: str, ref: str, body: SynthesisCreate, response: Response,
             if done.error.get("code") in ("invalid_data", "invalid_request"):
                 raise InvalidData(jobs.public_error(done.error))
         job = done
-    response.status_code = status.HTTP_202_ACCEPTED
-    return SynthesisAccepted(job=JobRead.model_validate(job))
+    # a JSONResponse, not the model: the route's response_model is the 200 body (ResultRead)
+    accepted = SynthesisAccepted(job=JobRead.model_validate(job))
+    return JSONResponse(accepted.model_dump(mode="json"), status_code=status.HTTP_202_ACCEPTED)
 
 
 @router.get("/v1/results/{result_id}", response_model=ResultRead)

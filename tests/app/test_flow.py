@@ -176,6 +176,25 @@ def test_full_flow(fenv: ServiceEnv, data: dict[str, Any]) -> None:
                    json={"motion": {"sequence_id": seq_id}, "shape": {}})
         assert r.status_code == 200, r.text
 
+        # And by an uploaded BVH clip (the CMU walk, its first 60 frames), retargeted on Anny.
+        cmu = Path(__file__).resolve().parents[2].parent / "shared/data/motion/cmu"
+        if (cmu / "scaled_131_01.bvh").is_file():
+            text = (cmu / "scaled_131_01.bvh").read_text()
+            head, _, motion = text.partition("MOTION")
+            lines = motion.strip().splitlines()
+            clip = data["root"] / f"walk-{fenv.backend}.bvh"
+            clip.write_text(head + "MOTION\nFrames: 60\n" + lines[1] + "\n"
+                            + "\n".join(lines[2:62]) + "\n")
+            bvh_id = tus_upload(fenv, key_a, clip)
+            r = a.post("/v1/models/skirt/versions/production/synthesize",
+                       json={"motion": {"bvh_upload_id": bvh_id}, "shape": {}})
+            assert r.status_code in (200, 202), r.text
+            if r.status_code == 202:  # the worker took longer than the synchronous wait
+                assert wait_job(a, r.json()["job"]["id"], 300)["state"] == "succeeded"
+                r = a.get(f"/v1/jobs/{r.json()['job']['id']}/result")
+                assert r.status_code == 200, r.text
+            assert r.json()["n_frames"] == 60
+
     Flow.state[fenv.backend] = {
         "a": key_a, "b": key_b, "dataset": ds["id"], "job": job["id"], "result": result["id"],
         "sequence": seq_id, "upload": items[0]["clothing_upload_id"], "request": request,
