@@ -183,3 +183,30 @@ def test_held_out_size_is_predicted_closer_than_the_nearest_training_sequence(
     error, nearest = _held_out_beats_nearest(small_body, cases, motion, "size_2", ("fit",),
                                              config, tmp_path)
     assert error < nearest, (error, nearest)
+
+
+def test_simulate_command_writes_a_bundle_and_refuses_bad_materials(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    import argparse
+    import json
+
+    from clothlayer.cli_simulate import add_simulate_command
+    from clothlayer.formats import read_bundle
+
+    parser = argparse.ArgumentParser()
+    add_simulate_command(parser.add_subparsers())
+    common = ["--topology", "notoes_collapse10pc", "--frames", "6", "--preroll", "2",
+              "--rings", str(N_RINGS), "--around", str(N_AROUND)]
+    args = parser.parse_args(["simulate", str(tmp_path / "out.zip"), "--material", "silk", "--material",
+                              '{"preset": "denim", "density": 0.5}', *common,
+                              "--report", str(tmp_path / "report.json")])
+    assert args.func(args) == 0
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert len(report["sequences"]) == 2
+    dataset = read_bundle(tmp_path / "out.zip")
+    assert [len(s.parameters["material"]) for s in dataset.sequences] == [8, 8]
+    assert dataset.sequences[0].clothing.n_frames == 6
+
+    bad = parser.parse_args(["simulate", str(tmp_path / "bad.zip"), "--material",
+                             '{"preset": "silk", "stiffness": 3}', *common])
+    assert bad.func(bad) == 2
+    assert "material.stiffness" in capsys.readouterr().err
