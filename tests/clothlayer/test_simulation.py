@@ -196,8 +196,8 @@ def test_simulate_command_writes_a_bundle_and_refuses_bad_materials(tmp_path, ca
     add_simulate_command(parser.add_subparsers())
     common = ["--topology", "notoes_collapse10pc", "--frames", "6", "--preroll", "2",
               "--rings", str(N_RINGS), "--around", str(N_AROUND)]
-    args = parser.parse_args(["simulate", str(tmp_path / "out.zip"), "--material", "silk", "--material",
-                              '{"preset": "denim", "density": 0.5}', *common,
+    args = parser.parse_args(["simulate", str(tmp_path / "out.zip"), "--material", "silk",
+                              "--material", '{"preset": "denim", "density": 0.5}', *common,
                               "--report", str(tmp_path / "report.json")])
     assert args.func(args) == 0
     report = json.loads((tmp_path / "report.json").read_text())
