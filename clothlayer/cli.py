@@ -315,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("dataset")
     evaluate.set_defaults(func=cmd_evaluate)
 
+    from clothlayer.cli_simulate import add_simulate_command
+
+    add_simulate_command(sub)
     try:
         from clothlayer.cli_serve import add_service_commands
     except ImportError:  # the service is optional for the library

@@ -11,6 +11,6 @@ fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 # torch==2.13.0 is pinned in pyproject.toml: its CPU build is on these machines' local wheel
 # index; a torch range would pull a multi-gigabyte CUDA build instead.
-.venv/bin/python -m pip install --quiet -e ".[dev]"
+.venv/bin/python -m pip install --quiet -e ".[dev,sim]"
 # The dashboard's viewer (three.js) comes from the npm registry at setup, never a CDN at run time.
 bash scripts/setup_dashboard.sh

@@ -24,7 +24,8 @@ def bundle(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_every_command_has_help() -> None:
-    for command in ([], ["demo"], ["train"], ["synthesize"], ["evaluate"], ["serve"]):
+    for command in ([], ["demo"], ["train"], ["synthesize"], ["evaluate"], ["serve"],
+                    ["simulate"]):
         out = subprocess.run([sys.executable, "-m", "clothlayer.cli", *command, "--help"],
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
