@@ -1,0 +1,577 @@
+"""Body estimation under clothing: fit Anny inside a clothed mesh sequence (no markers).
+
+A capture stage delivers tracked meshes of a dressed actor and nothing else; the paper needs a
+body B_i,k for every frame. This module fits one Anny shape per sequence and a pose and root
+translation per frame, by gradient descent through Anny's own forward pass (torch):
+
+- **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
+  see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
+  (its widest axis is the shoulders, Anny's X) and both that yaw and yaw + 180° are fitted,
+  keeping the lower loss; the root starts at the clothing's horizontal centre with the soles
+  on the clothing's lowest point.
+- **Objective** per frame (``_Objective``):
+
+  * *outside*: body vertices outside the clothing, by the signed distance to the nearest
+    clothing vertex along its outward normal, with a margin (strong, quadratic);
+  * *tight*: a saturating (Geman-McClure, σ = 1.5 cm) pull of every body vertex onto the
+    nearest clothing point — it touches where the clothing is tight and saturates, so gives
+    nothing, under wide clothing;
+  * *clothing→body*: a Geman-McClure (σ = 3 cm) distance of every clothing vertex to the
+    nearest body vertex — centres limbs in loose sleeves and skirts without inflating them;
+  * a pose prior (stiffer for spine and neck), joint limits (bounds on rotation-vector
+    components per bone), a weak pull of the phenotypes to Anny's mean, and across frames a
+    penalty on the second difference of pose and translation (temporal smoothness).
+- **Schedule**: frame 0 (both yaws, then the full pose); tracking frame by frame from the
+  previous frame with constant-velocity extrapolation; then the shape fitted jointly on key
+  frames spread over the sequence, and a whole-sequence smoothing pass over chunks of frames
+  with the temporal term.
+
+The loops here run over optimisation iterations and over tracked frames (each frame starts
+from the last): both inherent. Everything inside an iteration is batched over frames and
+vertices.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+
+from clothlayer.body.anny_model import AnnyBody
+from clothlayer.errors import ValidationError
+from clothlayer.sequence import BodySequence, MeshSequence
+from clothlayer.typed import BoolArray, FloatArray, IntArray
+
+#: Bones fitted (the rest keep Anny's standard pose): the ones that move a body's silhouette.
+FITTED_BONES = (
+    "root", "spine05", "spine03", "spine01", "neck01", "head",
+    "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R", "lowerleg01.R", "foot.R",
+    "clavicle.L", "upperarm01.L", "lowerarm01.L", "wrist.L",
+    "clavicle.R", "upperarm01.R", "lowerarm01.R", "wrist.R",
+)
+
+#: Rotation-vector component bounds (radians) per bone: (low xyz, high xyz). Read off Anny's
+#: local-ref axes (world-aligned): X bends in the sagittal plane (negative swings a thigh
+#: forward, positive bends a knee), Y rolls about the forward axis, Z twists about the vertical.
+JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "spine05": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "spine03": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "spine01": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "neck01": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
+    "head": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
+    "upperleg01.L": ((-2.0, -0.5, -0.7), (0.8, 0.9, 0.7)),
+    "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.5, 0.7)),
+    "lowerleg01.L": ((-0.05, -0.15, -0.3), (2.5, 0.15, 0.3)),
+    "lowerleg01.R": ((-0.05, -0.15, -0.3), (2.5, 0.15, 0.3)),
+    "foot.L": ((-0.8, -0.4, -0.4), (0.8, 0.4, 0.4)),
+    "foot.R": ((-0.8, -0.4, -0.4), (0.8, 0.4, 0.4)),
+    "clavicle.L": ((-0.4, -0.4, -0.4), (0.4, 0.4, 0.4)),
+    "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.4, 0.4)),
+    "upperarm01.L": ((-2.0, -1.5, -1.5), (2.0, 1.5, 1.5)),
+    "upperarm01.R": ((-2.0, -1.5, -1.5), (2.0, 1.5, 1.5)),
+    "lowerarm01.L": ((-2.5, -0.6, -1.5), (0.1, 0.6, 1.5)),
+    "lowerarm01.R": ((-2.5, -0.6, -1.5), (0.1, 0.6, 1.5)),
+    "wrist.L": ((-1.0, -0.6, -0.6), (1.0, 0.6, 0.6)),
+    "wrist.R": ((-1.0, -0.6, -0.6), (1.0, 0.6, 0.6)),
+}
+
+#: Pose-prior weight per bone (spine and neck stiffer: they otherwise absorb fitting error).
+_PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, "head": 3.0,
+                 "clavicle.L": 4.0, "clavicle.R": 4.0, "wrist.L": 1.0, "wrist.R": 1.0}
+
+#: A body vertex further than this outside the clothing counts as "outside" in the report.
+OUTSIDE_REPORT_M = 0.005
+
+
+@dataclass(frozen=True)
+class EstimationOptions:
+    """Hyper-parameters of :func:`estimate_body` (stored untouched).
+
+    Attributes
+    ----------
+    init_iterations : int
+        Adam steps on frame 0 per yaw candidate (global pose and shape), then the full pose.
+    track_iterations : int
+        Adam steps per tracked frame.
+    refine_iterations : int
+        Adam steps of the key-frame shape fit and of each smoothing chunk.
+    key_frames : int
+        Frames the shape is fitted on jointly.
+    chunk : int
+        Frames per chunk of the smoothing pass.
+    learning_rate : float
+    margin : float
+        Metres the body keeps inside the clothing.
+    weights : dict of str to float
+        Weights of the terms ``outside``, ``tight``, ``cloth``, ``prior``, ``limits``,
+        ``temporal``, ``shape``.
+    threads : int
+        torch threads (the machines are shared).
+    hand_weight : float
+        Weight of hand vertices in the body-side terms: captured hands are blobs that
+        Anny's spread fingers poke out of (FACTS), so they count 10 % by default; 1 for
+        data whose hands are modelled (synthetic captures).
+    """
+
+    init_iterations: int = 120
+    track_iterations: int = 50
+    refine_iterations: int = 150
+    key_frames: int = 8
+    chunk: int = 24
+    learning_rate: float = 0.03
+    margin: float = 0.003
+    weights: dict[str, float] = field(default_factory=lambda: {
+        "outside": 80.0, "tight": 1.0, "cloth": 1.0, "prior": 0.02, "limits": 50.0,
+        "temporal": 5.0, "shape": 0.01,
+    })
+    threads: int = 2
+    hand_weight: float = 0.1
+
+
+@dataclass(frozen=True)
+class BodyEstimate:
+    """The fitted body and how well it sits inside the clothing.
+
+    Attributes
+    ----------
+    body : BodySequence
+        One shape, a pose and translation per frame, on the fitted body model.
+    vertices : (T, V, 3) float64
+        The posed body meshes.
+    outside_fraction : (T,) float64
+        Per frame, the fraction of non-hand body vertices more than 5 mm outside the
+        clothing (hands are left out: Anny's fingers are not fitted).
+    outside_max_mm : (T,) float64
+        Per frame, the furthest a non-hand body vertex pokes out of the clothing, mm.
+    yaw : float
+        The facing found at initialisation, radians about Z.
+    seconds : float
+        Wall time of the fit.
+    log : list of str
+        What the estimation did, for the job log.
+    """
+
+    body: BodySequence
+    vertices: FloatArray
+    outside_fraction: FloatArray
+    outside_max_mm: FloatArray
+    yaw: float
+    seconds: float
+    log: list[str]
+
+
+def vertex_normals(vertices: FloatArray, faces: IntArray) -> FloatArray:
+    """Outward unit vertex normals of every frame, oriented per connected component.
+
+    Normals are area-weighted face normals summed at vertices. Each connected component is
+    flipped if its normals point, on average, towards its own centroid, so open garments
+    (skirts) and meshes with inward winding both come out pointing outward.
+
+    Parameters
+    ----------
+    vertices : (T, n, 3) float
+    faces : (F, 3) int
+
+    Returns
+    -------
+    (T, n, 3) float64
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    tri = v[:, faces]  # (T, F, 3, 3)
+    fn = np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0])
+    n_v = v.shape[1]
+    scatter = sparse.csr_matrix(
+        (np.ones(faces.size), (faces.ravel(), np.repeat(np.arange(len(faces)), 3))),
+        shape=(n_v, len(faces)))
+    vn = np.stack([scatter @ fn[t] for t in range(len(v))])  # frames: a handful of products
+    # orientation per component, decided on frame 0
+    adj = sparse.csr_matrix((np.ones(faces.size * 2),
+                             (np.r_[faces[:, 0], faces[:, 1], faces[:, 2],
+                                    faces[:, 1], faces[:, 2], faces[:, 0]],
+                              np.r_[faces[:, 1], faces[:, 2], faces[:, 0],
+                                    faces[:, 0], faces[:, 1], faces[:, 2]])),
+                            shape=(n_v, n_v))
+    n_comp, label = connected_components(adj, directed=False)
+    counts = np.bincount(label, minlength=n_comp).astype(np.float64)
+    sums = np.stack([np.bincount(label, v[0, :, k], n_comp) for k in range(3)], 1)
+    centroid = sums / np.maximum(counts, 1)[:, None]
+    outward = np.einsum("nk,nk->n", v[0] - centroid[label], vn[0])
+    sign = np.where(np.bincount(label, outward, n_comp) < 0, -1.0, 1.0)
+    vn *= sign[label][None, :, None]
+    return np.asarray(vn / np.maximum(np.linalg.norm(vn, axis=-1, keepdims=True), 1e-12))
+
+
+def _horizontal_yaw(points: FloatArray) -> float:
+    """Yaw that turns the widest horizontal axis of ``points (n, 3)`` onto X."""
+    xy = points[:, :2] - points[:, :2].mean(0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    wide = vecs[:, -1]
+    return float(-np.arctan2(wide[1], wide[0]))
+
+
+class _Objective:
+    """The fitting objective over a batch of frames (see the module docstring)."""
+
+    def __init__(self, body: AnnyBody, clothing: FloatArray, normals: FloatArray,
+                 options: EstimationOptions, vertex_weight: FloatArray) -> None:
+        import torch
+
+        self.torch = torch
+        self.body = body
+        self.model = body.torch_model()
+        self.options = options
+        from scipy.spatial import cKDTree
+
+        self.cloth_np = np.ascontiguousarray(clothing, dtype=np.float64)
+        self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
+        self.trees = [cKDTree(c) for c in self.cloth_np]
+        self.normals = torch.from_numpy(np.ascontiguousarray(normals))
+        self.vertex_weight = torch.from_numpy(vertex_weight)
+        names = body.joint_names
+        self.bones = [names.index(b) for b in FITTED_BONES if b in names]
+        low = np.full((len(self.bones), 3), -np.pi)
+        high = np.full((len(self.bones), 3), np.pi)
+        prior = np.ones(len(self.bones))
+        for k, j in enumerate(self.bones):
+            name = names[j]
+            if name in JOINT_LIMITS:
+                low[k], high[k] = JOINT_LIMITS[name]
+            prior[k] = _PRIOR_WEIGHT.get(name, 1.0)
+        prior[0] = 0.0  # the root's orientation is free
+        self.low = torch.from_numpy(low)
+        self.high = torch.from_numpy(high)
+        self.prior = torch.from_numpy(prior)
+        self.n_joints = body.n_joints
+        #: Scales the outside penalty: kept low while the body is still being placed, so a
+        #: badly placed start does not shrink it into the clothing (FACTS, dresses).
+        self.outside_scale = 1.0
+        self.bone_index = torch.tensor(self.bones)
+        self.root_index = torch.tensor([0])
+        self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
+
+    def shape_dict(self, logits: Any) -> dict[str, Any]:
+        """Phenotypes in (0, 1) from unconstrained logits (one shape for every frame)."""
+        values = self.torch.sigmoid(logits)
+        return {n: values[i : i + 1] for i, n in enumerate(self.body.shape_names)}
+
+    def rest(self, logits: Any) -> tuple[Any, Any]:
+        """Rest vertices ``(1, V, 3)`` and rest bone poses ``(1, J, 4, 4)`` of a shape.
+
+        Anny's rest model (blend shapes and a Procrustes fit of the bone frames) costs more
+        than posing a batch of frames, so stages with a fixed shape compute it once.
+        """
+        torch = self.torch
+        m = self.model
+        identity = torch.eye(4, dtype=torch.float64).repeat(1, self.n_joints, 1, 1)
+        _, pheno, local, facial = m.get_tensor_inputs(identity, self.shape_dict(logits),
+                                                      None, None)
+        coeffs = m._get_phenotype_blendshape_coefficients(pheno, local, facial)
+        out = m.get_rest_model(coeffs)
+        return out["rest_vertices"], out["rest_bone_poses"]
+
+    def vertices(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> Any:
+        """Posed body vertices ``(B, V, 3)`` for fitted-bone rotation vectors ``(B, J', 3)``.
+
+        Linear blend skinning as one product with the dense (V, J) weights (FACTS: 75x
+        faster than a gather of per-vertex transforms).
+        """
+        import roma
+
+        torch = self.torch
+        b = pose.shape[0]
+        full = torch.zeros((b, self.n_joints, 3), dtype=torch.float64)
+        full = full.index_copy(1, self.bone_index, pose)
+        rot = roma.rotvec_to_rotmat(full)
+        col = torch.zeros((b, self.n_joints, 3, 1), dtype=torch.float64)
+        col = col.index_copy(1, self.root_index, trans[:, None, :, None])
+        bottom = torch.zeros((b, self.n_joints, 1, 4), dtype=torch.float64)
+        bottom[..., 0, 3] = 1.0
+        mats = torch.cat([torch.cat([rot, col], -1), bottom], -2)
+        rest_v, rest_poses = rest
+        transforms, _ = self.model.get_bone_transforms(mats, rest_poses)
+        blended = (self.dense_weights @ transforms[..., :3, :].reshape(b, self.n_joints, 12))
+        blended = blended.reshape(b, -1, 3, 4)
+        return (blended[..., :3] @ rest_v[0][None, :, :, None])[..., 0] + blended[..., 3]
+
+    def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any]:
+        """Nearest clothing vertex of each body vertex and nearest body vertex of each
+        clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once)."""
+        from scipy.spatial import cKDTree
+
+        nb = np.empty(verts.shape[:2], dtype=np.int64)
+        nc = np.empty((len(frames), self.cloth.shape[1]), dtype=np.int64)
+        for i, k in enumerate(frames):  # frames of the batch: a handful of tree queries
+            nb[i] = self.trees[int(k)].query(verts[i])[1]
+            nc[i] = cKDTree(verts[i]).query(self.cloth_np[int(k)])[1]
+        return self.torch.from_numpy(nb), self.torch.from_numpy(nc)
+
+    def __call__(self, frames: IntArray, pose: Any, trans: Any, logits: Any,
+                 rest: tuple[Any, Any], *, fixed_before: tuple[Any, Any] | None = None,
+                 ) -> tuple[Any, dict[str, float]]:
+        """Total loss of frames ``frames`` and its terms (floats, for logs)."""
+        torch = self.torch
+        o = self.options
+        w = o.weights
+        verts = self.vertices(pose, trans, rest)  # (B, V, 3)
+        cloth = self.cloth[frames]
+        normals = self.normals[frames]
+        nn_body, nn_cloth = self._nearest(frames, verts.detach().numpy())
+        c_at = torch.gather(cloth, 1, nn_body[..., None].expand(-1, -1, 3))
+        n_at = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
+        signed = ((verts - c_at) * n_at).sum(-1)  # > 0 outside
+        outside = torch.relu(signed + o.margin) / 0.01
+        e_out = (self.vertex_weight * outside**2).mean()
+        d_b = ((verts - c_at) ** 2).sum(-1)
+        e_tight = (self.vertex_weight * d_b / (d_b + 0.015**2)).mean()
+        b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
+        d_c = ((cloth - b_at) ** 2).sum(-1)
+        e_cloth = (d_c / (d_c + 0.03**2)).mean()
+        e_prior = (self.prior[None, :, None] * pose**2).sum((1, 2)).mean()
+        e_lim = ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2).sum() / len(
+            frames)
+        e_shape = ((torch.sigmoid(logits) - 0.5) ** 2).sum()
+        e_temp = torch.zeros((), dtype=torch.float64)
+        p_all, t_all = pose, trans
+        if fixed_before is not None:
+            p_all = torch.cat([fixed_before[0], pose], 0)
+            t_all = torch.cat([fixed_before[1], trans], 0)
+        if len(p_all) >= 3:
+            acc_p = p_all[2:] - 2 * p_all[1:-1] + p_all[:-2]
+            acc_t = (t_all[2:] - 2 * t_all[1:-1] + t_all[:-2]) / 0.01
+            e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
+        total = (self.outside_scale * w["outside"] * e_out + w["tight"] * e_tight
+                 + w["cloth"] * e_cloth + w["prior"] * e_prior + w["limits"] * e_lim
+                 + w["shape"] * e_shape                 + w["temporal"] * e_temp)
+        terms = {k: float(v.detach()) for k, v in (
+            ("outside", e_out), ("tight", e_tight), ("cloth", e_cloth), ("prior", e_prior),
+            ("limits", e_lim), ("temporal", e_temp))}
+        return total, terms
+
+
+def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: FloatArray,
+          logits: FloatArray, iterations: int, *, fit_shape: bool, fit_pose: bool = True,
+          lr: float, fixed_before: tuple[FloatArray, FloatArray] | None = None,
+          ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """Adam on a batch of frames; the loop runs over iterations (inherent)."""
+    import torch
+
+    p = torch.tensor(pose, dtype=torch.float64, requires_grad=True)
+    # translation optimised in decimetres: an Adam step then moves it ~lr/10 m, not lr m
+    t_dm = torch.tensor(np.asarray(trans) * 10.0, dtype=torch.float64, requires_grad=True)
+    t = t_dm / 10.0
+    s = torch.tensor(logits, dtype=torch.float64, requires_grad=fit_shape)
+    params = [t_dm] + ([p] if fit_pose else []) + ([s] if fit_shape else [])
+    if not fit_pose:  # global stage: only the root rotation moves
+        p = torch.tensor(pose, dtype=torch.float64)
+        root = torch.tensor(pose[:, :1], dtype=torch.float64, requires_grad=True)
+        params.append(root)
+    opt = torch.optim.Adam(params, lr=lr)
+    # linear decay to 10 %: Adam at a constant rate ends every stage jittering
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda i: 1.0 - 0.9 * i / max(iterations - 1, 1))
+    fixed = None
+    if fixed_before is not None:
+        fixed = (torch.from_numpy(fixed_before[0]), torch.from_numpy(fixed_before[1]))
+    loss_value = float("inf")
+    fixed_rest = None
+    if not fit_shape:
+        with torch.no_grad():
+            fixed_rest = objective.rest(s)
+    for _ in range(iterations):
+        opt.zero_grad()
+        t = t_dm / 10.0
+        p_use = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
+        rest = fixed_rest if fixed_rest is not None else objective.rest(s)
+        loss, _ = objective(frames, p_use, t, s, rest, fixed_before=fixed)
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        sched.step()
+        loss_value = float(loss.detach())
+    with torch.no_grad():
+        t = t_dm / 10.0
+        p_out = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
+        final, _ = objective(frames, p_out, t, s, objective.rest(s), fixed_before=fixed)
+    return (p_out.detach().numpy().copy(), t.detach().numpy().copy(),
+            s.detach().numpy().copy(), float(final) if np.isfinite(float(final)) else loss_value)
+
+
+def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
+    """Per-vertex weight of the body-side terms: ``weight`` on hands, 1 elsewhere."""
+    cols = [i for i, n in enumerate(body.joint_names)
+            if n.startswith(("finger", "metacarpal", "wrist"))]
+    share = np.asarray(body.skinning_weights[:, cols].sum(axis=1)).ravel()
+    return np.asarray(np.where(share > 0.5, weight, 1.0), dtype=np.float64)
+
+
+def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: FloatArray,
+                   threshold: float = OUTSIDE_REPORT_M, mask: BoolArray | None = None,
+                   ) -> tuple[FloatArray, FloatArray]:
+    """How far the body pokes out of the clothing, per frame.
+
+    The signed distance of a body vertex is its offset from the nearest clothing vertex
+    along that vertex's outward normal (positive outside).
+
+    Parameters
+    ----------
+    body_vertices : (T, V, 3) float
+    clothing : (T, n, 3) float
+    normals : (T, n, 3) float
+        Outward clothing normals (:func:`vertex_normals`).
+    threshold : float
+        Metres beyond which a vertex counts as outside.
+    mask : (V,) bool, optional
+        The body vertices counted (default all).
+
+    Returns
+    -------
+    fraction : (T,) float64
+        Fraction of body vertices more than ``threshold`` outside.
+    max_mm : (T,) float64
+        The largest signed distance, mm (negative when the body is inside everywhere).
+    """
+    from scipy.spatial import cKDTree
+
+    frac = np.empty(len(body_vertices))
+    worst = np.empty(len(body_vertices))
+    for k in range(len(body_vertices)):  # one KD-tree per frame
+        _, idx = cKDTree(clothing[k]).query(body_vertices[k])
+        s = np.einsum("vk,vk->v", body_vertices[k] - clothing[k][idx], normals[k][idx])
+        if mask is not None:
+            s = s[np.asarray(mask, dtype=bool)]
+        frac[k] = float((s > threshold).mean())
+        worst[k] = float(s.max() * 1000.0)
+    return frac, worst
+
+
+def estimate_body(
+    clothing: MeshSequence, body: AnnyBody, options: EstimationOptions | None = None, *,
+    progress: Callable[[str], None] | None = None,
+) -> BodyEstimate:
+    """Fit one Anny shape and a pose and translation per frame inside a clothed sequence.
+
+    Parameters
+    ----------
+    clothing : MeshSequence
+        The dressed actor in the library frame (metres, Z-up; convert with
+        :func:`clothlayer.units.resolve_units_and_axis` and
+        :func:`clothlayer.sequence.to_canonical_frame`). Any facing and position.
+    body : AnnyBody
+        The body model to fit (its topology sets the cost: ``anny`` for production,
+        ``notoes_collapse10pc`` for tests).
+    options : EstimationOptions, optional
+    progress : callable, optional
+        Receives one line per stage, for a job log.
+
+    Returns
+    -------
+    BodyEstimate
+    """
+    import torch
+
+    o = options or EstimationOptions()
+    started = time.perf_counter()
+    log: list[str] = []
+
+    def say(line: str) -> None:
+        log.append(line)
+        if progress is not None:
+            progress(line)
+
+    prev_threads = torch.get_num_threads()
+    torch.set_num_threads(o.threads)
+    try:
+        cloth = clothing.vertices
+        n_t = clothing.n_frames
+        height = float(cloth[0, :, 2].max() - cloth[0, :, 2].min())
+        if not 0.5 < height < 2.6:
+            raise ValidationError(
+                f"the clothed person is {height:.3f} m tall; expected metres, Z-up",
+                file=clothing.source or None, frame=0, field="vertices", value=height)
+        normals = vertex_normals(cloth, clothing.faces)
+        obj = _Objective(body, cloth, normals, o, _hand_weight(body, o.hand_weight))
+        n_b = len(obj.bones)
+        logits: FloatArray = np.zeros(len(body.shape_names))
+        rest = body.posed_vertices({}, *body.zero_pose(1))[0]
+        centre = cloth[:, :, :2].mean(1)
+        trans = np.zeros((n_t, 3))
+        trans[:, :2] = centre
+        trans[:, 2] = cloth[:, :, 2].min(1) - rest[:, 2].min()
+
+        # 1. frame 0: the facing (yaw or yaw + 180°) with a weak outside penalty and the
+        #    neutral shape, then the full pose with the penalty at full strength
+        yaw0 = _horizontal_yaw(cloth[0])
+        best: tuple[float, FloatArray, FloatArray, float] | None = None
+        f0 = np.array([0])
+        obj.outside_scale = 0.05
+        for yaw in (yaw0, yaw0 + np.pi):
+            pose = np.zeros((1, n_b, 3))
+            pose[0, 0, 2] = yaw
+            p, t, _, loss = _adam(obj, f0, pose, trans[:1], logits, o.init_iterations // 2,
+                                  fit_shape=False, fit_pose=False, lr=o.learning_rate)
+            say(f"init: yaw {np.degrees(yaw):.1f} deg -> loss {loss:.4f}")
+            if best is None or loss < best[0]:
+                best = (loss, p, t, yaw)
+        assert best is not None
+        _, p0, t0, yaw_best = best
+        for scale in (0.2, 1.0):
+            obj.outside_scale = scale
+            p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
+                                    fit_shape=False, lr=o.learning_rate)
+        p0, t0, logits, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
+                                     fit_shape=True, lr=o.learning_rate)
+        say(f"init: frame 0 fitted, yaw {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")
+
+        # 2. tracking, frame by frame from the previous one (constant-velocity start)
+        pose_all = np.zeros((n_t, n_b, 3))
+        pose_all[0] = p0[0]
+        trans[0] = t0[0]
+        track_start = time.perf_counter()
+        for k in range(1, n_t):
+            guess_p = pose_all[k - 1] + (pose_all[k - 1] - pose_all[k - 2] if k >= 2 else 0.0)
+            move = centre[k] - centre[k - 1]
+            guess_t = trans[k - 1] + np.array([move[0], move[1], 0.0])
+            before = (pose_all[max(k - 2, 0):k], trans[max(k - 2, 0):k]) if k >= 2 else None
+            p, t, _, _ = _adam(obj, np.array([k]), guess_p[None], guess_t[None], logits,
+                               o.track_iterations, fit_shape=False, lr=o.learning_rate,
+                               fixed_before=before)
+            pose_all[k], trans[k] = p[0], t[0]
+        per_frame = (time.perf_counter() - track_start) / max(n_t - 1, 1)
+        say(f"tracking: {n_t - 1} frames, {per_frame:.2f} s per frame")
+
+        # 3. one shape for the sequence, fitted jointly on key frames
+        keys = np.unique(np.linspace(0, n_t - 1, min(o.key_frames, n_t)).astype(int))
+        p, t, logits, loss = _adam(obj, keys, pose_all[keys], trans[keys], logits,
+                                   o.refine_iterations, fit_shape=True, lr=o.learning_rate)
+        pose_all[keys], trans[keys] = p, t
+        say(f"shape: fitted on {len(keys)} key frames, loss {loss:.4f}")
+
+        # 4. whole-sequence smoothing pass, chunk by chunk with the temporal term
+        for start in range(0, n_t, o.chunk):
+            frames = np.arange(start, min(start + o.chunk, n_t))
+            before = (pose_all[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
+                if start >= 2 else None
+            p, t, _, loss = _adam(obj, frames, pose_all[frames], trans[frames], logits,
+                                  o.refine_iterations, fit_shape=False, lr=o.learning_rate / 2,
+                                  fixed_before=before)
+            pose_all[frames], trans[frames] = p, t
+        say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")
+
+        full = np.zeros((n_t, body.n_joints, 3))
+        full[:, obj.bones] = pose_all
+        shape = {n: float(v) for n, v in zip(body.shape_names,
+                                              1 / (1 + np.exp(-logits)), strict=True)}
+        verts = body.posed_vertices(shape, full, trans)
+        frac, worst = outside_report(verts, cloth, normals, mask=_hand_weight(body, 0.0) > 0)
+        seconds = time.perf_counter() - started
+        say(f"done in {seconds:.1f} s: {100 * frac.mean():.2f} % of non-hand body vertices > 5 mm "
+            f"outside on average (worst frame {100 * frac.max():.2f} %)")
+        seq = BodySequence(shape=shape, pose=full, translation=trans, model=body.name,
+                           source=clothing.source)
+        return BodyEstimate(seq, verts, frac, worst, float(yaw_best), seconds, log)
+    finally:
+        torch.set_num_threads(prev_threads)
