@@ -675,9 +675,13 @@ components:
       additionalProperties: false
       properties:
         body_upload_id:
-          description: a finished upload of the body (.npz, see docs/dataset-format.md)
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: 'a finished upload of the body (.npz, see docs/dataset-format.md); omit it for
+            a raw capture: the body is then estimated under the clothing (the clothing must be the whole
+            dressed person)'
           title: Body Upload Id
-          type: string
         clothing_upload_id:
           description: 'a finished upload: OBJ/PLY zip or tar, NPZ, PC2'
           title: Clothing Upload Id
@@ -722,7 +726,9 @@ components:
           title: Rest Mesh Upload Id
         units:
           default: m
+          description: '''auto'': detected from the person''s size (logged)'
           enum:
+          - auto
           - m
           - cm
           - mm
@@ -730,7 +736,9 @@ components:
           type: string
         up_axis:
           default: z
+          description: '''auto'': the person''s longest extent (logged)'
           enum:
+          - auto
           - y
           - z
           title: Up Axis
@@ -738,7 +746,6 @@ components:
       required:
       - name
       - clothing_upload_id
-      - body_upload_id
       title: SequenceCreate
       type: object
     SequenceRead:
@@ -750,6 +757,12 @@ components:
         id:
           title: Id
           type: string
+        metadata:
+          additionalProperties: true
+          description: 'how the sequence was ingested: parameters, units, and for an estimated body its
+            model and per-frame outside_fraction / outside_max_mm'
+          title: Metadata
+          type: object
         n_frames:
           anyOf:
           - type: integer
@@ -784,6 +797,18 @@ components:
     SequencesAdd:
       additionalProperties: false
       properties:
+        body_model:
+          default: anny:anny
+          description: body model fitted to sequences without a body upload ('anny:<topology>')
+          title: Body Model
+          type: string
+        estimation:
+          additionalProperties: true
+          description: 'body-estimation options (clothlayer EstimationOptions: init_iterations, track_iterations,
+            refine_iterations, key_frames, chunk, learning_rate, margin, weights, threads, hand_weight);
+            unknown ones are refused'
+          title: Estimation
+          type: object
         sequences:
           items:
             $ref: '#/components/schemas/SequenceCreate'

@@ -129,15 +129,19 @@ class DatasetCreate(Strict):
 class SequenceCreate(Strict):
     name: str = Field(pattern=NAME_PATTERN)
     clothing_upload_id: str = Field(description="a finished upload: OBJ/PLY zip or tar, NPZ, PC2")
-    body_upload_id: str = Field(description="a finished upload of the body (.npz, see "
-                                            "docs/dataset-format.md)")
+    body_upload_id: str | None = Field(
+        default=None, description="a finished upload of the body (.npz, see "
+        "docs/dataset-format.md); omit it for a raw capture: the body is then estimated under "
+        "the clothing (the clothing must be the whole dressed person)")
     rest_mesh_upload_id: str | None = Field(default=None, description="rest mesh for PC2 caches")
     format: Literal["zip", "tar", "npz", "pc2"] | None = Field(
         default=None, description="clothing file format; default: from the upload's filename"
     )
     fps: float | None = Field(default=None, gt=0, le=1000)
-    units: Literal["m", "cm", "mm"] = "m"
-    up_axis: Literal["y", "z"] = "z"
+    units: Literal["auto", "m", "cm", "mm"] = Field(
+        default="m", description="'auto': detected from the person's size (logged)")
+    up_axis: Literal["auto", "y", "z"] = Field(
+        default="z", description="'auto': the person's longest extent (logged)")
     parameters: dict[str, float | list[float]] = Field(
         default_factory=dict, description="per-sequence semantic parameters (material, fit...)"
     )
@@ -145,6 +149,13 @@ class SequenceCreate(Strict):
 
 class SequencesAdd(Strict):
     sequences: list[SequenceCreate] = Field(min_length=1, max_length=1000)
+    body_model: str = Field(
+        default="anny:anny", description="body model fitted to sequences without a body "
+        "upload ('anny:<topology>')")
+    estimation: dict[str, Any] = Field(
+        default_factory=dict, description="body-estimation options (clothlayer "
+        "EstimationOptions: init_iterations, track_iterations, refine_iterations, key_frames, "
+        "chunk, learning_rate, margin, weights, threads, hand_weight); unknown ones are refused")
 
 
 class BundleAdd(Strict):
@@ -159,6 +170,11 @@ class SequenceRead(Read):
     n_frames: int | None
     n_vertices: int | None
     created_at: datetime
+    # read from the row's ``source`` (``metadata`` is SQLAlchemy's own attribute on a model)
+    metadata: dict[str, Any] = Field(
+        default_factory=dict, validation_alias="source",
+        description="how the sequence was ingested: parameters, units, and for an estimated "
+        "body its model and per-frame outside_fraction / outside_max_mm")
 
 
 class DatasetRead(Read):

@@ -50,10 +50,11 @@ def get_dataset(dataset_id: str, session: SessionDep, principal: CurrentPrincipa
 
 
 def _answer(session: SessionDep, runtime: RuntimeDep, principal: CurrentPrincipal,
-            dataset_id: str, job: Job, size: int, response: Response) -> IngestAccepted:
-    """Small ingests are answered with their outcome; large ones with the job (202)."""
+            dataset_id: str, job: Job, size: int | None, response: Response) -> IngestAccepted:
+    """Small ingests are answered with their outcome; large ones (or ones that estimate a
+    body: ``size`` None) with the job (202)."""
     session.commit()  # the job's message is sent on commit; then we may wait for it
-    if size <= SYNC_INGEST_MAX_BYTES:
+    if size is not None and size <= SYNC_INGEST_MAX_BYTES:
         done = jobs.wait_for_job(runtime.read_session_factory, job.id,
                                  runtime.settings.sync_wait_seconds)
         if done.state == "failed" and done.error and done.error.get("code") == "invalid_data":
@@ -72,7 +73,7 @@ def add_sequences(dataset_id: str, body: SequencesAdd, response: Response, sessi
                   queue: QueueDep, settings: SettingsDep, runtime: RuntimeDep,
                   principal: CurrentPrincipal) -> IngestAccepted:
     job, size = datasets.add_sequences(session, queue, principal.scope, settings, dataset_id,
-                                       body.sequences)
+                                       body)
     return _answer(session, runtime, principal, dataset_id, job, size, response)
 
 

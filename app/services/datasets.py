@@ -5,15 +5,24 @@ Ingest reads every sequence with the core's readers (``clothlayer.formats``), wh
 canonical arrays (``write_sequence_npz``). It is all or nothing: if any sequence of the request is
 refused, the job fails listing every problem with its file and frame, and no sequence of it is
 stored — a bad sequence never reaches a model.
+
+A sequence uploaded without a body is a raw capture of the dressed person: its units and up
+axis are resolved (declared or detected, the sentence goes to the job log), it is converted to
+metres Z-up, its height checked, and then — once every sequence of the request has been read,
+so a bad file fails the request before minutes of fitting — the body is estimated under the
+clothing (``clothlayer.estimation``) and stored as the sequence's canonical body, with how far
+it pokes out of the clothing per frame in the sequence's metadata.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import os
 import tempfile
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +35,22 @@ from app.queue import JobQueue
 from app.repositories import datasets as repo
 from app.repositories import uploads as uploads_repo
 from app.repositories.scope import Scope
-from app.schemas import DatasetCreate, SequenceCreate
+from app.schemas import DatasetCreate, SequencesAdd
 from app.services import jobs, uploads
 from app.services.jobs import JobContext, Recorder, handler
 from app.settings import Settings
 from models_store import sha256_file
 
 CLOTHING_SUFFIXES = {"zip": ".zip", "tar": ".tar", "npz": ".npz", "pc2": ".pc2"}
+
+#: A body estimate whose mean share of body vertices > 5 mm outside the clothing exceeds this
+#: gets a warning in the job log (issue 4's bound).
+OUTSIDE_WARNING_FRACTION = 0.02
+
+#: Job progress reached when the estimator reports each stage (its ``progress`` lines start
+#: with these words); the stages' costs are roughly init 20 %, tracking 40 %, refinement 40 %.
+_ESTIMATION_STAGES = {"init:": 0.2, "tracking:": 0.6, "shape:": 0.75, "smoothing:": 0.95,
+                      "done": 1.0}
 
 
 class IngestRejected(AppError):
@@ -81,11 +99,73 @@ def _upload_size(session: Session, scope: Scope, settings: Settings, upload_id: 
     return path.stat().st_size
 
 
+def estimation_options(values: dict[str, Any]) -> Any:
+    """``clothlayer.estimation.EstimationOptions`` from a request's dict, refusing by name.
+
+    Unknown options and out-of-range values raise a ``ValidationError`` whose field is
+    ``estimation.<name>`` (a 422 before any job is queued). ``weights`` are merged into the
+    defaults, so one weight can be changed alone. ``clothlayer.estimation`` imports no torch at
+    module level, so the web layer may call this.
+    """
+    from clothlayer.errors import ValidationError
+    from clothlayer.estimation import EstimationOptions
+
+    defaults = EstimationOptions()
+    fields = {f.name: getattr(defaults, f.name) for f in dataclasses.fields(EstimationOptions)}
+    for name in sorted(values):
+        if name not in fields:
+            raise ValidationError(f"unknown estimation option; known: {sorted(fields)}",
+                                  field=f"estimation.{name}", value=name)
+    merged = dict(values)
+    if "weights" in merged:
+        weights = merged["weights"]
+        if not isinstance(weights, dict) or any(
+                k not in defaults.weights or not _number(v) or v < 0
+                for k, v in weights.items()):
+            raise ValidationError(
+                f"weights must map some of {sorted(defaults.weights)} to numbers >= 0",
+                field="estimation.weights", value=weights)
+        merged["weights"] = {**defaults.weights, **weights}
+    for name, value in merged.items():
+        default = fields[name]
+        if isinstance(default, int) and not (isinstance(value, int) and not isinstance(
+                value, bool) and value >= 1):
+            raise ValidationError("must be an integer >= 1", field=f"estimation.{name}",
+                                  value=value)
+        if isinstance(default, float) and not (_number(value) and value >= 0):
+            raise ValidationError("must be a number >= 0", field=f"estimation.{name}",
+                                  value=value)
+    return EstimationOptions(**merged)
+
+
+def _number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _check_body_model(name: str) -> None:
+    from clothlayer.body.anny_model import parse_body_model_name
+    from clothlayer.errors import ValidationError
+
+    try:
+        parse_body_model_name(name)
+    except ValidationError as exc:
+        raise ValidationError(exc.message, field="body_model", value=name) from None
+
+
 def add_sequences(
     session: Session, queue: JobQueue, scope: Scope, settings: Settings, dataset_id: str,
-    items: list[SequenceCreate],
-) -> tuple[Job, int]:
-    """Queue the ingest of sequences from finished uploads; return the job and bytes to read."""
+    request: SequencesAdd,
+) -> tuple[Job, int | None]:
+    """Queue the ingest of sequences from finished uploads.
+
+    Returns the job and the bytes it reads, or None for the size when a body is to be
+    estimated (minutes of fitting: the request should not wait for it).
+    """
+    items = request.sequences
+    estimate = any(item.body_upload_id is None for item in items)
+    if estimate:
+        _check_body_model(request.body_model)
+        estimation_options(request.estimation)
     dataset = get_dataset(session, scope, dataset_id)
     existing = repo.sequence_names(session, dataset.id)
     names = [item.name for item in items]
@@ -97,10 +177,14 @@ def add_sequences(
         for upload_id in (item.clothing_upload_id, item.body_upload_id, item.rest_mesh_upload_id):
             if upload_id is not None:
                 total += _upload_size(session, scope, settings, upload_id)
-    job = jobs.create_job(session, queue, studio_id=dataset.studio_id, kind="ingest", params={
+    params: dict[str, Any] = {
         "dataset_id": dataset.id, "sequences": [item.model_dump() for item in items],
-    })
-    return job, total
+    }
+    if estimate:
+        params.update(body_model=request.body_model, estimation=dict(request.estimation))
+    job = jobs.create_job(session, queue, studio_id=dataset.studio_id, kind="ingest",
+                          params=params)
+    return job, None if estimate else total
 
 
 def add_bundle(
@@ -150,11 +234,31 @@ def _clothing_name(spec: dict[str, Any], filename: str) -> str:
     return f"clothing{CLOTHING_SUFFIXES[fmt]}"
 
 
+@dataclass
+class _Raw:
+    """A bodiless sequence read and converted to metres Z-up, waiting for its body."""
+
+    name: str
+    clothing: Any
+    parameters: dict[str, Any]
+    metadata: dict[str, Any]
+
+
 def _read_spec(session: Session, ctx: JobContext, spec: dict[str, Any]) -> Any:
+    """The sequence of one request item: a core ``Sequence``, or a :class:`_Raw` capture."""
     from clothlayer import formats
     from clothlayer.sequence import Sequence
 
     clothing_path, clothing_filename = _upload_path(session, ctx, spec["clothing_upload_id"])
+    if spec.get("body_upload_id") is None:
+        with _named(clothing_path, _clothing_name(spec, clothing_filename)) as cloth_file:
+            # as stored: the units and axis are resolved on the raw positions below
+            raw = formats.read_mesh_sequence(cloth_file, fps=spec.get("fps"), units="m",
+                                             up_axis="z")
+        return _canonical_capture(ctx, spec, raw)
+    if spec.get("units") == "auto" or spec.get("up_axis") == "auto":
+        raise InvalidRequest("units and up_axis 'auto' are for raw captures (no body upload):"
+                             " declare them for a garment with its body")
     body_path, _ = _upload_path(session, ctx, spec["body_upload_id"])
     with contextlib.ExitStack() as stack:
         rest = None
@@ -172,6 +276,52 @@ def _read_spec(session: Session, ctx: JobContext, spec: dict[str, Any]) -> Any:
         body = formats.read_body(stack.enter_context(_named(body_path, "body.npz")))
     return Sequence(name=spec["name"], clothing=clothing, body=body,
                     parameters=dict(spec.get("parameters") or {}))
+
+
+def _canonical_capture(ctx: JobContext, spec: dict[str, Any], raw: Any) -> _Raw:
+    from clothlayer.sequence import check_person_height, to_canonical_frame
+    from clothlayer.units import resolve_units_and_axis
+
+    units, up_axis, message = resolve_units_and_axis(
+        raw.vertices, spec.get("units", "m"), spec.get("up_axis", "z"))
+    ctx.log(f"{spec['name']}: {message}", "warning" if "warning" in message else "info")
+    clothing = raw.with_vertices(to_canonical_frame(raw.vertices, units, up_axis))
+    height = check_person_height(clothing.vertices, source=clothing.source or None)
+    return _Raw(spec["name"], clothing, dict(spec.get("parameters") or {}), {
+        "units": units, "up_axis": up_axis, "height_m": round(height, 4),
+    })
+
+
+def _estimate(ctx: JobContext, raw: _Raw, body_model: Any, options: Any, index: int,
+              count: int) -> Any:
+    """Fit the body under ``raw``'s clothing: a progress-reporting, cancellable stage."""
+    from clothlayer.estimation import estimate_body
+    from clothlayer.sequence import Sequence
+
+    def progress(line: str) -> None:
+        ctx.log(f"{raw.name}: estimation {line}")
+        done = next((f for word, f in _ESTIMATION_STAGES.items() if line.startswith(word)), 0.0)
+        ctx.progress("estimating body", (index + done) / count, force=True)
+        ctx.check()  # raising here stops the estimator between its stages
+
+    ctx.check()
+    ctx.progress("estimating body", index / count, force=True)
+    est = estimate_body(raw.clothing, body_model, options, progress=progress)
+    mean = float(est.outside_fraction.mean())
+    if mean > OUTSIDE_WARNING_FRACTION:
+        ctx.log(f"{raw.name}: the estimated body is more than 5 mm outside the clothing on "
+                f"{100 * mean:.2f} % of its vertices on average (above "
+                f"{100 * OUTSIDE_WARNING_FRACTION:.0f} %); check the capture", "warning")
+    metadata = {**raw.metadata, "body": "estimated", "body_model": est.body.model,
+                "estimation": {
+                    "outside_fraction": [round(float(x), 6) for x in est.outside_fraction],
+                    "outside_max_mm": [round(float(x), 3) for x in est.outside_max_mm],
+                    "mean_outside_fraction": round(mean, 6),
+                    "seconds": round(float(est.seconds), 2),
+                }}
+    seq = Sequence(name=raw.name, clothing=raw.clothing, body=est.body,
+                   parameters=raw.parameters)
+    return seq, metadata
 
 
 def _problem(name: str, exc: Exception) -> dict[str, Any]:
@@ -219,45 +369,75 @@ def ingest(ctx: JobContext) -> Recorder:
     if problems:
         raise IngestRejected({"message": f"{len(problems)} sequence(s) refused; nothing was "
                               "stored", "problems": problems})
-    written: list[tuple[Any, Path, str]] = []
+    ready = _estimate_bodies(ctx, loaded)
+    written: list[tuple[Any, Path, str, dict[str, Any]]] = []
     try:
-        for i, seq in enumerate(loaded):
+        for i, (seq, metadata) in enumerate(ready):
             ctx.check()
-            ctx.progress("writing", i / max(len(loaded), 1))
+            ctx.progress("writing", i / max(len(ready), 1))
             final = out_dir / f"{_new_id()}.npz"
             tmp = out_dir / f".{final.stem}.tmp.npz"
             formats.write_sequence_npz(tmp, seq)
             os.replace(tmp, final)
-            written.append((seq, final, sha256_file(final)))
+            written.append((seq, final, sha256_file(final), metadata))
     except BaseException:
-        _remove([p for _, p, _ in written])
+        _remove([p for _, p, _, _ in written])
         raise
 
     def record(session: Session) -> dict[str, Any]:
         try:
             taken = repo.sequence_names(session, dataset_id)
             clash = [{"sequence": s.name, "message": "name already used in the dataset",
-                      "field": "name", "value": s.name} for s, _, _ in written if s.name in taken]
+                      "field": "name", "value": s.name} for s, _, _, _ in written
+                     if s.name in taken]
             if clash:
                 raise IngestRejected({"message": "sequence names already used; nothing was "
                                       "stored", "problems": clash})
             rows = []
-            for seq, final, digest in written:
+            for seq, final, digest, metadata in written:
                 rows.append(repo.add_sequence(session, DatasetSequence(
                     id=final.stem, studio_id=studio_id, dataset_id=dataset_id, name=seq.name,
                     state="valid", ingest_job_id=ctx.job_id, created_at=utcnow(),
                     canonical_path=str(final.relative_to(ctx.settings.sequences_dir)),
                     sha256=digest, n_frames=int(seq.clothing.n_frames),
                     n_vertices=int(seq.clothing.n_vertices),
-                    source={"parameters": dict(seq.parameters)},
+                    source={"parameters": dict(seq.parameters), **metadata},
                 )))
         except BaseException:
-            _remove([p for _, p, _ in written])
+            _remove([p for _, p, _, _ in written])
             raise
         return {"dataset_id": dataset_id, "sequences": [r.id for r in rows],
                 "names": [r.name for r in rows]}
 
     return record
+
+
+def _estimate_bodies(ctx: JobContext, loaded: list[Any]) -> list[tuple[Any, dict[str, Any]]]:
+    """Every sequence with its metadata; raw captures get their estimated body here."""
+    from clothlayer.errors import ClothlayerError
+
+    raws = [item for item in loaded if isinstance(item, _Raw)]
+    if not raws:
+        return [(seq, {"body": "supplied"}) for seq in loaded]
+    from clothlayer.body.anny_model import load_body_model
+
+    options = estimation_options(ctx.params.get("estimation") or {})
+    body_model = load_body_model(ctx.params.get("body_model", "anny:anny"))
+    ctx.log(f"estimating the body of {len(raws)} sequence(s) on {body_model.name}")
+    out: list[tuple[Any, dict[str, Any]]] = []
+    problems: list[dict[str, Any]] = []
+    for item in loaded:
+        if not isinstance(item, _Raw):
+            out.append((item, {"body": "supplied"}))
+            continue
+        try:
+            out.append(_estimate(ctx, item, body_model, options, raws.index(item), len(raws)))
+        except ClothlayerError as exc:
+            problems.append(_problem(item.name, exc))
+    if problems:
+        raise IngestRejected({"message": f"{len(problems)} sequence(s) refused; nothing was "
+                              "stored", "problems": problems})
+    return out
 
 
 def _remove(paths: list[Path]) -> None:
