@@ -142,7 +142,7 @@ def _number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _check_body_model(name: str) -> None:
+def check_body_model(name: str) -> None:
     from clothlayer.body.anny_model import parse_body_model_name
     from clothlayer.errors import ValidationError
 
@@ -164,7 +164,7 @@ def add_sequences(
     items = request.sequences
     estimate = any(item.body_upload_id is None for item in items)
     if estimate:
-        _check_body_model(request.body_model)
+        check_body_model(request.body_model)
         estimation_options(request.estimation)
     dataset = get_dataset(session, scope, dataset_id)
     existing = repo.sequence_names(session, dataset.id)
@@ -343,8 +343,6 @@ def ingest(ctx: JobContext) -> Recorder:
         if dataset is None:
             raise NotFound("the dataset was deleted")
         dataset_id, studio_id = dataset.id, dataset.studio_id
-    out_dir = ctx.settings.sequences_dir / studio_id / dataset_id
-    out_dir.mkdir(parents=True, exist_ok=True)
     problems: list[dict[str, Any]] = []
     loaded: list[Any] = []
     ctx.progress("reading", 0.0, force=True)
@@ -370,6 +368,21 @@ def ingest(ctx: JobContext) -> Recorder:
         raise IngestRejected({"message": f"{len(problems)} sequence(s) refused; nothing was "
                               "stored", "problems": problems})
     ready = _estimate_bodies(ctx, loaded)
+    return store_sequences(ctx, dataset_id, studio_id, ready)
+
+
+def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
+                    ready: list[tuple[Any, dict[str, Any]]]) -> Recorder:
+    """Write each core ``Sequence``'s canonical arrays; the recorder adds their rows.
+
+    ``ready`` pairs each sequence with its metadata (kept in the row's ``source``, shown as the
+    sequence's ``metadata``). All or nothing: on any failure, every file written is removed.
+    Shared by the ingest and simulate jobs.
+    """
+    from clothlayer import formats
+
+    out_dir = ctx.settings.sequences_dir / studio_id / dataset_id
+    out_dir.mkdir(parents=True, exist_ok=True)
     written: list[tuple[Any, Path, str, dict[str, Any]]] = []
     try:
         for i, (seq, metadata) in enumerate(ready):
