@@ -820,6 +820,118 @@ components:
       - sequences
       title: SequencesAdd
       type: object
+    SimulatedDatasetCreate:
+      additionalProperties: false
+      description: 'A dataset of simulated skirts: every material x size on one body walking.'
+      properties:
+        around:
+          default: 48
+          description: 'skirt resolution: around'
+          maximum: 256.0
+          minimum: 8.0
+          title: Around
+          type: integer
+        body_model:
+          default: anny:anny
+          description: the collider ('anny:<topology>')
+          title: Body Model
+          type: string
+        description:
+          default: ''
+          maxLength: 5000
+          title: Description
+          type: string
+        iterations:
+          default: 5
+          maximum: 50.0
+          minimum: 1.0
+          title: Iterations
+          type: integer
+        materials:
+          description: 'preset names (clothlayer MATERIAL_PRESETS) or parameter maps such as {"preset":
+            "silk", "density": 0.1}; out-of-range values are refused'
+          items:
+            anyOf:
+            - type: string
+            - additionalProperties: true
+              type: object
+          maxItems: 32
+          minItems: 1
+          title: Materials
+          type: array
+        motion:
+          $ref: '#/components/schemas/WalkMotion'
+        name:
+          pattern: ^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$
+          title: Name
+          type: string
+        preroll_frames:
+          default: 20
+          maximum: 300.0
+          minimum: 0.0
+          title: Preroll Frames
+          type: integer
+        rings:
+          default: 16
+          description: 'skirt resolution: rings'
+          maximum: 128.0
+          minimum: 2.0
+          title: Rings
+          type: integer
+        shape:
+          additionalProperties:
+            type: number
+          description: Anny phenotypes in [0, 1] (checked by the job)
+          title: Shape
+          type: object
+        sizes:
+          items:
+            $ref: '#/components/schemas/SkirtSize'
+          maxItems: 32
+          minItems: 1
+          title: Sizes
+          type: array
+        substeps:
+          default: 10
+          maximum: 100.0
+          minimum: 1.0
+          title: Substeps
+          type: integer
+      required:
+      - name
+      title: SimulatedDatasetCreate
+      type: object
+    SimulationAccepted:
+      properties:
+        dataset:
+          $ref: '#/components/schemas/DatasetRead'
+        job:
+          $ref: '#/components/schemas/JobRead'
+      required:
+      - job
+      - dataset
+      title: SimulationAccepted
+      type: object
+    SkirtSize:
+      additionalProperties: false
+      description: A skirt's size as ratios to the body (``clothlayer.simulation.sized_skirt``'s ranges).
+      properties:
+        length:
+          default: 0.45
+          description: skirt length / waist-to-floor distance
+          maximum: 0.95
+          minimum: 0.1
+          title: Length
+          type: number
+        width:
+          default: 1.6
+          description: hem circumference / hip girth
+          maximum: 4.0
+          minimum: 1.0
+          title: Width
+          type: number
+      title: SkirtSize
+      type: object
     StudioCreate:
       additionalProperties: false
       properties:
@@ -995,6 +1107,30 @@ components:
       - dataset_hash
       - created_at
       title: VersionRead
+      type: object
+    WalkMotion:
+      additionalProperties: false
+      properties:
+        fps:
+          default: 30.0
+          exclusiveMinimum: 0.0
+          maximum: 240.0
+          title: Fps
+          type: number
+        frames:
+          default: 60
+          maximum: 600.0
+          minimum: 2.0
+          title: Frames
+          type: integer
+        speed:
+          default: 1.0
+          description: forward speed, m/s
+          maximum: 3.0
+          minimum: 0.0
+          title: Speed
+          type: number
+      title: WalkMotion
       type: object
     WhoAmI:
       properties:
@@ -1528,6 +1664,50 @@ paths:
                 $ref: '#/components/schemas/Error'
           description: 'internal error (codes: internal_error)'
       summary: Create Dataset
+      tags:
+      - datasets
+  /v1/datasets/simulated:
+    post:
+      description: A new dataset filled by a ``simulate`` job (every material x size, simulated).
+      operationId: create_simulated_dataset_v1_datasets_simulated_post
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/SimulatedDatasetCreate'
+        required: true
+      responses:
+        '202':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SimulationAccepted'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Create Simulated Dataset
       tags:
       - datasets
   /v1/datasets/{dataset_id}:

@@ -190,6 +190,47 @@ class DatasetList(BaseModel):
     items: list[DatasetRead]
 
 
+class SkirtSize(Strict):
+    """A skirt's size as ratios to the body (``clothlayer.simulation.sized_skirt``'s ranges)."""
+
+    length: float = Field(default=0.45, ge=0.1, le=0.95,
+                          description="skirt length / waist-to-floor distance")
+    width: float = Field(default=1.6, ge=1.0, le=4.0, description="hem circumference / hip girth")
+
+
+class WalkMotion(Strict):
+    frames: int = Field(default=60, ge=2, le=600)
+    fps: float = Field(default=30.0, gt=0, le=240)
+    speed: float = Field(default=1.0, ge=0.0, le=3.0, description="forward speed, m/s")
+
+
+class SimulatedDatasetCreate(Strict):
+    """A dataset of simulated skirts: every material x size on one body walking."""
+
+    name: str = Field(pattern=NAME_PATTERN)
+    description: str = Field(default="", max_length=5000)
+    body_model: str = Field(default="anny:anny", description="the collider ('anny:<topology>')")
+    shape: dict[str, float] = Field(default_factory=dict,
+                                    description="Anny phenotypes in [0, 1] (checked by the job)")
+    materials: list[str | dict[str, Any]] = Field(
+        default_factory=lambda: list[str | dict[str, Any]](["cotton"]), min_length=1, max_length=32,
+        description="preset names (clothlayer MATERIAL_PRESETS) or parameter maps such as "
+        "{\"preset\": \"silk\", \"density\": 0.1}; out-of-range values are refused")
+    sizes: list[SkirtSize] = Field(default_factory=lambda: [SkirtSize()], min_length=1,
+                                   max_length=32)
+    motion: WalkMotion = Field(default_factory=WalkMotion)
+    substeps: int = Field(default=10, ge=1, le=100)
+    iterations: int = Field(default=5, ge=1, le=50)
+    preroll_frames: int = Field(default=20, ge=0, le=300)
+    rings: int = Field(default=16, ge=2, le=128, description="skirt resolution: rings")
+    around: int = Field(default=48, ge=8, le=256, description="skirt resolution: around")
+
+
+class SimulationAccepted(BaseModel):
+    job: JobRead
+    dataset: DatasetRead
+
+
 class IngestAccepted(BaseModel):
     job: JobRead
     dataset: DatasetRead

@@ -14,8 +14,10 @@ from app.schemas import (
     JobRead,
     SequenceRead,
     SequencesAdd,
+    SimulatedDatasetCreate,
+    SimulationAccepted,
 )
-from app.services import datasets, jobs
+from app.services import datasets, jobs, simulation
 
 router = APIRouter(tags=["datasets"])
 
@@ -36,6 +38,15 @@ def _read(session: SessionDep, dataset: Dataset) -> DatasetRead:
 def create_dataset(body: DatasetCreate, session: SessionDep,
                    principal: CurrentPrincipal) -> DatasetRead:
     return _read(session, datasets.create_dataset(session, principal.own_scope, body))
+
+
+@router.post("/v1/datasets/simulated", response_model=SimulationAccepted,
+             status_code=status.HTTP_202_ACCEPTED)
+def create_simulated_dataset(body: SimulatedDatasetCreate, session: SessionDep, queue: QueueDep,
+                             principal: CurrentPrincipal) -> SimulationAccepted:
+    """A new dataset filled by a ``simulate`` job (every material x size, simulated)."""
+    dataset, job = simulation.create_simulated_dataset(session, queue, principal.own_scope, body)
+    return SimulationAccepted(job=JobRead.model_validate(job), dataset=_read(session, dataset))
 
 
 @router.get("/v1/datasets", response_model=DatasetList)

@@ -27,8 +27,8 @@ def _sleep(ctx: JobContext) -> Recorder:
 
 
 def _register_domain_handlers() -> None:
-    # The domain modules register their own kinds (ingest, train, synthesize).
-    from app.services import datasets, synthesis, training  # noqa: F401
+    # The domain modules register their own kinds (ingest, train, synthesize, simulate).
+    from app.services import datasets, simulation, synthesis, training  # noqa: F401
 
 
 _register_domain_handlers()

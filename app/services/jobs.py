@@ -43,6 +43,7 @@ KIND_QUEUES = {
     "sleep": "default",
     "ingest": "default",
     "train": "default",
+    "simulate": "default",
     "synthesize": "synthesis",
 }
 DIAGNOSTIC_KINDS = ("noop", "sleep")
