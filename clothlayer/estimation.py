@@ -116,6 +116,24 @@ class EstimationOptions:
         Weight of hand vertices in the body-side terms: captured hands are blobs that
         Anny's spread fingers poke out of (FACTS), so they count 10 % by default; 1 for
         data whose hands are modelled (synthetic captures).
+    nn_every : int
+        Iterations between refreshes of the nearest-neighbour correspondences (1: every
+        iteration). The KD-tree queries dominate an iteration at 13.7k body vertices, and
+        the correspondences barely move within a few Adam steps.
+    anchor_iterations : int
+        L-BFGS steps per tracked frame on *anchors* before the Adam steps (0: off). At frame
+        0 every body vertex near the clothing is embedded in it (nearest clothing vertex and
+        the offset along its normal); the capture keeps the same vertices on the same fabric,
+        so the anchors follow fast limbs that Adam alone loses (FACTS: crane's knee lift).
+    anchor_sigma : float
+        Metres: body vertices within about this distance of the clothing at frame 0 carry
+        the anchors (Gaussian weight), so loose regions do not drag the body.
+    track_learning_rate : float, optional
+        Adam rate of the tracked frames (default ``learning_rate``). After the anchor step a
+        frame is already placed: Adam's first steps move every parameter by about the rate
+        whatever its gradient, so a few steps at the full rate add pose jitter.
+    smooth_learning_rate : float, optional
+        Adam rate of the smoothing pass (default ``learning_rate / 2``).
     """
 
     init_iterations: int = 120
@@ -131,6 +149,11 @@ class EstimationOptions:
     })
     threads: int = 2
     hand_weight: float = 0.1
+    nn_every: int = 1
+    anchor_iterations: int = 0
+    anchor_sigma: float = 0.015
+    track_learning_rate: float | None = None
+    smooth_learning_rate: float | None = None
 
 
 @dataclass(frozen=True)
@@ -253,6 +276,8 @@ class _Objective:
         self.bone_index = torch.tensor(self.bones)
         self.root_index = torch.tensor([0])
         self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
+        #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
+        self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any]] | None = None
 
     def shape_dict(self, logits: Any) -> dict[str, Any]:
         """Phenotypes in (0, 1) from unconstrained logits (one shape for every frame)."""
@@ -320,7 +345,14 @@ class _Objective:
         verts = self.vertices(pose, trans, rest)  # (B, V, 3)
         cloth = self.cloth[frames]
         normals = self.normals[frames]
-        nn_body, nn_cloth = self._nearest(frames, verts.detach().numpy())
+        key = tuple(int(k) for k in frames)
+        if (self.nn_cache is not None and self.nn_cache[0] == key
+                and self.nn_cache[1] < o.nn_every):
+            nn_body, nn_cloth = self.nn_cache[2]
+            self.nn_cache = (key, self.nn_cache[1] + 1, self.nn_cache[2])
+        else:
+            nn_body, nn_cloth = self._nearest(frames, verts.detach().numpy())
+            self.nn_cache = (key, 1, (nn_body, nn_cloth))
         c_at = torch.gather(cloth, 1, nn_body[..., None].expand(-1, -1, 3))
         n_at = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
         signed = ((verts - c_at) * n_at).sum(-1)  # > 0 outside
@@ -378,6 +410,7 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
     if fixed_before is not None:
         fixed = (torch.from_numpy(fixed_before[0]), torch.from_numpy(fixed_before[1]))
     loss_value = float("inf")
+    objective.nn_cache = None
     fixed_rest = None
     if not fit_shape:
         with torch.no_grad():
@@ -395,9 +428,93 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
     with torch.no_grad():
         t = t_dm / 10.0
         p_out = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
+        objective.nn_cache = None
         final, _ = objective(frames, p_out, t, s, objective.rest(s), fixed_before=fixed)
     return (p_out.detach().numpy().copy(), t.detach().numpy().copy(),
             s.detach().numpy().copy(), float(final) if np.isfinite(float(final)) else loss_value)
+
+
+@dataclass(frozen=True)
+class _Anchors:
+    """Body vertices embedded in the clothing surface at frame 0."""
+
+    vertex: IntArray  # (A,) body vertices carrying an anchor
+    cloth: IntArray  # (A,) their clothing vertex
+    normal_offset: FloatArray  # (A,) metres along the clothing normal
+    weight: FloatArray  # (A,)
+
+
+def _embed_anchors(body_vertices: FloatArray, cloth: FloatArray, normals: FloatArray,
+                   vertex_weight: FloatArray, sigma: float) -> _Anchors:
+    """Anchors of frame 0: nearest clothing vertex, normal offset, weight towards tight regions.
+
+    Parameters
+    ----------
+    body_vertices : (V, 3) float
+        The fitted frame-0 body.
+    cloth, normals : (n, 3) float
+        Frame-0 clothing and its outward normals.
+    vertex_weight : (V,) float
+        Per-vertex weight (hands down-weighted).
+    sigma : float
+        Metres; weight ``exp(-(d / sigma)^2)`` of a vertex at distance d.
+    """
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(cloth).query(body_vertices)
+    weight = np.exp(-((dist / sigma) ** 2)) * vertex_weight
+    keep = np.flatnonzero(weight > 0.05)
+    off = np.einsum("vk,vk->v", body_vertices[keep] - cloth[idx[keep]], normals[idx[keep]])
+    return _Anchors(keep, idx[keep], off, weight[keep])
+
+
+def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: FloatArray,
+                  trans: FloatArray, rest: tuple[Any, Any], iterations: int,
+                  ) -> tuple[FloatArray, FloatArray]:
+    """L-BFGS of one frame's pose and translation onto its anchors (no nearest queries).
+
+    Only the anchored vertices are skinned, and the pose prior and joint limits are kept.
+    """
+    import roma
+    import torch
+
+    o = objective.options
+    w = o.weights
+    cloth = objective.cloth[frame]
+    normals = objective.normals[frame]
+    target = (cloth[anchors.cloth] + normals[anchors.cloth]
+              * torch.from_numpy(anchors.normal_offset)[:, None])
+    weight = torch.from_numpy(anchors.weight)
+    sub_w = objective.dense_weights[torch.from_numpy(anchors.vertex)]
+    rest_v = rest[0][0][torch.from_numpy(anchors.vertex)]
+    p = torch.tensor(pose[None], dtype=torch.float64, requires_grad=True)
+    t = torch.tensor(trans[None], dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.LBFGS([p, t], lr=1.0, max_iter=iterations,
+                            line_search_fn="strong_wolfe")
+    n_j = objective.n_joints
+
+    def closure() -> Any:
+        opt.zero_grad()
+        full = torch.zeros((1, n_j, 3), dtype=torch.float64).index_copy(
+            1, objective.bone_index, p)
+        rot = roma.rotvec_to_rotmat(full)
+        col = torch.zeros((1, n_j, 3, 1), dtype=torch.float64).index_copy(
+            1, objective.root_index, t[:, None, :, None])
+        bottom = torch.zeros((1, n_j, 1, 4), dtype=torch.float64)
+        bottom[..., 0, 3] = 1.0
+        mats = torch.cat([torch.cat([rot, col], -1), bottom], -2)
+        transforms, _ = objective.model.get_bone_transforms(mats, rest[1])
+        blended = (sub_w @ transforms[0, :, :3, :].reshape(n_j, 12)).reshape(-1, 3, 4)
+        verts = (blended[..., :3] @ rest_v[:, :, None])[..., 0] + blended[..., 3]
+        e_anchor = (weight * ((verts - target) ** 2).sum(-1)).sum() / weight.sum() / 0.01**2
+        e_prior = (objective.prior[None, :, None] * p**2).sum()
+        e_lim = ((torch.relu(p - objective.high) + torch.relu(objective.low - p)) ** 2).sum()
+        loss = e_anchor + w["prior"] * e_prior + w["limits"] * e_lim
+        loss.backward()  # type: ignore[no-untyped-call]
+        return loss
+
+    opt.step(closure)  # type: ignore[no-untyped-call]
+    return p.detach().numpy()[0].copy(), t.detach().numpy()[0].copy()
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -531,15 +648,28 @@ def estimate_body(
         pose_all[0] = p0[0]
         trans[0] = t0[0]
         track_start = time.perf_counter()
+        anchors = None
+        if o.anchor_iterations > 0:
+            with torch.no_grad():
+                rest_fixed = obj.rest(torch.from_numpy(logits))
+                v0 = obj.vertices(torch.from_numpy(p0), torch.from_numpy(t0), rest_fixed)
+            anchors = _embed_anchors(v0[0].numpy(), cloth[0], normals[0], obj.vertex_weight
+                                     .numpy(), o.anchor_sigma)
+            say(f"tracking: {len(anchors.vertex)} body vertices anchored in the clothing")
         for k in range(1, n_t):
             guess_p = pose_all[k - 1] + (pose_all[k - 1] - pose_all[k - 2] if k >= 2 else 0.0)
             move = centre[k] - centre[k - 1]
             guess_t = trans[k - 1] + np.array([move[0], move[1], 0.0])
+            if anchors is not None:
+                guess_p, guess_t = _anchor_lbfgs(obj, anchors, k, guess_p, guess_t, rest_fixed,
+                                                 o.anchor_iterations)
             before = (pose_all[max(k - 2, 0):k], trans[max(k - 2, 0):k]) if k >= 2 else None
             p, t, _, _ = _adam(obj, np.array([k]), guess_p[None], guess_t[None], logits,
-                               o.track_iterations, fit_shape=False, lr=o.learning_rate,
-                               fixed_before=before)
+                               o.track_iterations, fit_shape=False,
+                               lr=o.track_learning_rate or o.learning_rate, fixed_before=before)
             pose_all[k], trans[k] = p[0], t[0]
+            if k % 25 == 0:
+                say(f"tracking: frame {k}, {time.perf_counter() - track_start:.0f} s")
         per_frame = (time.perf_counter() - track_start) / max(n_t - 1, 1)
         say(f"tracking: {n_t - 1} frames, {per_frame:.2f} s per frame")
 
@@ -556,7 +686,8 @@ def estimate_body(
             before = (pose_all[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
                 if start >= 2 else None
             p, t, _, loss = _adam(obj, frames, pose_all[frames], trans[frames], logits,
-                                  o.refine_iterations, fit_shape=False, lr=o.learning_rate / 2,
+                                  o.refine_iterations, fit_shape=False,
+                                  lr=o.smooth_learning_rate or o.learning_rate / 2,
                                   fixed_before=before)
             pose_all[frames], trans[frames] = p, t
         say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")

@@ -1,0 +1,418 @@
+"""Evaluation on the real crane capture: raw OBJ zip -> body -> model -> ``docs/results/crane.md``.
+
+Run as ``.venv/bin/python bench/crane_report.py [--frames N] [--out docs/results]``. Steps:
+
+1. read ``data/capture/crane_obj.zip`` (units and up axis from
+   :func:`clothlayer.units.resolve_units_and_axis`, logged);
+2. estimate the body under the clothing with :func:`clothlayer.estimation.estimate_body`
+   (Anny ``anny:anny``), cached as an ``.npz`` outside the repository so that the report
+   stage can be re-run; the cache keeps the measured estimation time;
+3. train with 40 components and 20 % of the frames held out (Table 1 and Table 2 from the
+   model's manifest);
+4. the same numbers for a plain global PCA of the raw vertices (no body), with the same MLP
+   regressing its coefficients from the same motion features;
+5. per-vertex error renders (blue 0 mm -> red >= 50 mm) of a few frames, and timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import REPO, SHARED
+
+from clothlayer.typed import FloatArray, IntArray
+
+CRANE = SHARED / "data/capture/crane_obj.zip"
+#: Paper values for Crane (Table 1: PCA error at 1, 5, 40, all components; Table 2).
+PAPER_T1 = {"1": 26.53, "5": 14.87, "40": 3.08, "all": 0.11}
+PAPER_T2 = {"E_train_mm": 4.71, "E_pred_mm": 4.28}
+
+
+def log(line: str) -> None:
+    """Print a timestamped progress line."""
+    print(f"[{time.strftime('%H:%M:%S')}] {line}", flush=True)
+
+
+def read_crane(frames: int | None) -> tuple[Any, str, float]:
+    """The crane capture in the library frame, the units message and the read time (s)."""
+    from clothlayer.formats import read_mesh_sequence
+    from clothlayer.units import resolve_units_and_axis
+
+    t0 = time.perf_counter()
+    raw = read_mesh_sequence(CRANE, units="m", up_axis="z")  # as stored: no conversion
+    units, up, message = resolve_units_and_axis(raw.vertices)
+    log(f"units: {message}")
+    seq = read_mesh_sequence(CRANE, units=units, up_axis=up)
+    if frames is not None:
+        seq = seq.with_vertices(seq.vertices[:frames])
+    return seq, message, time.perf_counter() - t0
+
+
+def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[str, Any]:
+    """Estimate (or load from ``cache``) the body under ``clothing``."""
+    from clothlayer.body.anny_model import load_body_model
+    from clothlayer.estimation import estimate_body
+
+    if cache.exists():
+        data = np.load(cache, allow_pickle=False)
+        meta = json.loads(str(data["meta"]))
+        if meta["frames"] == clothing.n_frames and meta["options"] == repr(options):
+            log(f"body: cached estimate {cache} ({meta['seconds']:.0f} s when measured)")
+            return {"pose": data["pose"], "translation": data["translation"],
+                    "vertices": data["vertices"], "outside_fraction": data["outside_fraction"],
+                    "outside_max_mm": data["outside_max_mm"], **meta}
+    body = load_body_model(f"anny:{topology}")
+    est = estimate_body(clothing, body, options, progress=log)
+    meta = {"frames": clothing.n_frames, "options": repr(options), "seconds": est.seconds,
+            "shape": est.body.shape, "yaw": est.yaw, "log": est.log, "topology": topology}
+    assert est.body.pose is not None and est.body.translation is not None
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(cache, pose=est.body.pose, translation=est.body.translation,
+             vertices=est.vertices.astype(np.float32), outside_fraction=est.outside_fraction,
+             outside_max_mm=est.outside_max_mm, meta=json.dumps(meta))
+    return {"pose": est.body.pose, "translation": est.body.translation,
+            "vertices": est.vertices, "outside_fraction": est.outside_fraction,
+            "outside_max_mm": est.outside_max_mm, **meta}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point."""
+    from clothlayer.estimation import EstimationOptions
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=None, help="first N frames (default all)")
+    ap.add_argument("--out", type=Path, default=REPO / "docs/results")
+    ap.add_argument("--topology", default="anny")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache/clothlayer/crane_body.npz")
+    ap.add_argument("--init-iterations", type=int, default=120)
+    ap.add_argument("--track-iterations", type=int, default=15)
+    ap.add_argument("--anchor-iterations", type=int, default=20)
+    ap.add_argument("--refine-iterations", type=int, default=15)
+    ap.add_argument("--nn-every", type=int, default=3)
+    ap.add_argument("--track-lr", type=float, default=0.005)
+    ap.add_argument("--smooth-lr", type=float, default=0.005)
+    ap.add_argument("--estimate-only", action="store_true")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    clothing, units_message, read_s = read_crane(args.frames)
+    log(f"read {clothing.n_frames} frames x {clothing.n_vertices} vertices in {read_s:.1f} s")
+    options = EstimationOptions(
+        init_iterations=args.init_iterations, track_iterations=args.track_iterations,
+        refine_iterations=args.refine_iterations, anchor_iterations=args.anchor_iterations,
+        nn_every=args.nn_every, track_learning_rate=args.track_lr,
+        smooth_learning_rate=args.smooth_lr)
+    est = estimate(clothing, args.topology, options, args.cache)
+    if args.estimate_only:
+        return 0
+    report(args, clothing, units_message, read_s, est, options, t_start)
+    return 0
+
+
+def render(vertices: FloatArray, faces: IntArray, errors_mm: FloatArray, yaw: float,
+           height_px: int = 480) -> Any:
+    """Front view of a mesh coloured by per-vertex error, as a Pillow image.
+
+    An orthographic splat: every triangle is sampled on a barycentric grid, the samples are
+    drawn far to near (so the nearest wins each pixel), coloured by the mean error colour of
+    the triangle (blue 0 mm -> red >= 50 mm) and shaded by the facing of its normal.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Metres, Z-up.
+    faces : (F, 3) int
+    errors_mm : (n,) float
+    yaw : float
+        The body's yaw (radians about Z): the camera looks at the person's front.
+    height_px : int
+    """
+    from PIL import Image
+
+    from clothlayer.metrics import error_colors
+
+    front = np.array([np.sin(yaw), -np.cos(yaw), 0.0])  # Anny faces -Y before the yaw
+    up = np.array([0.0, 0.0, 1.0])
+    right = np.cross(up, front)
+    v = np.asarray(vertices, dtype=np.float64)
+    sx, sy, depth = v @ right, v @ up, v @ front
+    lo_y, hi_y = sy.min() - 0.03, sy.max() + 0.03
+    scale = height_px / (hi_y - lo_y)
+    width = int((sx.max() - sx.min() + 0.06) * scale) + 1
+    px = (sx - sx.min() + 0.03) * scale
+    py = (hi_y - sy) * scale
+    tri = v[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    shade = 0.35 + 0.65 * np.abs(normal @ front)
+    colour = error_colors(errors_mm[faces].mean(axis=1)) * shade[:, None]
+    n_sub = 9
+    a, b = np.meshgrid(np.arange(n_sub + 1), np.arange(n_sub + 1), indexing="ij")
+    keep = a + b <= n_sub
+    bary = np.stack([a[keep], b[keep], n_sub - a[keep] - b[keep]], 1) / n_sub  # (S, 3)
+    sample_x = bary @ px[faces].T  # (S, F)
+    sample_y = bary @ py[faces].T
+    sample_d = bary @ depth[faces].T
+    order = np.argsort(sample_d.ravel())  # far (small depth) first: the nearest is drawn last
+    ix = np.clip(sample_x.ravel()[order].astype(int), 0, width - 1)
+    iy = np.clip(sample_y.ravel()[order].astype(int), 0, height_px - 1)
+    face_of = np.broadcast_to(np.arange(len(faces)), sample_x.shape).ravel()[order]
+    image = np.full((height_px, width, 3), 255, dtype=np.uint8)
+    image[iy, ix] = (colour[face_of] * 255).astype(np.uint8)
+    return Image.fromarray(image)
+
+
+def colour_bar(width: int, height: int = 40) -> Any:
+    """The error colour ramp with its 0 and 50 mm labels."""
+    from PIL import Image, ImageDraw
+
+    from clothlayer.metrics import ERROR_COLOR_MAX_MM, error_colors
+
+    ramp = error_colors(np.linspace(0, ERROR_COLOR_MAX_MM, width))
+    image = np.full((height, width, 3), 255, dtype=np.uint8)
+    image[:18] = (ramp[None] * 255).astype(np.uint8)
+    bar = Image.fromarray(image)
+    draw = ImageDraw.Draw(bar)
+    draw.text((2, 22), "0 mm", fill=(0, 0, 0))
+    draw.text((width - 60, 22), f">= {ERROR_COLOR_MAX_MM:.0f} mm", fill=(0, 0, 0))
+    return bar
+
+
+def panel(images: list[Any], labels: list[str]) -> Any:
+    """Images side by side with a caption each and a colour bar below."""
+    from PIL import Image, ImageDraw
+
+    width = sum(im.width for im in images) + 10 * (len(images) - 1)
+    height = max(im.height for im in images)
+    out = Image.new("RGB", (width, height + 60), (255, 255, 255))
+    draw = ImageDraw.Draw(out)
+    x = 0
+    for im, label in zip(images, labels, strict=True):
+        out.paste(im, (x, 0))
+        draw.text((x + 4, 4), label, fill=(0, 0, 0))
+        x += im.width + 10
+    out.paste(colour_bar(min(width, 400)), (0, height + 14))
+    return out
+
+
+def fmt(x: float) -> str:
+    """Millimetres with two decimals."""
+    return f"{x:.2f}"
+
+
+def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: float,
+           est: dict[str, Any], options: Any, t_start: float) -> None:
+    """Train, evaluate, render and write ``crane.md``."""
+    from clothlayer.body.anny_model import load_body_model
+    from clothlayer.metrics import temporal_jitter_mm, vertex_errors_mm
+    from clothlayer.regression import ClothingRegressor
+    from clothlayer.sequence import BodySequence, Dataset, Sequence
+    from clothlayer.subspace import OffsetPCA
+    from clothlayer.training import (
+        TrainingConfig,
+        _truncate,
+        model_inputs,
+        split_frames,
+        train_model,
+    )
+
+    n_t = clothing.n_frames
+    model_name = f"anny:{est['topology']}"
+    body_seq = BodySequence(shape=est["shape"], pose=est["pose"],
+                            translation=est["translation"], model=model_name,
+                            source=str(CRANE))
+    dataset = Dataset((Sequence("crane", clothing, body_seq),), name="crane")
+    config = TrainingConfig(n_components=40, test_fraction=0.2)
+    t0 = time.perf_counter()
+    model = train_model(dataset, config, progress=lambda st, f: log(f"train: {st} {f:.2f}"))
+    train_s = time.perf_counter() - t0
+    m = model.manifest["metrics"]
+    log(f"trained in {train_s:.1f} s: E_train {m['E_train_mm']:.2f} mm, "
+        f"E_pred {m['E_pred_mm']:.2f} mm, PCA {m['pca_error_mm']}")
+
+    # per-vertex predictions of the offset-layer model, for every frame
+    body = load_body_model(model_name)
+    transforms = body.joint_transforms(est["shape"], est["pose"], est["translation"])
+    rest = body.rest_vertices(est["shape"])
+    layer = model.offset_layer()
+    w_c = model.cloth_weights()
+    x_all = model_inputs(model, est["pose"], est["translation"], clothing.fps, {})
+    pred = layer.repose(model.pca.inverse_transform(model.regressor.predict(x_all))
+                        .reshape(n_t, -1, 3), transforms, rest, cloth_weights=w_c)
+    offsets = layer.extract(clothing.vertices, transforms, rest, cloth_weights=w_c)
+    recon40 = layer.repose(model.pca.inverse_transform(model.pca.transform(
+        offsets.reshape(n_t, -1))).reshape(n_t, -1, 3), transforms, rest, cloth_weights=w_c)
+    test = split_frames(n_t, config.test_fraction, np.random.default_rng(config.seed))
+    err_pred = vertex_errors_mm(pred, clothing.vertices)
+    err_rec40 = vertex_errors_mm(recon40, clothing.vertices)
+
+    # plain global PCA of the raw vertices, and the same MLP on its coefficients
+    t0 = time.perf_counter()
+    x_raw = clothing.vertices.reshape(n_t, -1)
+    raw_full = OffsetPCA(n_components=None).fit(x_raw[~test])
+    k_all = raw_full.n_components_
+    k40 = min(40, k_all)  # fewer only for a short --frames run
+    raw_curve = raw_full.error_curve(x_raw[~test], ks=[1, 5, k40, k_all])
+    by_k = dict(zip(raw_curve["k"].tolist(), raw_curve["mean_error_mm"].tolist(), strict=True))
+    raw_t1 = {"1": by_k[1], "5": by_k[5], "40": by_k[k40], "all": by_k[k_all]}
+    raw40 = OffsetPCA.from_arrays(_truncate(raw_full, k40))
+    reg = ClothingRegressor(tuple(config.hidden_units),
+                            validation_fraction=config.validation_fraction,
+                            max_iterations=config.max_iterations, random_state=config.seed)
+    reg.fit(x_all[~test], raw40.transform(x_raw[~test]))
+    raw_pred = raw40.inverse_transform(reg.predict(x_all)).reshape(n_t, -1, 3)
+    err_raw = vertex_errors_mm(raw_pred, clothing.vertices)
+    raw_s = time.perf_counter() - t0
+    raw_t2 = {"E_train_mm": float(err_raw[~test].mean()), "E_pred_mm": float(err_raw[test].mean())}
+    log(f"raw PCA: {raw_t1}, {raw_t2} in {raw_s:.1f} s")
+
+    # offset-layer Table 1 on every frame (the manifest's is on the training frames)
+    t1 = {k: float(v) for k, v in m["pca_error_mm"].items()}
+    k_model_all = max(int(k) for k in t1)
+    ours_t1 = {"1": t1["1"], "5": t1["5"], "40": t1[str(min(40, k_model_all))],
+               "all": t1[str(k_model_all)]}
+
+    # diagnostics: where the error sits
+    frac, worst = np.asarray(est["outside_fraction"]), np.asarray(est["outside_max_mm"])
+    per_frame_pred = err_pred.mean(axis=1)
+    per_frame_rec = err_rec40.mean(axis=1)
+    corr_rec = float(np.corrcoef(frac, per_frame_rec)[0, 1])
+    body_v = np.asarray(est["vertices"], dtype=np.float64)
+    jitter_body = temporal_jitter_mm(body_v)
+    jitter_cloth = temporal_jitter_mm(clothing.vertices)
+    offset_norm = np.linalg.norm(offsets, axis=-1) * 1000
+    knee = np.arange(17, min(23, n_t))
+
+    # renders: held-out frames, one of them in the knee lift when held out
+    out_dir = args.out / "crane"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    held = np.flatnonzero(test)
+    picks = list(held[np.linspace(0, len(held) - 1, 4).astype(int)]) if len(held) else [0]
+    renders = []
+    for k in picks:
+        img = panel([render(clothing.vertices[k], clothing.faces, err_rec40[k], est["yaw"]),
+                     render(clothing.vertices[k], clothing.faces, err_pred[k], est["yaw"]),
+                     render(clothing.vertices[k], clothing.faces, err_raw[k], est["yaw"])],
+                    ["offset PCA-40 recon", "offset MLP (held out)", "raw PCA MLP"])
+        name = f"frame_{int(k):03d}.png"
+        img.save(out_dir / name)
+        renders.append((int(k), name))
+    total_s = time.perf_counter() - t_start
+    end_to_end = read_s + float(est["seconds"]) + train_s
+    per_frame_est = float(est["seconds"]) / n_t
+
+    lines = [
+        "# Crane: the offset layer on a real capture",
+        "",
+        "Generated by `bench/crane_report.py` on "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
+        f" from `data/capture/crane_obj.zip` ({n_t} frames x {clothing.n_vertices} vertices),"
+        " 2-core shared machine. Every number below was measured in that run.",
+        "",
+        f"- Units and axes: {units_message} (converted Y-up -> Z-up by (x, y, z) -> (x, -z, y)).",
+        f"- Body: Anny `{model_name}` ({body.n_vertices} vertices) estimated with"
+        f" `estimate_body`, `{options!r}`.",
+        f"- Fitted yaw {np.degrees(est['yaw']):.1f} deg; phenotypes "
+        + ", ".join(f"{k} {v:.2f}" for k, v in est["shape"].items()) + ".",
+        f"- Training: 40 components, 20 % of the frames held out at random (seed 0):"
+        f" {m['n_train_frames']} training, {m['n_test_frames']} held-out frames.",
+        "",
+        "## Table 1: PCA reconstruction, mean vertex error (mm)",
+        "",
+        "Posed space, on the training frames (as the paper measures it).",
+        "",
+        "| components | paper (Crane) | ours: offset layer | raw-vertex global PCA |",
+        "|---|---|---|---|",
+    ]
+    for k in ("1", "5", "40", "all"):
+        label = f"all ({k_model_all})" if k == "all" else k
+        lines.append(f"| {label} | {fmt(PAPER_T1[k])} | {fmt(ours_t1[k])} | {fmt(raw_t1[k])} |")
+    lines += [
+        "",
+        "## Table 2: regression from motion parameters, 40 components (mm)",
+        "",
+        "| | paper (Crane) | ours: offset layer | raw-vertex PCA + same MLP |",
+        "|---|---|---|---|",
+        f"| E_train | {fmt(PAPER_T2['E_train_mm'])} | {fmt(m['E_train_mm'])} |"
+        f" {fmt(raw_t2['E_train_mm'])} |",
+        f"| E_pred (held out) | {fmt(PAPER_T2['E_pred_mm'])} | {fmt(m['E_pred_mm'])} |"
+        f" {fmt(raw_t2['E_pred_mm'])} |",
+        "",
+        f"Subspace bound on the held-out frames (PCA-40 of their true offsets, no regression):"
+        f" {fmt(m['E_pca_test_mm'])} mm. MLP iterations: {m['regression_iterations']}.",
+        "",
+        "## Body under the clothing",
+        "",
+        f"- Non-hand body vertices more than 5 mm outside the clothing: {100 * frac.mean():.2f} %"
+        f" on average, worst frame {int(frac.argmax())} at {100 * frac.max():.2f} %;"
+        f" frames over 2 %: {int((frac > 0.02).sum())} of {n_t}.",
+        f"- Knee lift (frames {knee[0]}-{knee[-1]}): outside "
+        + ", ".join(f"{100 * frac[k]:.1f} %" for k in knee) + ".",
+        f"- Furthest poke-out: {worst.max():.1f} mm (median frame {np.median(worst):.1f} mm).",
+        f"- Temporal jitter (mean second difference): body {jitter_body:.2f} mm,"
+        f" clothing {jitter_cloth:.2f} mm.",
+        f"- Offsets (clothing vertex to its associated body point): mean"
+        f" {offset_norm.mean():.1f} mm, 95th percentile {np.percentile(offset_norm, 95):.1f} mm.",
+        "",
+        "## Timings",
+        "",
+        "| step | seconds |",
+        "|---|---|",
+        f"| read the zip (175 OBJ) | {read_s:.1f} |",
+        f"| body estimation, whole sequence | {est['seconds']:.0f} |",
+        f"| body estimation per frame ({clothing.n_vertices} clothing vertices,"
+        f" {body.n_vertices} body vertices) | {per_frame_est:.2f} |",
+        f"| training (association, offsets, PCA, MLP, evaluation) | {train_s:.1f} |",
+        f"| end to end, raw zip to trained model | {end_to_end:.0f} |",
+        f"| raw-vertex PCA + MLP comparison | {raw_s:.1f} |",
+        f"| this report stage (train, comparisons, renders) | {total_s:.0f} |",
+        "",
+        "Estimation log:",
+        "",
+        "```",
+        *est["log"],
+        "```",
+        "",
+        "## Per-vertex error renders",
+        "",
+        "Held-out frames, front view. Left: offset-layer PCA-40 reconstruction; middle: the"
+        " offset-layer model predicted from motion (E_pred); right: raw-vertex PCA-40 with the"
+        " same MLP. Blue 0 mm -> red >= 50 mm.",
+        "",
+    ]
+    for k, name in renders:
+        lines += [f"Frame {k}: recon {per_frame_rec[k]:.1f} mm, predicted"
+                  f" {per_frame_pred[k]:.1f} mm, raw {err_raw[k].mean():.1f} mm,"
+                  f" body outside {100 * frac[k]:.2f} %", "",
+                  f"![frame {k}](crane/{name})", ""]
+    lines += ["## Diagnostics", "",
+              f"- Correlation over frames between the body's outside fraction and the offset"
+              f" PCA-40 reconstruction error: {corr_rec:.2f}.",
+              f"- Offset PCA-40 reconstruction error per frame: median"
+              f" {np.median(per_frame_rec):.2f} mm, worst frame {int(per_frame_rec.argmax())}"
+              f" {per_frame_rec.max():.2f} mm.",
+              f"- Offset-layer prediction error per held-out frame: median"
+              f" {np.median(per_frame_pred[test]):.2f} mm, worst"
+              f" {per_frame_pred[test].max():.2f} mm.",
+              ""]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "crane.md").write_text("\n".join(lines) + "\n")
+    (out_dir / "metrics.json").write_text(json.dumps({
+        "table1_offset": ours_t1, "table1_raw": raw_t1, "table2_offset": {
+            "E_train_mm": m["E_train_mm"], "E_pred_mm": m["E_pred_mm"]},
+        "table2_raw": raw_t2, "estimation_seconds": est["seconds"], "train_seconds": train_s,
+        "end_to_end_seconds": end_to_end, "outside_fraction": frac.tolist(),
+        "per_frame_recon40_mm": per_frame_rec.tolist(),
+        "per_frame_pred_mm": per_frame_pred.tolist()}, indent=1))
+    log(f"wrote {args.out / 'crane.md'} in {total_s:.0f} s")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
