@@ -99,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nn-every", type=int, default=3)
     ap.add_argument("--track-lr", type=float, default=0.005)
     ap.add_argument("--smooth-lr", type=float, default=0.005)
+    ap.add_argument("--temporal-weight", type=float, default=20.0)
     ap.add_argument("--estimate-only", action="store_true")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
@@ -108,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         init_iterations=args.init_iterations, track_iterations=args.track_iterations,
         refine_iterations=args.refine_iterations, anchor_iterations=args.anchor_iterations,
         nn_every=args.nn_every, track_learning_rate=args.track_lr,
-        smooth_learning_rate=args.smooth_lr)
+        smooth_learning_rate=args.smooth_lr,
+        weights={**EstimationOptions().weights, "temporal": args.temporal_weight})
     est = estimate(clothing, args.topology, options, args.cache)
     if args.estimate_only:
         return 0

@@ -337,8 +337,12 @@ class _Objective:
 
     def __call__(self, frames: IntArray, pose: Any, trans: Any, logits: Any,
                  rest: tuple[Any, Any], *, fixed_before: tuple[Any, Any] | None = None,
-                 ) -> tuple[Any, dict[str, float]]:
-        """Total loss of frames ``frames`` and its terms (floats, for logs)."""
+                 temporal: bool = True) -> tuple[Any, dict[str, float]]:
+        """Total loss of frames ``frames`` and its terms (floats, for logs).
+
+        ``temporal=False`` drops the smoothness term: for batches of frames that are not
+        consecutive (the key frames of the shape fit), whose second differences are motion.
+        """
         torch = self.torch
         o = self.options
         w = o.weights
@@ -372,7 +376,7 @@ class _Objective:
         if fixed_before is not None:
             p_all = torch.cat([fixed_before[0], pose], 0)
             t_all = torch.cat([fixed_before[1], trans], 0)
-        if len(p_all) >= 3:
+        if temporal and len(p_all) >= 3:
             acc_p = p_all[2:] - 2 * p_all[1:-1] + p_all[:-2]
             acc_t = (t_all[2:] - 2 * t_all[1:-1] + t_all[:-2]) / 0.01
             e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
@@ -388,8 +392,13 @@ class _Objective:
 def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: FloatArray,
           logits: FloatArray, iterations: int, *, fit_shape: bool, fit_pose: bool = True,
           lr: float, fixed_before: tuple[FloatArray, FloatArray] | None = None,
+          temporal: bool = True, pose_lr: float | None = None,
           ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
-    """Adam on a batch of frames; the loop runs over iterations (inherent)."""
+    """Adam on a batch of frames; the loop runs over iterations (inherent).
+
+    ``pose_lr`` (default ``lr``) is the rate of pose and translation when the shape is
+    fitted too, so a shape stage does not shake already-tracked frames.
+    """
     import torch
 
     p = torch.tensor(pose, dtype=torch.float64, requires_grad=True)
@@ -402,7 +411,11 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
         p = torch.tensor(pose, dtype=torch.float64)
         root = torch.tensor(pose[:, :1], dtype=torch.float64, requires_grad=True)
         params.append(root)
-    opt = torch.optim.Adam(params, lr=lr)
+    if fit_shape and pose_lr is not None:
+        opt = torch.optim.Adam([{"params": [q for q in params if q is not s], "lr": pose_lr},
+                                {"params": [s], "lr": lr}], lr=lr)
+    else:
+        opt = torch.optim.Adam(params, lr=lr)
     # linear decay to 10 %: Adam at a constant rate ends every stage jittering
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda i: 1.0 - 0.9 * i / max(iterations - 1, 1))
@@ -420,7 +433,7 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
         t = t_dm / 10.0
         p_use = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
         rest = fixed_rest if fixed_rest is not None else objective.rest(s)
-        loss, _ = objective(frames, p_use, t, s, rest, fixed_before=fixed)
+        loss, _ = objective(frames, p_use, t, s, rest, fixed_before=fixed, temporal=temporal)
         loss.backward()  # type: ignore[no-untyped-call]
         opt.step()
         sched.step()
@@ -429,7 +442,8 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
         t = t_dm / 10.0
         p_out = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
         objective.nn_cache = None
-        final, _ = objective(frames, p_out, t, s, objective.rest(s), fixed_before=fixed)
+        final, _ = objective(frames, p_out, t, s, objective.rest(s), fixed_before=fixed,
+                             temporal=temporal)
     return (p_out.detach().numpy().copy(), t.detach().numpy().copy(),
             s.detach().numpy().copy(), float(final) if np.isfinite(float(final)) else loss_value)
 
@@ -675,8 +689,11 @@ def estimate_body(
 
         # 3. one shape for the sequence, fitted jointly on key frames
         keys = np.unique(np.linspace(0, n_t - 1, min(o.key_frames, n_t)).astype(int))
+        # key frames far apart: their second differences are motion, not jitter
+        consecutive = bool(np.all(np.diff(keys) == 1))
         p, t, logits, loss = _adam(obj, keys, pose_all[keys], trans[keys], logits,
-                                   o.refine_iterations, fit_shape=True, lr=o.learning_rate)
+                                   o.refine_iterations, fit_shape=True, lr=o.learning_rate,
+                                   temporal=consecutive, pose_lr=o.track_learning_rate)
         pose_all[keys], trans[keys] = p, t
         say(f"shape: fitted on {len(keys)} key frames, loss {loss:.4f}")
 
