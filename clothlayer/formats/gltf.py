@@ -8,8 +8,11 @@ Layout written by :func:`encode_glb` (read back by :func:`read_glb_meshes`):
 - one morph target per frame: ``POSITION`` deltas from frame 0 (float32, with min/max), named
   in ``mesh.extras.targetNames`` (``frame_0000``...), ``mesh.weights`` all zero;
 - one animation (``"sequence"``) with a ``weights`` channel per node; its sampler's ``input``
-  is the frame times ``k / fps`` and its ``output`` one-hot weight vectors, ``STEP``
-  interpolation (each frame shown as recorded).
+  is the frame times ``k / fps`` and its ``output`` one-hot weight vectors, ``LINEAR``
+  interpolation: at a frame's time the frame itself, between two frames a linear blend of
+  them. (``STEP`` was tried first: key times are float32, so three.js asked for frame k at the
+  float64 time k / fps showed frame k − 1 wherever the float32 key rounded up —
+  ``tests/clothlayer/test_glb_threejs.py`` plays the file in three.js and checks this.)
 
 glTF needs one uv per vertex. A vertex with several uvs (on a seam) is duplicated inside the
 ``.glb`` only: the first ``n`` glTF vertices are the sequence's vertices in order, duplicates
@@ -185,7 +188,7 @@ def encode_glb(clothing: MeshSequence, body: MeshSequence | None = None) -> byte
     out = b.add(np.eye(t, dtype=np.float32).ravel(), "SCALAR")
     anim = gl.Animation(name="sequence")
     for i, (node, _) in enumerate(nodes):
-        anim.samplers.append(gl.AnimationSampler(input=inp, output=out, interpolation="STEP"))
+        anim.samplers.append(gl.AnimationSampler(input=inp, output=out, interpolation="LINEAR"))
         anim.channels.append(gl.AnimationChannel(
             sampler=i, target=gl.AnimationChannelTarget(node=node, path="weights")))
     b.gltf.animations = [anim]
