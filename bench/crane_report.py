@@ -68,7 +68,7 @@ def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[st
             log(f"body: cached estimate {cache} ({meta['seconds']:.0f} s when measured)")
             return {"pose": data["pose"], "translation": data["translation"],
                     "vertices": data["vertices"], "outside_fraction": data["outside_fraction"],
-                    "outside_max_mm": data["outside_max_mm"], **meta}
+                    "outside_max_mm": data["outside_max_mm"], "cached": str(cache), **meta}
     body = load_body_model(f"anny:{topology}")
     est = estimate_body(clothing, body, options, progress=log)
     meta = {"frames": clothing.n_frames, "options": repr(options), "seconds": est.seconds,
@@ -80,7 +80,7 @@ def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[st
              outside_max_mm=est.outside_max_mm, meta=json.dumps(meta))
     return {"pose": est.body.pose, "translation": est.body.translation,
             "vertices": est.vertices, "outside_fraction": est.outside_fraction,
-            "outside_max_mm": est.outside_max_mm, **meta}
+            "outside_max_mm": est.outside_max_mm, "cached": "", **meta}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--track-lr", type=float, default=0.005)
     ap.add_argument("--smooth-lr", type=float, default=0.005)
     ap.add_argument("--temporal-weight", type=float, default=20.0)
+    ap.add_argument("--extent-weight", type=float, default=1.0)
     ap.add_argument("--estimate-only", action="store_true")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
@@ -110,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         refine_iterations=args.refine_iterations, anchor_iterations=args.anchor_iterations,
         nn_every=args.nn_every, track_learning_rate=args.track_lr,
         smooth_learning_rate=args.smooth_lr,
-        weights={**EstimationOptions().weights, "temporal": args.temporal_weight})
+        weights={**EstimationOptions().weights, "temporal": args.temporal_weight,
+                 "extent": args.extent_weight})
     est = estimate(clothing, args.topology, options, args.cache)
     if args.estimate_only:
         return 0
@@ -204,6 +206,30 @@ def panel(images: list[Any], labels: list[str]) -> Any:
     return out
 
 
+def moving_average(values: FloatArray, window: int) -> FloatArray:
+    """Centred moving average over the first axis (edges use the frames available)."""
+    v = np.asarray(values, dtype=np.float64)
+    csum = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v, axis=0)])
+    half = window // 2
+    idx = np.arange(len(v))
+    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, len(v))
+    shape = (-1,) + (1,) * (v.ndim - 1)
+    return np.asarray((csum[hi] - csum[lo]) / (hi - lo).reshape(shape))
+
+
+def region(joint: str) -> str:
+    """Body region of an Anny joint name (for the error breakdown)."""
+    if joint.startswith(("upperarm", "lowerarm", "wrist", "finger", "metacarpal", "hand",
+                         "clavicle", "shoulder", "thumb")):
+        return "arms"
+    if joint.startswith(("upperleg", "lowerleg", "foot", "toe", "pelvis.L", "pelvis.R")):
+        return "legs"
+    if joint.startswith(("neck", "head", "jaw", "eye", "tongue", "special", "oris", "temporalis",
+                         "levator", "orbicularis", "risorius", "mandible", "nose", "ear")):
+        return "head and neck"
+    return "torso"
+
+
 def fmt(x: float) -> str:
     """Millimetres with two decimals."""
     return f"{x:.2f}"
@@ -274,6 +300,38 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
     raw_s = time.perf_counter() - t0
     raw_t2 = {"E_train_mm": float(err_raw[~test].mean()), "E_pred_mm": float(err_raw[test].mean())}
     log(f"raw PCA: {raw_t1}, {raw_t2} in {raw_s:.1f} s")
+
+    # diagnostics: the same training with one change each, to measure where error comes from
+    variants: list[tuple[str, dict[str, Any]]] = []
+    for label, cfg, pose, trans in (
+        ("association to the nearest body vertex only (n_f = 1)",
+         TrainingConfig(n_components=40, test_fraction=0.2, n_fuzzy=1),
+         est["pose"], est["translation"]),
+        ("body pose and translation low-passed over time (5-frame moving average)",
+         config, moving_average(est["pose"], 5), moving_average(est["translation"], 5)),
+    ):
+        seq_v = Sequence("crane", clothing, BodySequence(
+            shape=est["shape"], pose=pose, translation=trans, model=model_name))
+        mv = train_model(Dataset((seq_v,), name="crane"), cfg).manifest["metrics"]
+        variants.append((label, mv))
+        log(f"variant {label}: E_train {mv['E_train_mm']:.2f}, E_pred {mv['E_pred_mm']:.2f},"
+            f" PCA {mv['pca_error_mm']}")
+
+    # where the 1-component error sits: clothing vertices grouped by their dominant bone
+    sub1 = OffsetPCA.from_arrays(_truncate(model.pca, 1))
+    recon1 = layer.repose(sub1.inverse_transform(sub1.transform(offsets.reshape(n_t, -1)))
+                          .reshape(n_t, -1, 3), transforms, rest, cloth_weights=w_c)
+    err1_v = vertex_errors_mm(recon1, clothing.vertices).mean(axis=0)
+    err40_v = err_rec40.mean(axis=0)
+    dominant = np.asarray(w_c.argmax(axis=1)).ravel()
+    region_of = np.array([region(body.joint_names[j]) for j in dominant])
+    regions = []
+    for name in ("torso", "arms", "legs", "head and neck"):
+        sel = region_of == name
+        if sel.any():
+            regions.append((name, float(sel.mean()), float(err1_v[sel].mean()),
+                            float(err40_v[sel].mean()),
+                            float(np.linalg.norm(offsets[:, sel], axis=-1).mean() * 1000)))
 
     # offset-layer Table 1 on every frame (the manifest's is on the training frames)
     t1 = {k: float(v) for k, v in m["pca_error_mm"].items()}
@@ -376,6 +434,11 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         f"| raw-vertex PCA + MLP comparison | {raw_s:.1f} |",
         f"| this report stage (train, comparisons, renders) | {total_s:.0f} |",
         "",
+        "Body estimation "
+        + (f"loaded from the cache `{est['cached']}` written by an earlier run of this script with"
+           " the same options; its time is the one measured in that run."
+           if est["cached"] else "run in this invocation."),
+        "",
         "Estimation log:",
         "",
         "```",
@@ -395,6 +458,22 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
                   f" body outside {100 * frac[k]:.2f} %", "",
                   f"![frame {k}](crane/{name})", ""]
     lines += ["## Diagnostics", "",
+              "The same training with one change each (same split, same seed), mm:", "",
+              "| variant | PCA 1 | PCA 5 | PCA 40 | E_train | E_pred |",
+              "|---|---|---|---|---|---|",
+              f"| as reported above | {fmt(ours_t1['1'])} | {fmt(ours_t1['5'])} |"
+              f" {fmt(ours_t1['40'])} | {fmt(m['E_train_mm'])} | {fmt(m['E_pred_mm'])} |"]
+    for label, mv in variants:
+        pe = mv["pca_error_mm"]
+        lines.append(f"| {label} | {fmt(pe['1'])} | {fmt(pe['5'])} | {fmt(pe['40'])} |"
+                     f" {fmt(mv['E_train_mm'])} | {fmt(mv['E_pred_mm'])} |")
+    lines += ["",
+              "Offset-layer PCA error by body region (all frames; clothing vertices grouped by"
+              " their dominant transferred skinning bone):", "",
+              "| region | share of vertices | PCA 1 | PCA 40 | mean offset |",
+              "|---|---|---|---|---|",
+              *[f"| {n} | {100 * sh:.0f} % | {fmt(e1)} | {fmt(e40)} | {off:.0f} |"
+                for n, sh, e1, e40, off in regions], "",
               f"- Correlation over frames between the body's outside fraction and the offset"
               f" PCA-40 reconstruction error: {corr_rec:.2f}.",
               f"- Offset PCA-40 reconstruction error per frame: median"

@@ -134,6 +134,10 @@ class EstimationOptions:
         whatever its gradient, so a few steps at the full rate add pose jitter.
     smooth_learning_rate : float, optional
         Adam rate of the smoothing pass (default ``learning_rate / 2``).
+    extent_gap : float
+        Metres the body may stay below the clothing's top and above its bottom, for the
+        optional ``extent`` weight (off unless ``weights["extent"]`` > 0): without it the
+        outside penalty shrinks the shape (crane: a 1.57 m body in a 1.81 m capture).
     """
 
     init_iterations: int = 120
@@ -154,6 +158,7 @@ class EstimationOptions:
     anchor_sigma: float = 0.015
     track_learning_rate: float | None = None
     smooth_learning_rate: float | None = None
+    extent_gap: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -371,6 +376,14 @@ class _Objective:
         e_lim = ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2).sum() / len(
             frames)
         e_shape = ((torch.sigmoid(logits) - 0.5) ** 2).sum()
+        # extent: the body reaches to within a few cm of the clothing's top (head, hair) and
+        # bottom (soles); the saturating terms give no pull once the body is too short
+        e_ext = torch.zeros((), dtype=torch.float64)
+        if w.get("extent", 0.0) > 0:
+            top = cloth[..., 2].amax(1) - o.extent_gap
+            bottom = cloth[..., 2].amin(1) + o.extent_gap
+            e_ext = ((torch.relu(top - verts[..., 2].amax(1)) ** 2
+                      + torch.relu(verts[..., 2].amin(1) - bottom) ** 2) / 0.01**2).mean()
         e_temp = torch.zeros((), dtype=torch.float64)
         p_all, t_all = pose, trans
         if fixed_before is not None:
@@ -382,7 +395,8 @@ class _Objective:
             e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
         total = (self.outside_scale * w["outside"] * e_out + w["tight"] * e_tight
                  + w["cloth"] * e_cloth + w["prior"] * e_prior + w["limits"] * e_lim
-                 + w["shape"] * e_shape                 + w["temporal"] * e_temp)
+                 + w["shape"] * e_shape + w["temporal"] * e_temp
+                 + w.get("extent", 0.0) * e_ext)
         terms = {k: float(v.detach()) for k, v in (
             ("outside", e_out), ("tight", e_tight), ("cloth", e_cloth), ("prior", e_prior),
             ("limits", e_lim), ("temporal", e_temp))}
