@@ -93,13 +93,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--topology", default="anny")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache/clothlayer/crane_body.npz")
     ap.add_argument("--init-iterations", type=int, default=120)
-    ap.add_argument("--track-iterations", type=int, default=15)
+    ap.add_argument("--track-iterations", type=int, default=20)
     ap.add_argument("--anchor-iterations", type=int, default=20)
-    ap.add_argument("--refine-iterations", type=int, default=15)
+    ap.add_argument("--refine-iterations", type=int, default=60)
     ap.add_argument("--nn-every", type=int, default=3)
     ap.add_argument("--track-lr", type=float, default=0.005)
-    ap.add_argument("--smooth-lr", type=float, default=0.005)
-    ap.add_argument("--temporal-weight", type=float, default=20.0)
+    ap.add_argument("--smooth-lr", type=float, default=0.01)
+    ap.add_argument("--temporal-weight", type=float, default=60.0)
     ap.add_argument("--extent-weight", type=float, default=1.0)
     ap.add_argument("--estimate-only", action="store_true")
     args = ap.parse_args(argv)
@@ -447,7 +447,8 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         "",
         "## Per-vertex error renders",
         "",
-        "Held-out frames, front view. Left: offset-layer PCA-40 reconstruction; middle: the"
+        "Held-out frames, seen from the frame-0 front (the actor turns during the sequence)."
+        " Left: offset-layer PCA-40 reconstruction; middle: the"
         " offset-layer model predicted from motion (E_pred); right: raw-vertex PCA-40 with the"
         " same MLP. Blue 0 mm -> red >= 50 mm.",
         "",
