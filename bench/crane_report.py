@@ -432,7 +432,7 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         f"| training (association, offsets, PCA, MLP, evaluation) | {train_s:.1f} |",
         f"| end to end, raw zip to trained model | {end_to_end:.0f} |",
         f"| raw-vertex PCA + MLP comparison | {raw_s:.1f} |",
-        f"| this report stage (train, comparisons, renders) | {total_s:.0f} |",
+        f"| whole script (read, estimation, training, comparisons, renders) | {total_s:.0f} |",
         "",
         "Body estimation "
         + (f"loaded from the cache `{est['cached']}` written by an earlier run of this script with"
