@@ -21,6 +21,7 @@ import stat
 import struct
 import tarfile
 import tempfile
+import threading
 import zipfile
 import zlib
 from collections.abc import Iterator
@@ -230,6 +231,9 @@ class ZipContainer:
         self.label = label or (str(source) if not isinstance(source, bytes) else "<zip>")
         self.budget = budget or Budget()
         self._fh = _open_source(source)
+        #: Guards the shared file handle (seek + read) and the budget: read() may be called
+        #: from several read-ahead threads; inflating happens outside the lock.
+        self._lock = threading.Lock()
         try:
             self._zip = zipfile.ZipFile(self._fh)
             infos = self._zip.infolist()
@@ -277,7 +281,8 @@ class ZipContainer:
             if info.compress_type in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
                 data = self._read_direct(info, name)
             else:
-                data = self._read_streamed(info, name)
+                with self._lock:  # rare compressions: one at a time through zipfile
+                    data = self._read_streamed(info, name)
         except FormatError:
             raise
         except _CORRUPT as exc:
@@ -294,14 +299,15 @@ class ZipContainer:
         The output is capped at the declared size + 1 byte inside zlib, so a header that
         understates the size stops decompression at once, and the CRC is checked.
         """
-        self._fh.seek(info.header_offset)
-        header = self._fh.read(30)
-        if len(header) != 30 or header[:4] != b"PK\x03\x04":
-            raise FormatError("corrupt zip: bad local file header", file=self.label,
-                              field="member", value=name)
-        name_len, extra_len = struct.unpack("<HH", header[26:30])
-        self._fh.seek(info.header_offset + 30 + name_len + extra_len)
-        raw = self._fh.read(info.compress_size)
+        with self._lock:
+            self._fh.seek(info.header_offset)
+            header = self._fh.read(30)
+            if len(header) != 30 or header[:4] != b"PK\x03\x04":
+                raise FormatError("corrupt zip: bad local file header", file=self.label,
+                                  field="member", value=name)
+            name_len, extra_len = struct.unpack("<HH", header[26:30])
+            self._fh.seek(info.header_offset + 30 + name_len + extra_len)
+            raw = self._fh.read(info.compress_size)
         if len(raw) != info.compress_size:
             raise FormatError("member data is truncated", file=self.label, field="member",
                               value=name)
@@ -316,8 +322,9 @@ class ZipContainer:
             if not inflater.eof:
                 raise FormatError("member data is truncated or corrupt", file=self.label,
                                   field="member", value=name)
-        self.budget.consume(len(data), self.label, name)
-        self.budget.check_ratio(len(data), info.compress_size, self.label, name)
+        with self._lock:
+            self.budget.consume(len(data), self.label, name)
+            self.budget.check_ratio(len(data), info.compress_size, self.label, name)
         if zlib.crc32(data) != info.CRC:
             raise FormatError("member is corrupt (CRC mismatch)", file=self.label,
                               field="member", value=name)

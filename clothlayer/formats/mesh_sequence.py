@@ -10,6 +10,7 @@ memory at once.
 
 from __future__ import annotations
 
+import collections
 import fnmatch
 import zipfile
 from collections.abc import Iterator
@@ -76,22 +77,31 @@ def _parse_full(data: bytes, member: str) -> ObjMesh:
     return parse_obj(data, name=member)
 
 
-def _prefetch(container: Container, names: list[str]) -> Iterator[tuple[str, bytes]]:
-    """Yield members in order while the next one is read in a background thread."""
+def _prefetch(container: Container, names: list[str], depth: int = 2
+              ) -> Iterator[tuple[str, bytes]]:
+    """Yield members in order while the next ``depth`` are read in background threads.
+
+    zlib releases the GIL, so the threads inflate while the caller parses. One thread was
+    measured to leave the parser waiting (0.5 s of 1.5 s on the crane zip): inflating a member
+    takes longer than parsing it, so two run ahead. At most ``depth + 1`` members are in memory.
+    """
     if len(names) < 3 or isinstance(container, FolderContainer):
         for name in names:
             yield name, container.read(name)
         return
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="clothlayer-read") as pool:
-        pending = pool.submit(container.read, names[0])
+    if not isinstance(container, ZipContainer):
+        depth = 1  # tarfile is not thread-safe: one reader thread, as before
+    with ThreadPoolExecutor(max_workers=depth, thread_name_prefix="clothlayer-read") as pool:
+        pending = collections.deque(pool.submit(container.read, n) for n in names[:depth])
         try:
             for i, name in enumerate(names):
-                data = pending.result()
-                if i + 1 < len(names):
-                    pending = pool.submit(container.read, names[i + 1])
+                data = pending.popleft().result()
+                if i + depth < len(names):
+                    pending.append(pool.submit(container.read, names[i + depth]))
                 yield name, data
         finally:
-            pending.cancel()
+            for future in pending:
+                future.cancel()
 
 
 def read_frames(container: Container, names: list[str], *, fps: float | None = None
