@@ -254,14 +254,13 @@ def model_inputs(model: ClothingModel, pose: FloatArray, translation: FloatArray
     (T, P) float64
     """
     motion = model.features.compute(pose, translation, fps)
+    # one check for missing and unknown names, in the model's order
+    flatten_parameters(parameters, model.parameter_names)
     if not model.parameter_names:
-        if parameters:
-            flatten_parameters(parameters, [])  # raises on the first unknown name
         return motion
     values = []
     for name in model.parameter_names:
-        flat = flatten_parameters({name: parameters[name]} if name in parameters else {},
-                                  [name])
+        flat = flatten_parameters({name: parameters[name]}, [name])
         if name in model.parameter_reduction:
             mean, comps = model.parameter_reduction[name]
             if flat.shape != mean.shape:
@@ -269,7 +268,6 @@ def model_inputs(model: ClothingModel, pose: FloatArray, translation: FloatArray
                                       field=f"parameters.{name}", value=flat.size)
             flat = comps @ (flat - mean)
         values.append(flat)
-    flatten_parameters(parameters, model.parameter_names)  # unknown / missing names
     per_seq = np.concatenate(values)
     return np.concatenate([motion, np.broadcast_to(per_seq, (len(motion), per_seq.size))], axis=1)
 

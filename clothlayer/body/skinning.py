@@ -107,43 +107,6 @@ def blend_transforms(weights: sparse.csr_matrix, joint_transforms: FloatArray) -
     return out
 
 
-def apply_transforms(transforms: FloatArray, points: FloatArray) -> FloatArray:
-    """Apply per-point affine transforms: ``x = A p + b``.
-
-    Parameters
-    ----------
-    transforms : (T, n, 4, 4) float
-    points : (n, 3) or (T, n, 3) float
-
-    Returns
-    -------
-    (T, n, 3) float64
-    """
-    lin = transforms[..., :3, :3]
-    return np.einsum("tnij,tnj->tni", lin, np.broadcast_to(points, transforms.shape[:2] + (3,))) + (
-        transforms[..., :3, 3]
-    )
-
-
-def invert_transforms(transforms: FloatArray, points: FloatArray) -> FloatArray:
-    """Apply the inverse of per-point affine transforms: ``p = A⁻¹ (x − b)`` (paper Eq. 1, 3).
-
-    Blended LBS transforms are affine but not rigid, so this solves the 3×3 systems (batched
-    LAPACK) instead of transposing.
-
-    Parameters
-    ----------
-    transforms : (T, n, 4, 4) float
-    points : (T, n, 3) float
-
-    Returns
-    -------
-    (T, n, 3) float64
-    """
-    rhs = points - transforms[..., :3, 3]
-    return np.linalg.solve(transforms[..., :3, :3], rhs[..., None])[..., 0]
-
-
 def skin(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: FloatArray) -> FloatArray:
     """Pose rest points with LBS for every frame, chunked over frames.
 
