@@ -23,8 +23,9 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
     penalty on the second difference of pose and translation (temporal smoothness).
 - **Schedule**: frame 0 (both yaws, then the full pose); tracking frame by frame from the
   previous frame with constant-velocity extrapolation; then the shape fitted jointly on key
-  frames spread over the sequence, and a whole-sequence smoothing pass over chunks of frames
-  with the temporal term.
+  frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
+  with the temporal term, and a containment pass that refits the chunks whose worst frame
+  still pokes out with a stronger outside penalty.
 
 The loops here run over optimisation iterations and over tracked frames (each frame starts
 from the last): both inherent. Everything inside an iteration is batched over frames and
@@ -138,6 +139,16 @@ class EstimationOptions:
         Metres the body may stay below the clothing's top and above its bottom, for the
         optional ``extent`` weight (off unless ``weights["extent"]`` > 0): without it the
         outside penalty shrinks the shape (crane: a 1.57 m body in a 1.81 m capture).
+    contain_iterations : int
+        Adam steps of the containment pass (0: off): after smoothing, every chunk holding a
+        frame with more than ``contain_target`` of its body outside is refitted with the
+        outside penalty ``contain_scale`` times stronger (the temporal term kept), for up to
+        ``contain_rounds`` rounds. Tracking drifts a little over a sequence (the head and the
+        feet under a skirt); this pulls the worst frames back in.
+    contain_target : float
+        Fraction of non-hand body vertices more than 5 mm outside that triggers the pass.
+    contain_scale : float
+    contain_rounds : int
     """
 
     init_iterations: int = 120
@@ -159,6 +170,10 @@ class EstimationOptions:
     track_learning_rate: float | None = None
     smooth_learning_rate: float | None = None
     extent_gap: float = 0.03
+    contain_iterations: int = 40
+    contain_target: float = 0.01
+    contain_scale: float = 4.0
+    contain_rounds: int = 2
 
 
 @dataclass(frozen=True)
@@ -724,11 +739,38 @@ def estimate_body(
         say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")
 
         full = np.zeros((n_t, body.n_joints, 3))
-        full[:, obj.bones] = pose_all
         shape = {n: float(v) for n, v in zip(body.shape_names,
                                               1 / (1 + np.exp(-logits)), strict=True)}
-        verts = body.posed_vertices(shape, full, trans)
-        frac, worst = outside_report(verts, cloth, normals, mask=_hand_weight(body, 0.0) > 0)
+        not_hand = _hand_weight(body, 0.0) > 0
+
+        def report() -> tuple[FloatArray, FloatArray, FloatArray]:
+            full[:, obj.bones] = pose_all
+            v = body.posed_vertices(shape, full, trans)
+            return (v, *outside_report(v, cloth, normals, mask=not_hand))
+
+        verts, frac, worst = report()
+
+        # 5. containment: chunks whose worst frame pokes out get a stronger outside penalty
+        for round_ in range(o.contain_rounds if o.contain_iterations > 0 else 0):
+            starts = sorted({int(k) // o.chunk * o.chunk
+                             for k in np.flatnonzero(frac > o.contain_target)})
+            if not starts:
+                break
+            obj.outside_scale = o.contain_scale
+            for start in starts:
+                frames = np.arange(start, min(start + o.chunk, n_t))
+                before = (pose_all[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
+                    if start >= 2 else None
+                p, t, _, loss = _adam(obj, frames, pose_all[frames], trans[frames], logits,
+                                      o.contain_iterations, fit_shape=False,
+                                      lr=o.smooth_learning_rate or o.learning_rate / 2,
+                                      fixed_before=before)
+                pose_all[frames], trans[frames] = p, t
+            obj.outside_scale = 1.0
+            worst_before = float(frac.max())
+            verts, frac, worst = report()
+            say(f"containment: round {round_ + 1}, {len(starts)} chunk(s), worst frame "
+                f"{100 * worst_before:.2f} % -> {100 * frac.max():.2f} % outside")
         seconds = time.perf_counter() - started
         say(f"done in {seconds:.1f} s: {100 * frac.mean():.2f} % of non-hand body vertices > 5 mm "
             f"outside on average (worst frame {100 * frac.max():.2f} %)")

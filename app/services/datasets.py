@@ -49,8 +49,8 @@ OUTSIDE_WARNING_FRACTION = 0.02
 
 #: Job progress reached when the estimator reports each stage (its ``progress`` lines start
 #: with these words); the stages' costs are roughly init 20 %, tracking 40 %, refinement 40 %.
-_ESTIMATION_STAGES = {"init:": 0.2, "tracking:": 0.6, "shape:": 0.75, "smoothing:": 0.95,
-                      "done": 1.0}
+_ESTIMATION_STAGES = {"init:": 0.2, "tracking:": 0.6, "shape:": 0.75, "smoothing:": 0.9,
+                      "containment:": 0.95, "done": 1.0}
 
 
 class IngestRejected(AppError):

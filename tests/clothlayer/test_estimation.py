@@ -35,12 +35,11 @@ def test_estimate_meets_targets(small_body, garment: str) -> None:  # type: igno
     assert any(line.startswith("done") for line in lines)
     # The issue's bound: never more than 5 mm outside on more than 2 % of the body's vertices.
     assert est.outside_fraction.mean() <= 0.02, est.outside_fraction
-    if garment == "skirt" and est.outside_fraction.max() > 0.02:
-        # Known shortfall, reported in issue 4 rather than hidden by a looser bound: under the
-        # skirt the tracker drifts over the last frames and the worst frame reaches 2.3-2.8 %
-        # (feet and head).
-        pytest.xfail(f"worst frame {100 * est.outside_fraction.max():.2f} % > 2 % outside")
+    # ... on every frame: the containment pass pulls the frames the tracker let drift back in
+    # (under the skirt the last frames reached 2.3-2.8 % before it: head and feet)
     assert (est.outside_fraction <= 0.02).all(), est.outside_fraction
+    assert any(line.startswith("containment") for line in lines) or \
+        est.outside_fraction.max() <= EstimationOptions().contain_target
 
 
 def test_normals_point_outward_on_open_and_closed_meshes(small_body) -> None:  # type: ignore[no-untyped-def]
