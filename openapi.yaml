@@ -621,6 +621,8 @@ components:
             maximum: 1000.0
             type: number
           - type: 'null'
+          description: 'frame rate of inline arrays or a stored sequence (overrides theirs); for a BVH
+            clip the output rate it is resampled to (default: the model''s)'
           title: Fps
         sequence_id:
           anyOf:

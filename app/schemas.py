@@ -290,7 +290,10 @@ class MotionInput(Strict):
     arrays: MotionArrays | None = None
     bvh_upload_id: str | None = None
     sequence_id: str | None = None
-    fps: float | None = Field(default=None, gt=0, le=1000)
+    fps: float | None = Field(
+        default=None, gt=0, le=1000,
+        description="frame rate of inline arrays or a stored sequence (overrides theirs); for "
+        "a BVH clip the output rate it is resampled to (default: the model's)")
 
 
 class SynthesisCreate(Strict):

@@ -488,6 +488,58 @@ def motion_from_arrays(
     return Motion(p, t, float(fps), {}, name, source)
 
 
+def resample_motion(motion: Motion, fps: float) -> Motion:
+    """The same motion sampled at another frame rate (mocap at 120 fps -> a model's 30).
+
+    Rotations are interpolated on the rotation group (slerp between the two neighbouring
+    source frames, joint by joint) and the root translation linearly; the output covers the
+    source's duration, from its first frame, at ``fps``. Vectorised over output frames and
+    joints.
+
+    Parameters
+    ----------
+    motion : Motion
+        ``pose (T, J, 3)``, ``translation (T, 3)`` at ``motion.fps``.
+    fps : float
+        Target frame rate.
+
+    Returns
+    -------
+    Motion
+        ``pose (T', J, 3)``, ``translation (T', 3)`` with
+        ``T' = floor((T - 1) * fps / motion.fps) + 1``; the motion itself when the rates agree.
+
+    Raises
+    ------
+    ValidationError
+        For a non-positive or non-finite ``fps``.
+    """
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValidationError("fps must be positive", file=motion.source or None, field="fps",
+                              value=fps)
+    if abs(fps - motion.fps) < 1e-9 * motion.fps or motion.n_frames < 2:
+        return Motion(motion.pose, motion.translation, float(fps), dict(motion.joint_map),
+                      motion.body_model, motion.source)
+    n_t, n_j = motion.pose.shape[:2]
+    # BVH frame times are written to a few decimals (0.008333 s is 120.005 fps): a rate
+    # within 1e-4 of an integer is that integer, so 120 -> 30 fps keeps every 4th frame
+    src = float(round(motion.fps))
+    if src == 0 or abs(motion.fps - src) > 1e-4 * motion.fps:
+        src = motion.fps
+    n_out = int(np.floor((n_t - 1) * fps / src + 1e-6)) + 1
+    at = np.minimum(np.arange(n_out) * (src / fps), n_t - 1)  # output times, source frames
+    lo = np.minimum(np.floor(at).astype(np.int64), n_t - 2)
+    alpha = (at - lo)[:, None]  # (T', 1)
+    r0 = Rotation.from_rotvec(motion.pose[lo].reshape(-1, 3))
+    r1 = Rotation.from_rotvec(motion.pose[lo + 1].reshape(-1, 3))
+    step = (r0.inv() * r1).as_rotvec().reshape(n_out, n_j, 3)
+    rot = r0 * Rotation.from_rotvec((step * alpha[:, :, None]).reshape(-1, 3))
+    pose = continuous_rotvecs(rot.as_matrix().reshape(n_out, n_j, 3, 3))
+    trans = (1 - alpha) * motion.translation[lo] + alpha * motion.translation[lo + 1]
+    return Motion(pose, trans, float(fps), dict(motion.joint_map), motion.body_model,
+                  motion.source)
+
+
 def _resolve_joint_map(skeleton: BvhSkeleton, joint_map: Mapping[str, str] | None,
                        anny_joints: list[str], source: str) -> dict[str, str]:
     """BVH joint -> Anny bone for the joints of this file that can drive a bone."""

@@ -55,29 +55,30 @@ def _parse_assignments(items: Sequence[str] | None, what: str) -> dict[str, Any]
     return out
 
 
-def _motion_from_args(args: argparse.Namespace, joint_names: list[str]
+def _motion_from_args(args: argparse.Namespace, joint_names: list[str], model_fps: float
                       ) -> tuple[np.ndarray, np.ndarray, float]:
-    from clothlayer.motion import WalkParameters, read_bvh, walk
+    from clothlayer.motion import WalkParameters, read_bvh, resample_motion, walk
 
     if args.bvh:
-        motion = read_bvh(Path(args.bvh))
-        step = max(1, int(args.every))
-        return motion.pose[::step], motion.translation[::step], motion.fps / step
+        # mocap runs at 120 fps; the output plays at --fps, by default the model's rate
+        motion = resample_motion(read_bvh(Path(args.bvh)), float(args.fps or model_fps))
+        return motion.pose, motion.translation, motion.fps
     if args.motion:
         from clothlayer.formats import read_body
 
         body = read_body(args.motion)
         if body.pose is None or body.translation is None:
             raise ValidationError("the motion file has no pose", file=args.motion, field="pose")
-        return body.pose, body.translation, float(args.fps)
+        return body.pose, body.translation, float(args.fps or model_fps)
     walk_args = _parse_assignments(args.walk, "walk")
     try:
         params = WalkParameters(**walk_args)
     except TypeError as exc:
         raise ValidationError(f"unknown walk option; known: {list(WalkParameters().to_dict())}",
                               field="walk", value=sorted(walk_args)) from exc
-    pose, translation = walk(joint_names, args.frames, args.fps, params)
-    return pose, translation, float(args.fps)
+    fps = float(args.fps or model_fps)
+    pose, translation = walk(joint_names, args.frames, fps, params)
+    return pose, translation, fps
 
 
 # ------------------------------------------------------------------------------ commands
@@ -208,7 +209,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
     model = ClothingModel.load(args.model)
     body = load_body_model(model.body_model)
-    pose, translation, fps = _motion_from_args(args, body.joint_names)
+    pose, translation, fps = _motion_from_args(args, body.joint_names, model.fps)
     with _stage_bar("synthesize") as progress:
         progress("synthesis", 0.1)
         result = synthesize(model, pose=pose, translation=translation,
@@ -297,12 +298,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="output file: .glb, .npz, .zip (OBJ per frame) or .pc2")
     synth.add_argument("--motion", help="body .npz with pose and translation")
     synth.add_argument("--bvh", help="a BVH clip (CMU skeleton), retargeted onto Anny")
-    synth.add_argument("--every", type=int, default=1,
-                       help="keep every Nth BVH frame (120 fps mocap -> 30 fps with 4)")
     synth.add_argument("--walk", nargs="*", metavar="NAME=VALUE",
                        help="procedural walk options (speed=1.2 cadence=0.9 ...)")
     synth.add_argument("--frames", type=int, default=60, help="frames of a procedural walk")
-    synth.add_argument("--fps", type=float, default=30.0)
+    synth.add_argument("--fps", type=float, default=None,
+                       help="output frame rate (default: the model's); a BVH clip is "
+                       "resampled to it, a --motion file is taken to be at it")
     synth.add_argument("--shape", nargs="*", metavar="NAME=VALUE",
                        help="Anny phenotypes, e.g. height=0.7 weight=0.4")
     synth.add_argument("--param", nargs="*", metavar="NAME=VALUE",

@@ -110,6 +110,7 @@ def walk(
 
 # BVH import lives in its own module; re-exported here because the service reads motions
 # through ``clothlayer.motion``. Importing it does not import torch.
-from clothlayer.bvh import Motion, motion_from_arrays, read_bvh  # noqa: E402
+from clothlayer.bvh import Motion, motion_from_arrays, read_bvh, resample_motion  # noqa: E402
 
-__all__ = ["Motion", "WalkParameters", "motion_from_arrays", "read_bvh", "walk"]
+__all__ = ["Motion", "WalkParameters", "motion_from_arrays", "read_bvh", "resample_motion",
+           "walk"]

@@ -130,7 +130,8 @@ def _load_model(store: ModelStore, studio: str, name: str, number: int) -> Any:
     return model
 
 
-def _motion(session: Session, ctx: JobContext, motion: dict[str, Any]) -> tuple[Any, Any, float]:
+def _motion(session: Session, ctx: JobContext, motion: dict[str, Any], model_fps: float
+            ) -> tuple[Any, Any, float]:
     import numpy as np
 
     scope = Scope(ctx.studio_id)
@@ -147,15 +148,12 @@ def _motion(session: Session, ctx: JobContext, motion: dict[str, Any]) -> tuple[
         if seq.body.pose is None:
             raise InvalidRequest(f"sequence {row.name!r} has no body pose to reuse")
         return seq.body.pose, seq.body.translation, float(motion.get("fps") or seq.clothing.fps)
-    from clothlayer import motion as core_motion
+    from clothlayer.motion import read_bvh, resample_motion
 
-    # BVH → the body model's pose arrays is the core's job; it is not in its contract yet.
-    read_bvh = getattr(core_motion, "read_bvh", None)
-    if read_bvh is None:
-        raise InvalidRequest("BVH motion input is not available in this build of the core")
+    # mocap is recorded at 120 fps: resampled to the requested rate, by default the model's
     path = uploads.completed_upload(session, scope, ctx.settings, motion["bvh_upload_id"])
-    bvh = read_bvh(path)
-    return bvh.pose, bvh.translation, float(motion.get("fps") or bvh.fps)
+    bvh = resample_motion(read_bvh(path), float(motion.get("fps") or model_fps))
+    return bvh.pose, bvh.translation, bvh.fps
 
 
 @handler("synthesize")
@@ -174,10 +172,11 @@ def synthesize(ctx: JobContext) -> Recorder:
             raise NotFound("the model version is gone")
         version_id, number = version.id, version.number
         request = ctx.params["request"]
-        pose, translation, fps = _motion(session, ctx, request["motion"])
     store: ModelStore = ctx.runtime.store
     ctx.progress("loading model", 0.1, force=True)
     model = _load_model(store, ctx.studio_id, ctx.params["model"], number)
+    with ctx.reading() as session:
+        pose, translation, fps = _motion(session, ctx, request["motion"], model.fps)
     ctx.check()
     ctx.progress("synthesizing", 0.3)
     out = core_synthesize(model, pose=pose, translation=translation, shape=request["shape"],

@@ -176,7 +176,8 @@ def test_full_flow(fenv: ServiceEnv, data: dict[str, Any]) -> None:
                    json={"motion": {"sequence_id": seq_id}, "shape": {}})
         assert r.status_code == 200, r.text
 
-        # And by an uploaded BVH clip (the CMU walk, its first 60 frames), retargeted on Anny.
+        # And by an uploaded BVH clip (the CMU walk, its first 60 frames), retargeted on Anny
+        # and resampled to the model's frame rate.
         cmu = Path(__file__).resolve().parents[2].parent / "shared/data/motion/cmu"
         if (cmu / "scaled_131_01.bvh").is_file():
             text = (cmu / "scaled_131_01.bvh").read_text()
@@ -193,7 +194,8 @@ def test_full_flow(fenv: ServiceEnv, data: dict[str, Any]) -> None:
                 assert wait_job(a, r.json()["job"]["id"], 300)["state"] == "succeeded"
                 r = a.get(f"/v1/jobs/{r.json()['job']['id']}/result")
                 assert r.status_code == 200, r.text
-            assert r.json()["n_frames"] == 60
+            # 60 frames of 120 fps mocap, resampled to the model's 30 fps: 0.49 s, 15 frames
+            assert r.json()["n_frames"] == 15
 
     Flow.state[fenv.backend] = {
         "a": key_a, "b": key_b, "dataset": ds["id"], "job": job["id"], "result": result["id"],

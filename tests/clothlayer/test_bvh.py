@@ -304,3 +304,32 @@ def test_motionbuilder_names_retarget_like_cmu_names(small_body) -> None:  # typ
     legs_arms = [small_body.joint_names.index(n) for n in
                  ("upperleg01.L", "lowerleg01.R", "upperarm01.L", "lowerarm01.R")]
     assert_allclose(other.pose[:, legs_arms], ref.pose[:, legs_arms], atol=1e-9)
+
+
+def test_resample_keeps_the_motion_and_its_duration(small_body) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.bvh import resample_motion
+
+    motion = read_bvh(make_bvh(n_frames=61, fps=120.0).encode(), body=small_body)
+    # 120 -> 30 fps lands on every 4th source frame exactly
+    quarter = resample_motion(motion, 30.0)
+    assert quarter.n_frames == 16 and quarter.fps == 30.0
+    assert_allclose(quarter.pose, motion.pose[::4], atol=1e-9)
+    assert_allclose(quarter.translation, motion.translation[::4], atol=1e-12)
+    # 120 -> 240 fps: every other output frame lies halfway, on the rotation group
+    double = resample_motion(motion, 240.0)
+    assert double.n_frames == 121
+    assert_allclose(double.pose[::2], motion.pose, atol=1e-9)
+    r0 = Rotation.from_rotvec(motion.pose[:-1].reshape(-1, 3))
+    r1 = Rotation.from_rotvec(motion.pose[1:].reshape(-1, 3))
+    mid = Rotation.from_rotvec(double.pose[1::2].reshape(-1, 3))
+    to_start = (r0.inv() * mid).magnitude()
+    to_end = (mid.inv() * r1).magnitude()
+    assert_allclose(to_start, to_end, atol=1e-9)
+    assert_allclose(to_start * 2, (r0.inv() * r1).magnitude(), atol=1e-9)
+    assert_allclose(double.translation[1::2],
+                    (motion.translation[:-1] + motion.translation[1:]) / 2, atol=1e-12)
+    # a rate that does not divide: the duration is kept, never extrapolated
+    odd = resample_motion(motion, 50.0)
+    assert odd.n_frames == 26 and (odd.n_frames - 1) / 50.0 <= (motion.n_frames - 1) / 120.0
+    with pytest.raises(ValidationError, match="fps"):
+        resample_motion(motion, 0.0)

@@ -51,9 +51,10 @@ def test_train_synthesize_evaluate(bundle: Path, tmp_path: Path, capsys) -> None
     bvh = SHARED / "data/motion/cmu/scaled_131_01.bvh"
     if bvh.is_file():
         out = tmp_path / "cmu.zip"
-        assert main(["synthesize", str(model), "--bvh", str(bvh), "--every", "40",
+        assert main(["synthesize", str(model), "--bvh", str(bvh), "--fps", "3",
                      "--out", str(out)]) == 0
-        assert json.loads(capsys.readouterr().out)["frames"] == 25  # 994 frames / 40
+        # 994 frames at 120 fps last 8.275 s: resampled to 3 fps, 25 frames
+        assert json.loads(capsys.readouterr().out)["frames"] == 25
         assert read_mesh_sequence(out).n_frames == 25
 
     assert main(["evaluate", str(model), str(bundle)]) == 0
