@@ -66,10 +66,16 @@ class MotionFeatures:
         Joints whose local angles and angular velocities are inputs.
     all_joint_names : tuple of str
         The body model's joint order (to find them in a pose array).
+    smoothing : int
+        Window, in frames, of a centred moving average over every feature column (1: off).
+        A body estimated from captures jitters from frame to frame more than the clothing
+        (crane: 11 mm against 9 mm mean second difference), and finite-difference velocities
+        amplify it; the same filter runs at training and at synthesis.
     """
 
     joint_names: tuple[str, ...]
     all_joint_names: tuple[str, ...]
+    smoothing: int = 1
 
     @property
     def names(self) -> list[str]:
@@ -111,11 +117,35 @@ class MotionFeatures:
         index = [self.all_joint_names.index(j) for j in self.joint_names]
         angles = pose[:, index]
         omega = _angular_velocity(angles, fps)
-        return np.concatenate(
+        out = np.concatenate(
             [np.linalg.norm(velocity, axis=1, keepdims=True), local_velocity, up,
              angles.reshape(t, -1), omega.reshape(t, -1)],
             axis=1,
         )
+        return moving_average(out, self.smoothing) if self.smoothing > 1 else out
+
+
+def moving_average(values: FloatArray, window: int) -> FloatArray:
+    """Centred moving average over the first axis; the ends average the frames available.
+
+    Parameters
+    ----------
+    values : (T, ...) float
+    window : int
+        Frames (an even window is centred one frame late).
+
+    Returns
+    -------
+    (T, ...) float64
+    """
+    v = np.asarray(values, dtype=np.float64)
+    csum = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v, axis=0)])
+    half = window // 2
+    idx = np.arange(len(v))
+    lo = np.maximum(idx - half, 0)
+    hi = np.minimum(idx - half + window, len(v))
+    shape = (-1,) + (1,) * (v.ndim - 1)
+    return np.asarray((csum[hi] - csum[lo]) / (hi - lo).reshape(shape))
 
 
 def flatten_parameters(

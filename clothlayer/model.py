@@ -151,7 +151,8 @@ class ClothingModel:
                          "has_uvs": self.uvs is not None},
             "fps": self.fps,
             "features": {"joints": list(self.features.joint_names),
-                         "all_joints": list(self.features.all_joint_names)},
+                         "all_joints": list(self.features.all_joint_names),
+                         "smoothing": self.features.smoothing},
             "parameter_names": self.parameter_names,
             "input_columns": self.input_columns,
             "input_ranges": self.input_ranges,
@@ -204,7 +205,8 @@ class ClothingModel:
             for k in arrays if k.startswith("paramred_mean__")
         }
         features = MotionFeatures(tuple(manifest["features"]["joints"]),
-                                  tuple(manifest["features"]["all_joints"]))
+                                  tuple(manifest["features"]["all_joints"]),
+                                  int(manifest["features"].get("smoothing", 1)))
         return cls(
             body_model=manifest["body_model"],
             indices=arrays["assoc_indices"], weights=arrays["assoc_weights"],

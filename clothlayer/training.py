@@ -79,6 +79,9 @@ class TrainingConfig:
         Sequence whose frame ``reference_frame`` is used for the association (default: first).
     reference_frame : int
     seed : int
+    feature_smoothing : int
+        Frames of the centred moving average over the motion features (1: off; see
+        :class:`~clothlayer.features.MotionFeatures`): for bodies estimated from captures.
     """
 
     n_components: int | None = 40
@@ -94,6 +97,7 @@ class TrainingConfig:
     reference_sequence: str | None = None
     reference_frame: int = 0
     seed: int = 0
+    feature_smoothing: int = 1
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> TrainingConfig:
@@ -127,6 +131,8 @@ class TrainingConfig:
             ("noise_copies", isinstance(self.noise_copies, int) and self.noise_copies >= 0),
             ("reference_frame", isinstance(self.reference_frame, int)
              and self.reference_frame >= 0),
+            ("feature_smoothing", isinstance(self.feature_smoothing, int)
+             and 1 <= self.feature_smoothing <= 31),
         ]
         for name, ok in checks:
             if not ok:
@@ -359,6 +365,7 @@ def train_model(
         tuple(select_moving_joints([p.sequence.body.pose for p in prepared  # type: ignore[misc]
                                     ], body.joint_names)),
         tuple(body.joint_names),
+        config.feature_smoothing,
     )
     inputs = []
     for p, row in zip(prepared, param_rows, strict=True):
