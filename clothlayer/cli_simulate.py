@@ -5,10 +5,19 @@ procedural walk or a BVH clip) and written as one dataset bundle, with a JSON re
 penetration, stretch and timing per sequence. newton (``clothlayer[sim]``) is imported only
 when the command runs.
 
+Garments (``--garment``): the procedural ``skirt``, ``dress``, ``tshirt`` and ``trousers``,
+sized by ``--size`` (ratios to body measurements, see ``clothlayer.garment_sizes``), or a
+MakeHuman garment, ``makehuman:<.mhclo path, its folder, or a name under
+../shared/data/garments/makehuman>``, bound to Anny's ``anny-full`` topology, lifted clear of
+the collider's skin and pinned at the top of each of its pieces (a suit's collar and
+waistband).
+
 Example::
 
     clothlayer simulate out.zip --material silk --material denim --size 0.45x1.6 \\
         --size 0.55x2.0 --frames 60 --topology notoes_collapse10pc
+    clothlayer simulate tee.zip --garment tshirt --size 0.85x0.3x1.2 --size 1.0x0.45x1.4
+    clothlayer simulate suit.zip --garment makehuman:female_casualsuit01 --substeps 10
 """
 
 from __future__ import annotations
@@ -16,11 +25,27 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 from clothlayer.errors import ClothlayerError, ValidationError
+
+#: ``--size`` per garment: the ratios, ``x``-separated, in this order.
+SIZE_HELP = {
+    "skirt": "LENGTHxWIDTH: length / waist-to-floor, hem circumference / hip girth "
+             "(default 0.45x1.6)",
+    "dress": "LENGTHxWIDTH: top band (chest) to hem / top band to floor, hem circumference "
+             "/ hip girth (default 0.55x1.8)",
+    "tshirt": "LENGTHxSLEEVExGIRTH: neck base to hem / neck base to crotch, sleeve / arm "
+              "(shoulder seam to wrist), girth above the hem / body girth there "
+              "(default 0.85x0.3x1.2)",
+    "trousers": "LENGTHxWIDTH: waistband to hem / waist-to-floor, leg girth above the hem / "
+                "body leg girth there (default 0.8x1.4)",
+}
+#: Where ``makehuman:<name>`` garments are looked up (besides a path).
+MAKEHUMAN_DIR = Path("data/garments/makehuman")
 
 
 def add_simulate_command(subparsers: Any) -> None:
@@ -29,14 +54,17 @@ def add_simulate_command(subparsers: Any) -> None:
         "simulate", help="simulate a garment on a moving Anny body (needs clothlayer[sim])"
     )
     sim.add_argument("output", type=Path, help="dataset bundle to write (.zip or a new folder)")
-    sim.add_argument("--garment", default="skirt", choices=["skirt"],
-                     help="procedural garment (sized by --size)")
+    sim.add_argument("--garment", default="skirt", metavar="GARMENT",
+                     help="skirt, dress, tshirt, trousers (procedural, sized by --size) or "
+                          "makehuman:<.mhclo path or name under "
+                          "../shared/data/garments/makehuman> (default skirt)")
     sim.add_argument("--material", action="append", default=None,
                      help="a preset name or JSON such as '{\"preset\": \"silk\", "
                           "\"density\": 0.1}' (repeatable; default cotton)")
-    sim.add_argument("--size", action="append", default=None, metavar="LENGTHxWIDTH",
-                     help="skirt length (of waist-to-floor) and hem width (of hip girth) "
-                          "ratios, e.g. 0.45x1.6 (repeatable)")
+    sim.add_argument("--size", action="append", default=None, metavar="SIZE",
+                     help="garment size as ratios to the body, repeatable; "
+                          + "; ".join(f"{k}: {v}" for k, v in SIZE_HELP.items())
+                          + "; MakeHuman garments take none")
     sim.add_argument("--topology", default="anny", help="Anny topology of the body collider")
     sim.add_argument("--shape", action="append", default=[], metavar="NAME=VALUE",
                      help="Anny phenotype in [0, 1] (repeatable)")
@@ -48,19 +76,44 @@ def add_simulate_command(subparsers: Any) -> None:
     sim.add_argument("--substeps", type=int, default=10)
     sim.add_argument("--iterations", type=int, default=5)
     sim.add_argument("--preroll", type=int, default=20, help="unrecorded settling frames")
-    sim.add_argument("--rings", type=int, default=16, help="skirt resolution: rings")
-    sim.add_argument("--around", type=int, default=48, help="skirt resolution: around")
+    sim.add_argument("--rings", type=int, default=16, help="skirt/dress resolution: rings")
+    sim.add_argument("--around", type=int, default=48, help="skirt/dress resolution: around")
+    sim.add_argument("--subdivisions", type=int, default=0,
+                     help="tshirt/trousers resolution: subdivisions of the body's triangles")
     sim.add_argument("--report", type=Path, default=None, help="JSON report (default: stdout)")
     sim.set_defaults(func=simulate_command)
 
 
-def _parse_size(text: str) -> tuple[float, float]:
+def _parse_size(text: str, garment: str = "skirt") -> tuple[float, ...]:
+    """``0.45x1.6`` -> ``(0.45, 1.6)``: as many ratios as the garment has (``SIZE_HELP``)."""
+    from clothlayer.garment_sizes import SIZE_KEYS
+
+    n = len(SIZE_KEYS[garment])
     try:
-        length, width = (float(x) for x in text.lower().split("x"))
+        values = tuple(float(x) for x in text.lower().split("x"))
     except ValueError:
-        raise ValidationError("a size is LENGTHxWIDTH, e.g. 0.45x1.6", field="size",
-                              value=text) from None
-    return length, width
+        values = ()
+    if len(values) != n:
+        raise ValidationError(f"a {garment} size is {SIZE_HELP[garment].split(':')[0]}",
+                              field="size", value=text)
+    return values
+
+
+def _makehuman_path(spec: str) -> Path:
+    """The ``.mhclo`` of ``makehuman:<spec>``: a file, a folder holding ``<folder>.mhclo``,
+    or a name under ``$CLOTHLAYER_SHARED_DIR`` or ``../shared`` (of the working directory or
+    the repository)."""
+    roots = [Path(os.environ["CLOTHLAYER_SHARED_DIR"])] if "CLOTHLAYER_SHARED_DIR" in \
+        os.environ else []
+    roots += [Path.cwd().parent / "shared", Path(__file__).resolve().parents[2] / "shared"]
+    candidates = [Path(spec), Path(spec) / f"{Path(spec).name}.mhclo"]
+    candidates += [r / MAKEHUMAN_DIR / spec / f"{spec}.mhclo" for r in roots]
+    for path in candidates:
+        if path.is_file():
+            return path
+    raise ValidationError("no such MakeHuman garment (a .mhclo path, its folder, or a name "
+                          f"under ../shared/{MAKEHUMAN_DIR})", field="garment",
+                          value=f"makehuman:{spec}")
 
 
 def _parse_material(text: str) -> Any:
@@ -101,16 +154,20 @@ def simulate_command(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from clothlayer.body import load_body_model
+    from clothlayer.garment_sizes import SIZE_KEYS, garment_fit, sized_garment
     from clothlayer.motion import WalkParameters, walk
-    from clothlayer.simulation import (
-        SimulationCase,
-        simulate_dataset,
-        sized_skirt,
-        skirt_fit,
-    )
+    from clothlayer.simulation import PinMode, SimulationCase, simulate_dataset
 
+    garment = args.garment
+    makehuman = garment.startswith("makehuman:")
+    if not makehuman and garment not in SIZE_KEYS:
+        raise ValidationError(f"unknown garment; expected one of {sorted(SIZE_KEYS)} or "
+                              "makehuman:<name>", field="garment", value=garment)
+    if makehuman and args.size:
+        raise ValidationError("a MakeHuman garment comes in its own size", field="size",
+                              value=args.size[0])
     materials = [_parse_material(m) for m in (args.material or ["cotton"])]
-    sizes = [_parse_size(s) for s in (args.size or ["0.45x1.6"])]
+    sizes = [] if makehuman else [_parse_size(s, garment) for s in (args.size or [])]
     shape = _parse_shape(args.shape)
     body = load_body_model(f"anny:{args.topology}")
     body.shape_vector(shape)  # refuses unknown names and values outside [0, 1]
@@ -125,15 +182,33 @@ def _run(args: argparse.Namespace) -> int:
         pose, translation = walk(body.joint_names, args.frames, fps,
                                  WalkParameters(speed=args.speed))
     rest = body.rest_vertices(shape)
-    garments = {s: sized_skirt(body, rest, length=s[0], width=s[1], n_rings=args.rings,
-                               n_around=args.around) for s in sizes}
     cases = []
-    for (mi, mat), size in itertools.product(enumerate(materials), sizes):
-        g = garments[size]
-        cases.append(SimulationCase(
-            f"{args.garment}_m{mi}_l{size[0]:g}_w{size[1]:g}", g, mat,
-            fit=skirt_fit(g, body, rest, args.around),
-        ))
+    garment_body = None
+    pin: PinMode = "waistband"
+    if makehuman:
+        from clothlayer.garments import clear_of_body, load_mhclo
+
+        path = _makehuman_path(garment.removeprefix("makehuman:"))
+        garment_body, pin = load_body_model("anny:anny-full"), "tops"
+        binding = clear_of_body(load_mhclo(path), garment_body.rest_vertices(shape), rest,
+                                body.faces)
+        cases = [SimulationCase(f"{path.stem}_m{mi}", binding, mat)
+                 for mi, mat in enumerate(materials)]
+    else:
+        from clothlayer.garment_sizes import DEFAULT_SIZES
+
+        keys = SIZE_KEYS[garment]
+        sizes = sizes or [tuple(DEFAULT_SIZES[garment][k] for k in keys)]
+        built = {}
+        for size in sizes:
+            g = sized_garment(garment, body, rest, dict(zip(keys, size, strict=True)),
+                              n_rings=args.rings, n_around=args.around,
+                              subdivisions=args.subdivisions)
+            built[size] = (g, garment_fit(garment, g, body, rest, args.around))
+        for (mi, mat), size in itertools.product(enumerate(materials), sizes):
+            g, fit = built[size]
+            label = "_".join(f"{k[0]}{v:g}" for k, v in zip(keys, size, strict=True))
+            cases.append(SimulationCase(f"{garment}_m{mi}_{label}", g, mat, fit=fit))
     groups = [name for name, n in (("material", len(materials)), ("fit", len(sizes))) if n > 1]
 
     def progress(name: str, fraction: float) -> None:
@@ -142,8 +217,8 @@ def _run(args: argparse.Namespace) -> int:
     sim = simulate_dataset(
         body, cases, shape=shape, pose=pose, translation=translation, fps=fps,
         substeps=args.substeps, iterations=args.iterations, preroll_frames=args.preroll,
-        parameters=groups or ("material", "fit"), name=args.output.stem, bundle=args.output,
-        progress=progress,
+        pin=pin, garment_body=garment_body, parameters=groups or ("material", "fit"),
+        name=args.output.stem, bundle=args.output, progress=progress,
     )
     report = {"bundle": str(args.output), "sequences": sim.reports}
     text = json.dumps(report, indent=2)

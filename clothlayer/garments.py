@@ -9,6 +9,7 @@ the learned model never sees the binding, only the resulting meshes.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -83,12 +84,14 @@ class GarmentBinding:
         -------
         (n, 3) float64
         """
-        offsets = self.offsets
-        if self.scale_axes is not None and self.scale_ref is not None:
-            extent = np.abs(body_rest[self.scale_axes[:, 0]] - body_rest[self.scale_axes[:, 1]])
-            scale = np.diagonal(extent) / self.scale_ref
-            offsets = offsets * scale
-        return self.anchors(body_rest) + offsets
+        return self.anchors(body_rest) + self.offsets * self.offset_scale(body_rest)
+
+    def offset_scale(self, body_rest: FloatArray) -> FloatArray:
+        """Per-axis scale of the offsets on a body, ``(3,)`` (ones without reference pairs)."""
+        if self.scale_axes is None or self.scale_ref is None:
+            return np.ones(3)
+        extent = np.abs(body_rest[self.scale_axes[:, 0]] - body_rest[self.scale_axes[:, 1]])
+        return np.asarray(np.diagonal(extent) / self.scale_ref, dtype=np.float64)
 
     def skinning_weights(self, body_weights: sparse.csr_matrix) -> sparse.csr_matrix:
         """Garment skinning weights: the barycentric blend of the anchor triangle's, (n, J)."""
@@ -365,7 +368,9 @@ def _offset_surface(
     keep : (V,) bool
         Body vertices the garment covers; faces with all three kept, largest piece only.
     hang_of : callable, (n, 3) -> (n,)
-        ``hang`` of the garment's (unpushed) vertices: 0 on the band it hangs from, 1 at the hem.
+        ``hang`` of the garment's (unpushed) vertices: 0 on the band it hangs from, rising to
+        the hem; it is then also 0 on the top boundary loop and above its lowest vertex, and
+        rescaled to reach 1 at the hem.
     ease_top, ease_hem : float
         Clearance over the skin at ``hang`` 0 and 1 (linear in between), metres. Where the
         normal runs into another part of the body (the crotch, the armpit) the clearance is cut
@@ -401,6 +406,7 @@ def _offset_surface(
     top_loop = on_boundary & (loop == loop_z.argmax())
     hang = np.clip(hang_of(vertices), 0.0, 1.0)
     hang[vertices[:, 2] >= vertices[top_loop, 2].min()] = 0.0
+    hang = hang / max(float(hang.max()), 1e-9)  # 1 at the lowest hem vertex
     ease = ease_top + (ease_hem - ease_top) * hang
     body = trimesh.Trimesh(body_rest, body_faces, process=False)
     cap = np.maximum(0.9 * _free_distance(vertices, normals, body, float(ease.max()) / 0.9),
@@ -583,6 +589,45 @@ def procedural_tshirt(
     return _offset_surface(body_rest, body_faces, keep, _band_hang(top - band, z_hem),
                            ease_top, ease_hem, min_ease=min(ease_top, 0.006),
                            subdivisions=subdivisions, field="hem")
+
+
+def clear_of_body(binding: GarmentBinding, garment_body_rest: FloatArray,
+                  collider_rest: FloatArray, collider_faces: IntArray, *,
+                  clearance: float = 0.006) -> GarmentBinding:
+    """The garment with every vertex lifted at least ``clearance`` off a collider's skin.
+
+    MakeHuman garments dip into the body where MakeHuman hides the skin under them
+    (``delete_verts``), up to about a centimetre on Anny; a cloth solver started there pushes
+    them out violently. Each vertex inside the collider, or nearer than ``clearance``, is moved
+    to its closest skin point plus ``clearance`` along that face's normal (inside: the offset
+    to the closest point runs against the face normal); the move is folded into the offsets,
+    so it follows the body shape like the rest of the binding.
+
+    Parameters
+    ----------
+    binding : GarmentBinding
+    garment_body_rest : (V, 3) float
+        The rest vertices of the topology the binding refers to (``anny-full`` for MakeHuman).
+    collider_rest : (W, 3) float
+        The collider's rest vertices in the same shape and frame.
+    collider_faces : (F, 3) int
+    clearance : float
+        Metres.
+
+    Returns
+    -------
+    GarmentBinding
+        The same topology and anchors, new offsets.
+    """
+    points = binding.rest_vertices(garment_body_rest)
+    mesh = trimesh.Trimesh(collider_rest, collider_faces, process=False)
+    closest, dist, tri = trimesh.proximity.closest_point(mesh, points)
+    normal = np.asarray(mesh.face_normals)[tri]
+    inside = np.einsum("nd,nd->n", points - closest, normal) < 0
+    move = inside | (dist < clearance)
+    delta = np.where(move[:, None], closest + normal * clearance - points, 0.0)
+    offsets = binding.offsets + delta / binding.offset_scale(garment_body_rest)
+    return dataclasses.replace(binding, offsets=offsets)
 
 
 # ---------------------------------------------------------------------------- MakeHuman

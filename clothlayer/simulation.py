@@ -37,6 +37,7 @@ from typing import Any, Literal
 
 import numpy as np
 from scipy import sparse
+from scipy.sparse import csgraph
 from scipy.spatial import ConvexHull
 
 from clothlayer.body.anny_model import AnnyBody, configure_caches
@@ -61,6 +62,11 @@ DEFAULT_CONTACT_STIFFNESS = 1.0e4
 CONTACT_GAP_M = 0.01
 #: Body vertices within this height band under a skirt's waist ring are its waist girth.
 _GIRTH_BAND = 0.02
+
+
+#: What a simulation holds kinematically (besides explicit vertex indices): see
+#: :func:`simulate_garment`'s ``pin``.
+PinMode = Literal["waistband", "top", "tops", "none"]
 
 
 class SimulationExploded(ClothlayerError):
@@ -442,9 +448,18 @@ def _depth_kernel() -> Any:
     return inside_depth
 
 
+def _pieces(faces: IntArray, n_vertices: int) -> IntArray:
+    """The connected piece of every vertex, ``(n,)`` int (a suit: jacket 0, trousers 1)."""
+    rows = faces.ravel()
+    cols = np.roll(faces, 1, axis=1).ravel()
+    graph = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices,) * 2)
+    return np.asarray(csgraph.connected_components(graph, directed=False)[1], dtype=np.int64)
+
+
 def _pin_indices(binding: GarmentBinding, rest: FloatArray,
-                 pin: Literal["waistband", "top", "none"] | IntArray) -> IntArray:
-    """Vertices held kinematically: the waistband (``hang == 0``), the top 1.5 cm, or given."""
+                 pin: PinMode | IntArray) -> IntArray:
+    """Vertices held kinematically: the waistband (``hang == 0``), the top 1.5 cm (of the
+    garment, or of each of its separate pieces), or given."""
     if isinstance(pin, str):
         if pin == "none":
             return np.zeros(0, dtype=np.int64)
@@ -452,8 +467,13 @@ def _pin_indices(binding: GarmentBinding, rest: FloatArray,
             return np.flatnonzero(binding.hang == 0)
         if pin in ("waistband", "top"):
             return np.flatnonzero(rest[:, 2] > rest[:, 2].max() - 0.015)
-        raise ValidationError("pin must be 'waistband', 'top', 'none' or vertex indices",
-                              field="pin", value=pin)
+        if pin == "tops":
+            piece = _pieces(binding.faces, binding.n_vertices)
+            top = np.full(int(piece.max()) + 1, -np.inf)
+            np.maximum.at(top, piece, rest[:, 2])
+            return np.flatnonzero(rest[:, 2] > top[piece] - 0.015)
+        raise ValidationError("pin must be 'waistband', 'top', 'tops', 'none' or vertex "
+                              "indices", field="pin", value=pin)
     idx = np.unique(np.asarray(pin, dtype=np.int64))
     if idx.size and (idx.min() < 0 or idx.max() >= binding.n_vertices):
         raise ValidationError(f"pin index out of range for {binding.n_vertices} vertices",
@@ -472,7 +492,7 @@ def simulate_garment(
     material: Material | None = None,
     substeps: int = 10,
     iterations: int = 5,
-    pin: Literal["waistband", "top", "none"] | IntArray = "waistband",
+    pin: PinMode | IntArray = "waistband",
     preroll_frames: int = 10,
     contact_stiffness: float = DEFAULT_CONTACT_STIFFNESS,
     garment_body: AnnyBody | None = None,
@@ -498,9 +518,11 @@ def simulate_garment(
     substeps, iterations : int
         Solver substeps per frame and VBD iterations per substep (prefer more substeps over
         more iterations).
-    pin : {"waistband", "top", "none"} or (k,) int
-        Kinematic vertices: the skirt's waistband (``hang == 0``), the garment's top 1.5 cm,
-        nothing, or explicit indices.
+    pin : {"waistband", "top", "tops", "none"} or (k,) int
+        Kinematic vertices: the garment's band it hangs from (``hang == 0``: a skirt's or
+        trousers' waistband, a dress's top band, a T-shirt's shoulders), the garment's top
+        1.5 cm, the top 1.5 cm of each separate piece (a MakeHuman suit: the jacket's collar
+        and the trousers' waistband), nothing, or explicit indices.
     preroll_frames : int
         Unrecorded frames that blend the body from the standard pose into frame 0.
     contact_stiffness : float
@@ -722,7 +744,7 @@ def simulate_dataset(
     fps: float = 30.0,
     substeps: int = 10,
     iterations: int = 5,
-    pin: Literal["waistband", "top", "none"] | IntArray = "waistband",
+    pin: PinMode | IntArray = "waistband",
     preroll_frames: int = 10,
     parameters: Sequence[str] = ("material", "fit"),
     garment_body: AnnyBody | None = None,
