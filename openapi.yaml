@@ -196,6 +196,47 @@ components:
       - detail
       title: Error
       type: object
+    GarmentSize:
+      additionalProperties: false
+      description: 'A garment''s size as ratios to the body (clothlayer.garment_sizes); missing: its default.'
+      properties:
+        girth:
+          anyOf:
+          - maximum: 2.0
+            minimum: 1.0
+            type: number
+          - type: 'null'
+          description: 'tshirt only: girth above the hem / the body''s there (default 1.2)'
+          title: Girth
+        length:
+          anyOf:
+          - maximum: 1.0
+            minimum: 0.1
+            type: number
+          - type: 'null'
+          description: 'skirt: of waist-to-floor (0.1-0.95, default 0.45); dress: chest band to hem /
+            chest band to floor (0.2-0.95, 0.55); tshirt: neck base to hem / neck base to crotch (0.4-1,
+            0.85); trousers: of waist-to-floor (0.2-0.95, 0.8)'
+          title: Length
+        sleeve:
+          anyOf:
+          - maximum: 0.9
+            minimum: 0.05
+            type: number
+          - type: 'null'
+          description: 'tshirt only: sleeve / arm length (default 0.3)'
+          title: Sleeve
+        width:
+          anyOf:
+          - maximum: 4.0
+            minimum: 1.0
+            type: number
+          - type: 'null'
+          description: 'skirt, dress: hem circumference / hip girth (1-4, default 1.6 and 1.8); trousers:
+            leg girth above the hem / the body leg''s (1-3, 1.4)'
+          title: Width
+      title: GarmentSize
+      type: object
     HealthRead:
       properties:
         checks:
@@ -824,11 +865,11 @@ components:
       type: object
     SimulatedDatasetCreate:
       additionalProperties: false
-      description: 'A dataset of simulated skirts: every material x size on one body walking.'
+      description: 'A dataset of simulated garments: every material x size on one body walking.'
       properties:
         around:
           default: 48
-          description: 'skirt resolution: around'
+          description: 'skirt/dress resolution: around'
           maximum: 256.0
           minimum: 8.0
           title: Around
@@ -842,6 +883,16 @@ components:
           default: ''
           maxLength: 5000
           title: Description
+          type: string
+        garment:
+          default: skirt
+          description: procedural garment (clothlayer.garment_sizes)
+          enum:
+          - skirt
+          - dress
+          - tshirt
+          - trousers
+          title: Garment
           type: string
         iterations:
           default: 5
@@ -875,7 +926,7 @@ components:
           type: integer
         rings:
           default: 16
-          description: 'skirt resolution: rings'
+          description: 'skirt/dress resolution: rings'
           maximum: 128.0
           minimum: 2.0
           title: Rings
@@ -888,11 +939,18 @@ components:
           type: object
         sizes:
           items:
-            $ref: '#/components/schemas/SkirtSize'
+            $ref: '#/components/schemas/GarmentSize'
           maxItems: 32
           minItems: 1
           title: Sizes
           type: array
+        subdivisions:
+          default: 0
+          description: 'tshirt/trousers resolution: midpoint subdivisions of the body''s triangles'
+          maximum: 2.0
+          minimum: 0.0
+          title: Subdivisions
+          type: integer
         substeps:
           default: 10
           maximum: 100.0
@@ -913,26 +971,6 @@ components:
       - job
       - dataset
       title: SimulationAccepted
-      type: object
-    SkirtSize:
-      additionalProperties: false
-      description: A skirt's size as ratios to the body (``clothlayer.simulation.sized_skirt``'s ranges).
-      properties:
-        length:
-          default: 0.45
-          description: skirt length / waist-to-floor distance
-          maximum: 0.95
-          minimum: 0.1
-          title: Length
-          type: number
-        width:
-          default: 1.6
-          description: hem circumference / hip girth
-          maximum: 4.0
-          minimum: 1.0
-          title: Width
-          type: number
-      title: SkirtSize
       type: object
     StudioCreate:
       additionalProperties: false

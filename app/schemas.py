@@ -190,12 +190,23 @@ class DatasetList(BaseModel):
     items: list[DatasetRead]
 
 
-class SkirtSize(Strict):
-    """A skirt's size as ratios to the body (``clothlayer.simulation.sized_skirt``'s ranges)."""
+class GarmentSize(Strict):
+    """A garment's size as ratios to the body (clothlayer.garment_sizes); missing: its default."""
 
-    length: float = Field(default=0.45, ge=0.1, le=0.95,
-                          description="skirt length / waist-to-floor distance")
-    width: float = Field(default=1.6, ge=1.0, le=4.0, description="hem circumference / hip girth")
+    length: float | None = Field(
+        default=None, ge=0.1, le=1.0,
+        description="skirt: of waist-to-floor (0.1-0.95, default 0.45); dress: chest band to "
+        "hem / chest band to floor (0.2-0.95, 0.55); tshirt: neck base to hem / neck base to "
+        "crotch (0.4-1, 0.85); trousers: of waist-to-floor (0.2-0.95, 0.8)")
+    width: float | None = Field(
+        default=None, ge=1.0, le=4.0,
+        description="skirt, dress: hem circumference / hip girth (1-4, default 1.6 and 1.8); "
+        "trousers: leg girth above the hem / the body leg's (1-3, 1.4)")
+    sleeve: float | None = Field(default=None, ge=0.05, le=0.9,
+                                 description="tshirt only: sleeve / arm length (default 0.3)")
+    girth: float | None = Field(
+        default=None, ge=1.0, le=2.0,
+        description="tshirt only: girth above the hem / the body's there (default 1.2)")
 
 
 class WalkMotion(Strict):
@@ -205,7 +216,7 @@ class WalkMotion(Strict):
 
 
 class SimulatedDatasetCreate(Strict):
-    """A dataset of simulated skirts: every material x size on one body walking."""
+    """A dataset of simulated garments: every material x size on one body walking."""
 
     name: str = Field(pattern=NAME_PATTERN)
     description: str = Field(default="", max_length=5000)
@@ -216,14 +227,18 @@ class SimulatedDatasetCreate(Strict):
         default_factory=lambda: list[str | dict[str, Any]](["cotton"]), min_length=1, max_length=32,
         description="preset names (clothlayer MATERIAL_PRESETS) or parameter maps such as "
         "{\"preset\": \"silk\", \"density\": 0.1}; out-of-range values are refused")
-    sizes: list[SkirtSize] = Field(default_factory=lambda: [SkirtSize()], min_length=1,
-                                   max_length=32)
+    garment: Literal["skirt", "dress", "tshirt", "trousers"] = Field(
+        default="skirt", description="procedural garment (clothlayer.garment_sizes)")
+    sizes: list[GarmentSize] = Field(default_factory=lambda: [GarmentSize()], min_length=1,
+                                     max_length=32)
     motion: WalkMotion = Field(default_factory=WalkMotion)
     substeps: int = Field(default=10, ge=1, le=100)
     iterations: int = Field(default=5, ge=1, le=50)
     preroll_frames: int = Field(default=20, ge=0, le=300)
-    rings: int = Field(default=16, ge=2, le=128, description="skirt resolution: rings")
-    around: int = Field(default=48, ge=8, le=256, description="skirt resolution: around")
+    rings: int = Field(default=16, ge=2, le=128, description="skirt/dress resolution: rings")
+    around: int = Field(default=48, ge=8, le=256, description="skirt/dress resolution: around")
+    subdivisions: int = Field(default=0, ge=0, le=2, description="tshirt/trousers resolution: "
+                              "midpoint subdivisions of the body's triangles")
 
 
 class SimulationAccepted(BaseModel):

@@ -41,6 +41,63 @@ from clothlayer.garments import (
 from clothlayer.simulation import measure_body, sized_skirt, skirt_fit, unique_edges
 from clothlayer.typed import FloatArray, IntArray
 
+#: Every procedural garment's size ratios, in the order ``LENGTHxWIDTH``-style sizes give them.
+SIZE_KEYS: dict[str, tuple[str, ...]] = {
+    "skirt": ("length", "width"),
+    "dress": ("length", "width"),
+    "tshirt": ("length", "sleeve", "girth"),
+    "trousers": ("length", "width"),
+}
+#: A default size per garment (the sized constructors' defaults).
+DEFAULT_SIZES: dict[str, dict[str, float]] = {
+    "skirt": {"length": 0.45, "width": 1.6},
+    "dress": {"length": 0.55, "width": 1.8},
+    "tshirt": {"length": 0.85, "sleeve": 0.3, "girth": 1.2},
+    "trousers": {"length": 0.8, "width": 1.4},
+}
+#: The accepted interval of every ratio (the skirt's as :func:`~clothlayer.simulation.sized_skirt`
+#: checks them).
+SIZE_RANGES: dict[str, dict[str, tuple[float, float]]] = {
+    "skirt": {"length": (0.1, 0.95), "width": (1.0, 4.0)},
+    "dress": {"length": (0.2, 0.95), "width": (1.0, 4.0)},
+    "tshirt": {"length": (0.4, 1.0), "sleeve": (0.05, 0.9), "girth": (1.0, 2.0)},
+    "trousers": {"length": (0.2, 0.95), "width": (1.0, 3.0)},
+}
+
+
+def check_size(kind: str, size: Mapping[str, float]) -> dict[str, float]:
+    """A garment's complete size: ``size`` over :data:`DEFAULT_SIZES`, names and ranges checked.
+
+    Needs no body, so a service can refuse a request before queueing it.
+
+    Parameters
+    ----------
+    kind : {"skirt", "dress", "tshirt", "trousers"}
+    size : mapping of ratio name to value
+
+    Returns
+    -------
+    dict of every ratio of the garment (:data:`SIZE_KEYS` order)
+
+    Raises
+    ------
+    ValidationError
+        ``field="garment"`` for an unknown garment, ``field="fit.<name>"`` for a ratio the
+        garment does not have or a value out of range.
+    """
+    if kind not in SIZE_KEYS:
+        raise ValidationError(f"unknown garment; expected one of {sorted(SIZE_KEYS)}",
+                              field="garment", value=kind)
+    unknown = sorted(set(size) - set(SIZE_KEYS[kind]))
+    if unknown:
+        raise ValidationError(f"a {kind} size has the ratios {list(SIZE_KEYS[kind])}",
+                              field=f"fit.{unknown[0]}", value=unknown[0])
+    values = {k: float(size.get(k, DEFAULT_SIZES[kind][k])) for k in SIZE_KEYS[kind]}
+    _check(kind, **values)
+    return values
+
+
+
 #: Arm and hand bones: their vertices are left out of torso and leg girths.
 _ARM = re.compile(r"(clavicle|shoulder|arm|wrist|finger|metacarpal|hand)")
 #: Neck and head bones: where a T-shirt's length is measured from.
@@ -110,10 +167,13 @@ def _above_hem(garment: FloatArray, faces: IntArray, mask: np.ndarray) -> float:
     return float(z[low].max() if low.any() else z[mask].min()) + 0.01
 
 
-def _check(value: float, low: float, high: float, field: str, what: str) -> None:
-    if not (np.isfinite(value) and low <= value <= high):
-        raise ValidationError(f"{what} must lie in [{low:g}, {high:g}]", field=field,
-                              value=value)
+def _check(kind: str, **size: float) -> None:
+    """Refuse ratios outside :data:`SIZE_RANGES` (``field="fit.<name>"``)."""
+    for key, value in size.items():
+        low, high = SIZE_RANGES[kind][key]
+        if not (np.isfinite(value) and low <= value <= high):
+            raise ValidationError(f"{kind} {key} ratio must lie in [{low:g}, {high:g}]",
+                                  field=f"fit.{key}", value=value)
 
 
 # ---------------------------------------------------------------------------- dress
@@ -173,8 +233,7 @@ def sized_dress(
     -------
     GarmentBinding
     """
-    _check(length, 0.2, 0.95, "fit.length", "dress length ratio")
-    _check(width, 1.0, 4.0, "fit.width", "dress width ratio")
+    _check("dress", length=length, width=width)
     m = measure_body(body, rest)
     length_m = length * DRESS_TOP * m.height  # the top band is DRESS_TOP over the floor
     hip_radius = m.hip_girth / (2 * np.pi)
@@ -262,9 +321,7 @@ def sized_tshirt(
     -------
     GarmentBinding
     """
-    _check(length, 0.4, 1.0, "fit.length", "T-shirt length ratio")
-    _check(sleeve, 0.05, 0.9, "fit.sleeve", "T-shirt sleeve ratio")
-    _check(girth, 1.0, 2.0, "fit.girth", "T-shirt girth ratio")
+    _check("tshirt", length=length, sleeve=sleeve, girth=girth)
     m = measure_body(body, rest)
     neck_z, crotch_z = _torso_marks(body, rest)
     hem_z = neck_z - length * (neck_z - crotch_z)
@@ -332,8 +389,7 @@ def sized_trousers(
     -------
     GarmentBinding
     """
-    _check(length, 0.2, 0.95, "fit.length", "trouser length ratio")
-    _check(width, 1.0, 3.0, "fit.width", "trouser width ratio")
+    _check("trousers", length=length, width=width)
     m = measure_body(body, rest)
     waist_z = m.floor_z + TROUSER_WAIST * m.height
     hem_z = waist_z - length * (waist_z - m.floor_z)
@@ -350,22 +406,6 @@ def sized_trousers(
 
 
 # ---------------------------------------------------------------------------- by name
-
-#: Every procedural garment's size ratios, in the order ``LENGTHxWIDTH``-style sizes give them.
-SIZE_KEYS: dict[str, tuple[str, ...]] = {
-    "skirt": ("length", "width"),
-    "dress": ("length", "width"),
-    "tshirt": ("length", "sleeve", "girth"),
-    "trousers": ("length", "width"),
-}
-#: A default size per garment (the sized constructors' defaults).
-DEFAULT_SIZES: dict[str, dict[str, float]] = {
-    "skirt": {"length": 0.45, "width": 1.6},
-    "dress": {"length": 0.55, "width": 1.8},
-    "tshirt": {"length": 0.85, "sleeve": 0.3, "girth": 1.2},
-    "trousers": {"length": 0.8, "width": 1.4},
-}
-
 
 def sized_garment(
     kind: str, body: AnnyBody, rest: FloatArray, size: Mapping[str, float], *,
@@ -392,14 +432,7 @@ def sized_garment(
         For an unknown garment (``field="garment"``) or size name (``field="fit.<name>"``),
         or a ratio out of range.
     """
-    if kind not in SIZE_KEYS:
-        raise ValidationError(f"unknown garment; expected one of {sorted(SIZE_KEYS)}",
-                              field="garment", value=kind)
-    unknown = sorted(set(size) - set(SIZE_KEYS[kind]))
-    if unknown:
-        raise ValidationError(f"{kind} sizes are {list(SIZE_KEYS[kind])}",
-                              field=f"fit.{unknown[0]}", value=unknown[0])
-    s = {**DEFAULT_SIZES[kind], **{k: float(v) for k, v in size.items()}}
+    s = check_size(kind, size)
     if kind == "skirt":
         return sized_skirt(body, rest, length=s["length"], width=s["width"], n_rings=n_rings,
                            n_around=n_around)

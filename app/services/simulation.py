@@ -1,13 +1,15 @@
-"""Simulated datasets: skirts simulated on a walking Anny body by a ``simulate`` job (issue 5).
+"""Simulated datasets: garments simulated on a walking Anny body by a ``simulate`` job (issue 5).
 
-The request is checked before anything is queued: material presets and parameter values
+The garment is a procedural skirt, dress, T-shirt or trousers (``garment``). The request is
+checked before anything is queued: material presets and parameter values
 (``clothlayer.simulation.material``, which imports neither torch nor newton at module level),
-sizes and solver settings (the schema's bounds), the body model's name. Body shape names need
-the body model (torch), so the job checks them. The job simulates every material x size with
-``clothlayer.simulation.simulate_dataset`` and stores each sequence as a canonical sequence of
-the dataset with its ``material`` / ``fit`` parameters, its material and its simulation report
-(penetration, stretch) in its metadata; a simulation that explodes fails the job, the error
-naming the sequence and the frame, and nothing is stored.
+sizes (the schema's bounds, then the garment's own ratios and ranges,
+``clothlayer.garment_sizes.check_size``) and solver settings, the body model's name. Body
+shape names need the body model (torch), so the job checks them. The job simulates every
+material x size with ``clothlayer.simulation.simulate_dataset`` and stores each sequence as a
+canonical sequence of the dataset with its ``material`` / ``fit`` parameters, its material and
+its simulation report (penetration, stretch) in its metadata; a simulation that explodes fails
+the job, the error naming the sequence and the frame, and nothing is stored.
 """
 
 from __future__ import annotations
@@ -43,11 +45,28 @@ def _materials(specs: list[str | dict[str, Any]]) -> list[Any]:
     return out
 
 
+def _sizes(garment: str, sizes: list[dict[str, Any]]) -> list[dict[str, float]]:
+    """Each size completed with the garment's defaults; a bad one raises naming
+    ``sizes[i].<ratio>``."""
+    from clothlayer.errors import ValidationError
+    from clothlayer.garment_sizes import check_size
+
+    out = []
+    for i, size in enumerate(sizes):
+        try:
+            out.append(check_size(garment, {k: v for k, v in size.items() if v is not None}))
+        except ValidationError as exc:
+            field = f"sizes[{i}]" + (exc.field or "").removeprefix("fit")
+            raise ValidationError(exc.message, field=field, value=exc.value) from None
+    return out
+
+
 def create_simulated_dataset(
     session: Session, queue: JobQueue, scope: Scope, data: SimulatedDatasetCreate,
 ) -> tuple[Dataset, Job]:
     """Create the dataset and queue its ``simulate`` job (refusing a bad request first)."""
     _materials(data.materials)
+    _sizes(data.garment, [s.model_dump() for s in data.sizes])
     datasets.check_body_model(data.body_model)
     dataset = datasets.create_dataset(session, scope, DatasetCreate(
         name=data.name, description=data.description))
@@ -58,21 +77,17 @@ def create_simulated_dataset(
     return dataset, job
 
 
-def _case_name(mi: int, length: float, width: float) -> str:
-    return f"skirt_m{mi}_l{length:g}_w{width:g}"
+def _case_name(garment: str, mi: int, size: dict[str, float]) -> str:
+    """``skirt_m1_l0.45_w1.6``: garment, material index, the ratios by initial."""
+    return "_".join([garment, f"m{mi}", *(f"{k[0]}{v:g}" for k, v in size.items())])
 
 
 @handler("simulate")
 def simulate(ctx: JobContext) -> Recorder:
     from clothlayer.body.anny_model import load_body_model
+    from clothlayer.garment_sizes import garment_fit, sized_garment
     from clothlayer.motion import WalkParameters, walk
-    from clothlayer.simulation import (
-        SimulationCase,
-        SimulationExploded,
-        simulate_dataset,
-        sized_skirt,
-        skirt_fit,
-    )
+    from clothlayer.simulation import SimulationCase, SimulationExploded, simulate_dataset
 
     p = ctx.params
     with ctx.reading() as session:
@@ -89,14 +104,16 @@ def simulate(ctx: JobContext) -> Recorder:
     pose, translation = walk(body.joint_names, motion["frames"], motion["fps"],
                              WalkParameters(speed=motion["speed"]))
     rest = body.rest_vertices(shape)
-    sizes = [(s["length"], s["width"]) for s in p["sizes"]]
-    garments = {s: sized_skirt(body, rest, length=s[0], width=s[1], n_rings=p["rings"],
-                               n_around=p["around"]) for s in sizes}
-    cases = []
-    for (mi, mat), size in itertools.product(enumerate(materials), sizes):
-        garment = garments[size]
-        cases.append(SimulationCase(_case_name(mi, *size), garment, mat,
-                                    fit=skirt_fit(garment, body, rest, p["around"])))
+    kind = p.get("garment", "skirt")  # jobs queued before garments had a choice: skirts
+    sizes = _sizes(kind, p["sizes"])
+    built = []
+    for size in sizes:
+        binding = sized_garment(kind, body, rest, size, n_rings=p["rings"],
+                                n_around=p["around"], subdivisions=p.get("subdivisions", 0))
+        built.append((size, binding, garment_fit(kind, binding, body, rest, p["around"])))
+    cases = [SimulationCase(_case_name(kind, mi, size), binding, mat, fit=fit)
+             for (mi, mat), (size, binding, fit) in itertools.product(enumerate(materials),
+                                                                      built)]
     ctx.log(f"simulating {len(cases)} sequence(s) of {motion['frames']} frames on "
             f"{body.name} ({cases[0].garment.n_vertices} cloth vertices)")
 

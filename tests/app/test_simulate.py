@@ -106,3 +106,30 @@ def test_out_of_range_size_is_a_validation_error(senv: ServiceEnv) -> None:
                                                     "sizes": [{"length": 2.0, "width": 1.6}]})
         assert r.status_code == 422 and r.json()["error"] == "validation_error"
         assert ["body", "sizes", 0, "length"] == r.json()["detail"][0]["loc"]
+
+
+def test_a_trousers_request_is_simulated_and_an_unknown_garment_is_refused(
+        senv: ServiceEnv) -> None:
+    key = senv.new_studio("garments")
+    with senv.client(key) as c:
+        r = c.post("/v1/datasets/simulated", json={**TINY, "name": "cape", "garment": "cape"})
+        assert r.status_code == 422 and r.json()["error"] == "validation_error"
+        assert ["body", "garment"] == r.json()["detail"][0]["loc"]
+        # a ratio the garment does not have, before anything is queued
+        r = c.post("/v1/datasets/simulated", json={**TINY, "name": "x", "garment": "trousers",
+                                                    "sizes": [{"sleeve": 0.3}]})
+        assert r.status_code == 422 and r.json()["error"] == "invalid_data"
+        assert r.json()["detail"]["field"] == "sizes[0].sleeve", r.json()
+        assert c.get("/v1/datasets").json()["items"] == []
+
+        r = c.post("/v1/datasets/simulated", json={
+            **TINY, "name": "trousers", "garment": "trousers", "substeps": 10,
+            "sizes": [{"length": 0.7, "width": 1.4}]})
+        assert r.status_code == 202, r.text
+        job = wait_job(c, r.json()["job"]["id"], 120)
+        assert job["state"] == "succeeded", job
+        (seq,) = c.get(f"/v1/datasets/{r.json()['dataset']['id']}").json()["sequences"]
+        assert seq["name"] == "trousers_m0_l0.7_w1.4" and seq["n_frames"] == 4
+        assert 100 < seq["n_vertices"] < 400
+        assert set(seq["metadata"]["fit"]) == {"length", "width"}
+        assert seq["metadata"]["simulation"]["penetration_mm_max"] < 5.0
