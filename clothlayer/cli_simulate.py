@@ -166,6 +166,7 @@ def _run(args: argparse.Namespace) -> int:
     if makehuman and args.size:
         raise ValidationError("a MakeHuman garment comes in its own size", field="size",
                               value=args.size[0])
+    mhclo = _makehuman_path(garment.removeprefix("makehuman:")) if makehuman else None
     materials = [_parse_material(m) for m in (args.material or ["cotton"])]
     sizes = [] if makehuman else [_parse_size(s, garment) for s in (args.size or [])]
     shape = _parse_shape(args.shape)
@@ -185,10 +186,10 @@ def _run(args: argparse.Namespace) -> int:
     cases = []
     garment_body = None
     pin: PinMode = "waistband"
-    if makehuman:
+    if mhclo is not None:
         from clothlayer.garments import clear_of_body, load_mhclo
 
-        path = _makehuman_path(garment.removeprefix("makehuman:"))
+        path = mhclo
         garment_body, pin = load_body_model("anny:anny-full"), "tops"
         binding = clear_of_body(load_mhclo(path), garment_body.rest_vertices(shape), rest,
                                 body.faces)

@@ -221,3 +221,21 @@ def test_simulate_command_refuses_a_bad_size_naming_it(tmp_path: Path, capsys) -
                               "--size", "0.8x0.3", "--topology", "notoes_collapse10pc"])
     assert args.func(args) == 2
     assert "size" in capsys.readouterr().err
+
+
+@pytest.mark.shared
+def test_simulate_command_takes_a_makehuman_garment_by_name(
+        tmp_path: Path, shared_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from clothlayer.cli_simulate import add_simulate_command
+
+    monkeypatch.setenv("CLOTHLAYER_SHARED_DIR", str(shared_dir))
+    parser = argparse.ArgumentParser()
+    add_simulate_command(parser.add_subparsers())
+    args = parser.parse_args([
+        "simulate", str(tmp_path / "suit.zip"), "--garment", "makehuman:female_casualsuit01",
+        "--topology", "notoes_collapse10pc", "--frames", "2", "--preroll", "10",
+        "--substeps", "20", "--iterations", "3", "--report", str(tmp_path / "report.json")])
+    assert args.func(args) == 0
+    (seq,) = json.loads((tmp_path / "report.json").read_text())["sequences"].values()
+    assert seq["cloth_vertices"] == 2197 and seq["pinned_vertices"] > 20
+    assert seq["penetration_mm_max"] < 5.0
