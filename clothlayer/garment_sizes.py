@@ -34,6 +34,7 @@ from clothlayer.errors import ValidationError
 from clothlayer.garments import (
     GarmentBinding,
     arm_progress,
+    connected_pieces,
     procedural_dress,
     procedural_trousers,
     procedural_tshirt,
@@ -128,7 +129,7 @@ def _section_girth(vertices: FloatArray, edges: IntArray, z: float,
     """
     a, b = vertices[edges[:, 0]], vertices[edges[:, 1]]
     dz = b[:, 2] - a[:, 2]
-    t = (z - a[:, 2]) / np.where(dz == 0, np.inf, dz)
+    t = (z - a[:, 2]) / np.where(dz == 0, np.nan, dz)  # a level edge crosses nowhere
     cross = (t >= 0) & (t <= 1)
     pts = (a + t[:, None] * (b - a))[cross, :2]
     if side:
@@ -139,9 +140,12 @@ def _section_girth(vertices: FloatArray, edges: IntArray, z: float,
 
 
 def _body_edges(body: AnnyBody, keep: np.ndarray) -> IntArray:
-    """Body edges with both ends kept, ``(E, 2)``."""
+    """Edges of the body's skin (its largest piece: Anny's eyeballs are separate pieces whose
+    edges would cross every section) with both ends kept, ``(E, 2)``."""
+    piece = connected_pieces(body.faces, body.n_vertices)
+    skin = piece == np.bincount(piece).argmax()
     edges = unique_edges(body.faces)
-    return edges[keep[edges].all(axis=1)]
+    return edges[(keep & skin)[edges].all(axis=1)]
 
 
 def _garment_edges(binding: GarmentBinding, body_keep: np.ndarray) -> IntArray:
@@ -223,7 +227,8 @@ def sized_dress(
     width : float
         Target hem circumference as a multiple of the hip girth; the dress falls straight
         from the chest, so the realised ratio (:func:`dress_fit`) is at least that of the
-        chest section.
+        straight (unflared) dress, 1.3-1.6 on Anny (more for longer dresses, which
+        reach down over the spread legs).
     n_rings, n_around : int
         Resolution: ``n_rings * n_around`` vertices, the same for every size.
     ease : float
@@ -236,11 +241,16 @@ def sized_dress(
     _check("dress", length=length, width=width)
     m = measure_body(body, rest)
     length_m = length * DRESS_TOP * m.height  # the top band is DRESS_TOP over the floor
-    hip_radius = m.hip_girth / (2 * np.pi)
-    flare = max(width * hip_radius - hip_radius, 0.0) / length_m
-    return procedural_dress(rest, body.faces, body.joint_names, body.skinning_weights,
-                            n_rings=n_rings, n_around=n_around, top=DRESS_TOP,
-                            length=length_m / m.height, flare=flare, ease=ease)
+
+    def build(flare: float) -> GarmentBinding:
+        return procedural_dress(rest, body.faces, body.joint_names, body.skinning_weights,
+                                n_rings=n_rings, n_around=n_around, top=DRESS_TOP,
+                                length=length_m / m.height, flare=flare, ease=ease)
+
+    # the straight dress's hem, then the flare that widens it to the target (adding ``f``
+    # metres per metre of drop to both radii lengthens the hem by about 2 pi f length)
+    straight = dress_fit(build(0.0), body, rest, n_around)["width"] * m.hip_girth
+    return build(max(width * m.hip_girth - straight, 0.0) / (2 * np.pi * length_m))
 
 
 # ---------------------------------------------------------------------------- T-shirt

@@ -163,7 +163,7 @@ def _ring_garment(
     ry = np.where(d, np.abs(trunk[None, :, 1] - cy[:, None]), 0).max(1) + ease
     if enclose is not None:  # grow each ellipse until the body's section at its height fits
         a, b = enclose[:, 0], enclose[:, 1]  # (E, 3) segment ends
-        t = (zs[:, None] - a[None, :, 2]) / np.where(b[:, 2] == a[:, 2], np.inf,
+        t = (zs[:, None] - a[None, :, 2]) / np.where(b[:, 2] == a[:, 2], np.nan,
                                                      b[:, 2] - a[:, 2])[None]
         crosses = (t >= 0) & (t <= 1)  # (R, E)
         px = a[None, :, 0] + t * (b[None, :, 0] - a[None, :, 0])
@@ -325,14 +325,21 @@ _NECK_BONE = re.compile(r"(neck|head|eye|jaw|tongue|teeth)")
 _FOOT_BONE = re.compile(r"(foot|toe)")
 
 
+def connected_pieces(faces: IntArray, n_vertices: int) -> IntArray:
+    """The connected piece of every vertex of a triangle mesh, ``(n_vertices,)`` int64.
+
+    A MakeHuman suit: jacket and trousers; Anny's mesh: the skin and the eyeballs.
+    """
+    rows = faces.ravel()
+    cols = np.roll(faces, 1, axis=1).ravel()
+    graph = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices,) * 2)
+    return np.asarray(csgraph.connected_components(graph, directed=False)[1], dtype=np.int64)
+
+
 def _largest_piece(faces: IntArray, n_vertices: int) -> IntArray:
     """The faces of the largest vertex-connected piece of a face set, ``(F', 3)``."""
-    rows = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
-    cols = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
-    graph = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices,) * 2)
-    _, label = csgraph.connected_components(graph, directed=False)
-    face_label = label[faces[:, 0]]
-    return faces[face_label == np.bincount(face_label).argmax()]
+    face_piece = connected_pieces(faces, n_vertices)[faces[:, 0]]
+    return faces[face_piece == np.bincount(face_piece).argmax()]
 
 
 def _free_distance(points: FloatArray, normals: FloatArray, mesh: trimesh.Trimesh,

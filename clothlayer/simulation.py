@@ -37,13 +37,12 @@ from typing import Any, Literal
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse import csgraph
 from scipy.spatial import ConvexHull
 
 from clothlayer.body.anny_model import AnnyBody, configure_caches
 from clothlayer.body.skinning import skin
 from clothlayer.errors import ClothlayerError, ValidationError
-from clothlayer.garments import GarmentBinding, procedural_skirt
+from clothlayer.garments import GarmentBinding, connected_pieces, procedural_skirt
 from clothlayer.sequence import BodySequence, Dataset, MeshSequence
 from clothlayer.sequence import Sequence as ClothSequence
 from clothlayer.typed import FloatArray, IntArray
@@ -448,14 +447,6 @@ def _depth_kernel() -> Any:
     return inside_depth
 
 
-def _pieces(faces: IntArray, n_vertices: int) -> IntArray:
-    """The connected piece of every vertex, ``(n,)`` int (a suit: jacket 0, trousers 1)."""
-    rows = faces.ravel()
-    cols = np.roll(faces, 1, axis=1).ravel()
-    graph = sparse.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_vertices,) * 2)
-    return np.asarray(csgraph.connected_components(graph, directed=False)[1], dtype=np.int64)
-
-
 def _pin_indices(binding: GarmentBinding, rest: FloatArray,
                  pin: PinMode | IntArray) -> IntArray:
     """Vertices held kinematically: the waistband (``hang == 0``), the top 1.5 cm (of the
@@ -468,7 +459,7 @@ def _pin_indices(binding: GarmentBinding, rest: FloatArray,
         if pin in ("waistband", "top"):
             return np.flatnonzero(rest[:, 2] > rest[:, 2].max() - 0.015)
         if pin == "tops":
-            piece = _pieces(binding.faces, binding.n_vertices)
+            piece = connected_pieces(binding.faces, binding.n_vertices)
             top = np.full(int(piece.max()) + 1, -np.inf)
             np.maximum.at(top, piece, rest[:, 2])
             return np.flatnonzero(rest[:, 2] > top[piece] - 0.015)
