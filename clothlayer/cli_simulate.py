@@ -174,11 +174,11 @@ def _run(args: argparse.Namespace) -> int:
     body.shape_vector(shape)  # refuses unknown names and values outside [0, 1]
     fps = args.fps
     if args.bvh is not None:
-        from clothlayer.bvh import read_bvh
+        from clothlayer.bvh import read_bvh, resample_motion
 
-        motion = read_bvh(args.bvh, body=body, units=args.bvh_units)
-        pose, translation, fps = motion.pose[: args.frames], motion.translation[: args.frames], \
-            motion.fps
+        # mocap is 120 fps: simulate and record at --fps (30 by default), the rate models train at
+        motion = resample_motion(read_bvh(args.bvh, body=body, units=args.bvh_units), fps)
+        pose, translation = motion.pose[: args.frames], motion.translation[: args.frames]
     else:
         pose, translation = walk(body.joint_names, args.frames, fps,
                                  WalkParameters(speed=args.speed))

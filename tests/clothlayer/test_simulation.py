@@ -210,3 +210,28 @@ def test_simulate_command_writes_a_bundle_and_refuses_bad_materials(tmp_path, ca
                              '{"preset": "silk", "stiffness": 3}', *common])
     assert bad.func(bad) == 2
     assert "material.stiffness" in capsys.readouterr().err
+
+
+def test_simulate_command_resamples_a_bvh_clip_to_its_frame_rate(tmp_path, shared_dir) -> None:  # type: ignore[no-untyped-def]
+    import argparse
+
+    from clothlayer.cli_simulate import add_simulate_command
+    from clothlayer.formats import read_bundle
+
+    clip = shared_dir / "data/motion/cmu/scaled_131_01.bvh"
+    parser = argparse.ArgumentParser()
+    add_simulate_command(parser.add_subparsers())
+    args = parser.parse_args(["simulate", str(tmp_path / "cmu.zip"), "--bvh", str(clip),
+                              "--fps", "30", "--topology", "notoes_collapse10pc", "--frames",
+                              "4", "--preroll", "2", "--substeps", "4", "--iterations", "2",
+                              "--rings", str(N_RINGS), "--around", str(N_AROUND)])
+    assert args.func(args) == 0
+    seq = read_bundle(tmp_path / "cmu.zip").sequences[0]
+    # 120 fps mocap recorded at 30 fps: four frames span 0.1 s of the clip, not 0.025 s
+    assert seq.clothing.fps == 30.0 and seq.clothing.n_frames == 4
+    assert seq.body.translation is not None
+    from clothlayer.body import load_body_model
+    from clothlayer.bvh import read_bvh
+
+    raw = read_bvh(clip, body=load_body_model("anny:notoes_collapse10pc"), units="cm")
+    np.testing.assert_allclose(seq.body.translation, raw.translation[:16:4], atol=1e-9)
