@@ -1150,26 +1150,53 @@ components:
       type: object
     WalkMotion:
       additionalProperties: false
+      description: 'The motion: Anny''s procedural walk (speed) or an uploaded BVH clip (bvh_upload_id).'
       properties:
+        bvh_upload_id:
+          anyOf:
+          - type: string
+          - type: 'null'
+          description: a completed upload of a BVH clip, retargeted onto the body instead of the walk
+          title: Bvh Upload Id
         fps:
           default: 30.0
+          description: frame rate of the sequences; a BVH clip is resampled to it
           exclusiveMinimum: 0.0
           maximum: 240.0
           title: Fps
           type: number
         frames:
           default: 60
+          description: 'recorded frames (of a BVH clip: from start_frame, counted after resampling to
+            fps)'
           maximum: 600.0
           minimum: 2.0
           title: Frames
           type: integer
         speed:
           default: 1.0
-          description: forward speed, m/s
+          description: 'procedural walk only: forward speed, m/s'
           maximum: 3.0
           minimum: 0.0
           title: Speed
           type: number
+        start_frame:
+          anyOf:
+          - minimum: 0.0
+            type: integer
+          - type: 'null'
+          description: 'BVH only: first frame of the window, at fps (default 0)'
+          title: Start Frame
+        units:
+          anyOf:
+          - enum:
+            - m
+            - cm
+            - mm
+            type: string
+          - type: 'null'
+          description: 'BVH only: length unit of the file (default cm)'
+          title: Units
       title: WalkMotion
       type: object
     WhoAmI:
@@ -1708,7 +1735,7 @@ paths:
       - datasets
   /v1/datasets/simulated:
     post:
-      description: A new dataset filled by a ``simulate`` job (every material x size, simulated).
+      description: A new dataset filled by a ``simulate`` job (every material x size, walk or BVH clip).
       operationId: create_simulated_dataset_v1_datasets_simulated_post
       requestBody:
         content:

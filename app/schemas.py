@@ -210,9 +210,24 @@ class GarmentSize(Strict):
 
 
 class WalkMotion(Strict):
-    frames: int = Field(default=60, ge=2, le=600)
-    fps: float = Field(default=30.0, gt=0, le=240)
-    speed: float = Field(default=1.0, ge=0.0, le=3.0, description="forward speed, m/s")
+    """The motion: Anny's procedural walk (speed) or an uploaded BVH clip (bvh_upload_id)."""
+
+    # ``speed`` and the BVH-only fields exclude each other: app.services.simulation refuses a
+    # mix naming the field (a model validator could only name ``motion``)
+
+    frames: int = Field(default=60, ge=2, le=600, description="recorded frames (of a BVH clip: "
+                        "from start_frame, counted after resampling to fps)")
+    fps: float = Field(default=30.0, gt=0, le=240, description="frame rate of the sequences; "
+                       "a BVH clip is resampled to it")
+    speed: float = Field(default=1.0, ge=0.0, le=3.0,
+                         description="procedural walk only: forward speed, m/s")
+    bvh_upload_id: str | None = Field(
+        default=None, description="a completed upload of a BVH clip, retargeted onto the body "
+        "instead of the walk")
+    start_frame: int | None = Field(
+        default=None, ge=0, description="BVH only: first frame of the window, at fps (default 0)")
+    units: Literal["m", "cm", "mm"] | None = Field(
+        default=None, description="BVH only: length unit of the file (default cm)")
 
 
 class SimulatedDatasetCreate(Strict):

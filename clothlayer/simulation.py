@@ -68,6 +68,10 @@ _GIRTH_BAND = 0.02
 PinMode = Literal["waistband", "top", "tops", "none"]
 
 
+#: ``on_frame(frame, n_frames)`` of :func:`simulate_garment`.
+FrameFn = Callable[[int, int], None]
+
+
 class SimulationExploded(ClothlayerError):
     """A simulation whose positions went non-finite, flew off or stretched without bound."""
 
@@ -488,6 +492,7 @@ def simulate_garment(
     contact_stiffness: float = DEFAULT_CONTACT_STIFFNESS,
     garment_body: AnnyBody | None = None,
     name: str = "simulation",
+    on_frame: FrameFn | None = None,
 ) -> SimulationResult:
     """Simulate a garment on a moving Anny body with newton's VBD cloth solver.
 
@@ -523,6 +528,12 @@ def simulate_garment(
         to ``anny-full``).
     name : str
         Used in error messages.
+    on_frame : callable(frame, n_frames), optional
+        Called after every recorded frame is simulated and checked, with its 0-based index
+        and the number of recorded frames (preroll frames are not reported; without a preroll
+        frame 0, the skinned start, is reported before the first substep). For progress and
+        cancellation: an exception it raises propagates out of this function, which then
+        returns nothing.
 
     Returns
     -------
@@ -622,6 +633,8 @@ def simulate_garment(
     inside = np.zeros(n_frames)
     dt = 1.0 / (fps * substeps)
     started = time.perf_counter()
+    if first_recorded == 0 and on_frame is not None:  # frame 0 is the skinned start
+        on_frame(0, n_frames)
     for k in range(1, len(body_track)):
         # the substep loop is inherent to time integration; the work inside is warp kernels
         frame_velocity = ((body_track[k] - body_track[k - 1]) * fps).astype(np.float32)
@@ -648,6 +661,8 @@ def simulate_garment(
         d = depth.numpy()
         penetration[f] = 1000.0 * float(d.max())
         inside[f] = float((d > 0).mean())
+        if on_frame is not None:
+            on_frame(f, n_frames)
     if first_recorded == 0:  # no preroll: frame 0 is the skinned start, not simulated
         out[0] = skinned0
         points[:] = body_track[0]
@@ -723,6 +738,8 @@ class SimulatedDataset:
 
 
 ProgressFn = Callable[[str, float], None]
+#: ``on_frame(case name, frame, n_frames)`` of :func:`simulate_dataset`.
+CaseFrameFn = Callable[[str, int, int], None]
 
 
 def simulate_dataset(
@@ -742,6 +759,7 @@ def simulate_dataset(
     name: str = "simulated",
     bundle: str | Path | None = None,
     progress: ProgressFn | None = None,
+    on_frame: CaseFrameFn | None = None,
 ) -> SimulatedDataset:
     """Simulate every case on one body and motion and gather them into a :class:`Dataset`.
 
@@ -762,6 +780,11 @@ def simulate_dataset(
         Also write the dataset as a bundle (``.zip`` or a new folder, see
         ``docs/dataset-format.md``).
     progress : callable(case name, fraction), optional
+        Called before each case (fraction of cases done) and once with ``("done", 1.0)``.
+    on_frame : callable(case name, frame, n_frames), optional
+        :func:`simulate_garment`'s ``on_frame`` with the case's name in front, for progress
+        within a sequence and cancellation: an exception it raises propagates and no dataset
+        is returned.
 
     Returns
     -------
@@ -782,6 +805,7 @@ def simulate_dataset(
             body, case.garment, shape=shape, pose=pose, translation=translation, fps=fps,
             material=case.material, substeps=substeps, iterations=iterations, pin=pin,
             preroll_frames=preroll_frames, garment_body=garment_body, name=case.name,
+            on_frame=None if on_frame is None else functools.partial(on_frame, case.name),
         )
         values: dict[str, float | list[float]] = {}
         if "material" in parameters:

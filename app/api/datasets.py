@@ -43,9 +43,11 @@ def create_dataset(body: DatasetCreate, session: SessionDep,
 @router.post("/v1/datasets/simulated", response_model=SimulationAccepted,
              status_code=status.HTTP_202_ACCEPTED)
 def create_simulated_dataset(body: SimulatedDatasetCreate, session: SessionDep, queue: QueueDep,
-                             principal: CurrentPrincipal) -> SimulationAccepted:
-    """A new dataset filled by a ``simulate`` job (every material x size, simulated)."""
-    dataset, job = simulation.create_simulated_dataset(session, queue, principal.own_scope, body)
+                             settings: SettingsDep, principal: CurrentPrincipal
+                             ) -> SimulationAccepted:
+    """A new dataset filled by a ``simulate`` job (every material x size, walk or BVH clip)."""
+    dataset, job = simulation.create_simulated_dataset(session, queue, principal.own_scope,
+                                                       settings, body)
     return SimulationAccepted(job=JobRead.model_validate(job), dataset=_read(session, dataset))
 
 

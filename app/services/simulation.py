@@ -1,32 +1,44 @@
-"""Simulated datasets: garments simulated on a walking Anny body by a ``simulate`` job (issue 5).
+"""Simulated datasets: garments simulated on a moving Anny body by a ``simulate`` job (issue 5).
 
-The garment is a procedural skirt, dress, T-shirt or trousers (``garment``). The request is
+The garment is a procedural skirt, dress, T-shirt or trousers (``garment``); the motion is
+Anny's procedural walk or an uploaded BVH clip (``motion.bvh_upload_id``). The request is
 checked before anything is queued: material presets and parameter values
 (``clothlayer.simulation.material``, which imports neither torch nor newton at module level),
 sizes (the schema's bounds, then the garment's own ratios and ranges,
-``clothlayer.garment_sizes.check_size``) and solver settings, the body model's name. Body
-shape names need the body model (torch), so the job checks them. The job simulates every
-material x size with ``clothlayer.simulation.simulate_dataset`` and stores each sequence as a
-canonical sequence of the dataset with its ``material`` / ``fit`` parameters, its material and
-its simulation report (penetration, stretch) in its metadata; a simulation that explodes fails
-the job, the error naming the sequence and the frame, and nothing is stored.
+``clothlayer.garment_sizes.check_size``) and solver settings, the body model's name, and for a
+BVH clip the upload (the studio's, complete), the file (``clothlayer.bvh.parse_bvh``, numpy
+only) and the window ``start_frame`` + ``frames`` against the clip's length once resampled to
+``fps``. Body shape names and the clip's joints need the body model (torch), so the job checks
+them. The job simulates every material x size with ``clothlayer.simulation.simulate_dataset``
+and stores each sequence as a canonical sequence of the dataset with its ``material`` / ``fit``
+parameters, its material and its simulation report (penetration, stretch) in its metadata; a
+simulation that explodes fails the job, the error naming the sequence and the frame, and
+nothing is stored. Cancellation is checked after every simulated frame.
 """
 
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy.orm import Session
 
-from app.errors import NotFound
+from app.errors import Conflict, Gone, NotFound
 from app.models import Dataset, Job
 from app.queue import JobQueue
 from app.repositories import datasets as repo
 from app.repositories.scope import Scope
-from app.schemas import DatasetCreate, SimulatedDatasetCreate
-from app.services import datasets, jobs
+from app.schemas import DatasetCreate, SimulatedDatasetCreate, WalkMotion
+from app.services import datasets, jobs, uploads
 from app.services.jobs import JobContext, Recorder, handler
+from app.settings import Settings
+
+#: A BVH clip is read into memory (by the API to count its frames, then by the job): larger
+#: uploads are refused. 64 MiB is about 15 minutes of 120 fps CMU mocap.
+MAX_BVH_BYTES = 64 * 1024**2
+#: Defaults of the BVH-only motion fields.
+BVH_DEFAULTS: dict[str, Any] = {"start_frame": 0, "units": "cm"}
 
 
 def _materials(specs: list[str | dict[str, Any]]) -> list[Any]:
@@ -61,20 +73,131 @@ def _sizes(garment: str, sizes: list[dict[str, Any]]) -> list[dict[str, float]]:
     return out
 
 
+def _bvh_upload(session: Session, scope: Scope, settings: Settings, upload_id: str
+                ) -> tuple[Path, str]:
+    """The file and filename of the motion's BVH upload; a missing (or another studio's),
+    expired or unfinished upload raises naming ``motion.bvh_upload_id``."""
+    try:
+        path = uploads.completed_upload(session, scope, settings, upload_id)
+        filename = uploads.get_upload(session, scope, upload_id).filename
+    except (NotFound, Gone, Conflict) as exc:
+        raise type(exc)({"message": str(exc.detail), "field": "motion.bvh_upload_id",
+                         "value": upload_id}) from None
+    return path, filename or upload_id
+
+
+def _bvh_bytes(path: Path, filename: str, upload_id: str) -> bytes:
+    from clothlayer.errors import ValidationError
+
+    size = path.stat().st_size
+    if size > MAX_BVH_BYTES:
+        raise ValidationError(f"the BVH upload {filename!r} holds {size} bytes; at most "
+                              f"{MAX_BVH_BYTES} are read", field="motion.bvh_upload_id",
+                              value=upload_id)
+    return path.read_bytes()
+
+
+def _named_format_error(exc: Exception, filename: str) -> Exception:
+    """A core error about ``<bytes>`` renamed after the upload (never a server path)."""
+    from clothlayer.errors import ClothlayerError
+
+    if isinstance(exc, ClothlayerError) and exc.file in (None, "<bytes>"):
+        return type(exc)(exc.message, file=filename, frame=exc.frame, field=exc.field,
+                         value=exc.value)
+    return exc
+
+
+def _check_window(n_frames: int, fps: float, start: int, frames: int, clip_frames: int,
+                  clip_fps: float, filename: str) -> None:
+    """Refuse a window ``[start, start + frames)`` beyond the resampled clip, naming
+    ``motion.start_frame`` or ``motion.frames`` and the clip's length."""
+    from clothlayer.errors import ValidationError
+
+    if start + frames <= n_frames:
+        return
+    key, value = ("start_frame", start) if start >= n_frames else ("frames", frames)
+    raise ValidationError(
+        f"the clip has {n_frames} frames at {fps:g} fps ({clip_frames} at its own "
+        f"{clip_fps:g} fps): frames {start}-{start + frames - 1} do not fit",
+        file=filename, field=f"motion.{key}", value=value)
+
+
+def _motion_params(session: Session, scope: Scope, settings: Settings, motion: WalkMotion
+                   ) -> dict[str, Any]:
+    """The job's ``motion`` parameters; a BVH clip is checked first (upload, file, window)."""
+    import numpy as np
+
+    from clothlayer.bvh import Motion, parse_bvh, resample_motion
+    from clothlayer.errors import ClothlayerError, ValidationError
+
+    bvh_only = [k for k in BVH_DEFAULTS if getattr(motion, k) is not None]
+    if motion.bvh_upload_id is None:
+        if bvh_only:
+            raise ValidationError(f"{bvh_only[0]} is for a BVH clip: give bvh_upload_id too",
+                                  field=f"motion.{bvh_only[0]}",
+                                  value=getattr(motion, bvh_only[0]))
+        return motion.model_dump(include={"frames", "fps", "speed"})  # as before BVH clips
+    if "speed" in motion.model_fields_set:
+        raise ValidationError("speed is for the procedural walk; a BVH clip moves at its own",
+                              field="motion.speed", value=motion.speed)
+    params = {**BVH_DEFAULTS, **motion.model_dump(exclude={"speed"}, exclude_none=True)}
+    path, filename = _bvh_upload(session, scope, settings, motion.bvh_upload_id)
+    try:
+        clip = parse_bvh(_bvh_bytes(path, filename, motion.bvh_upload_id))
+    except ClothlayerError as exc:
+        raise _named_format_error(exc, filename) from None
+    # the frame count resample_motion gives (its own formula, on a one-joint stand-in)
+    n = clip.frames.shape[0]
+    stand_in = Motion(np.zeros((n, 1, 3)), np.zeros((n, 3)), clip.fps)
+    resampled = resample_motion(stand_in, motion.fps).n_frames
+    _check_window(resampled, motion.fps, params["start_frame"], motion.frames, n, clip.fps,
+                  filename)
+    return params
+
+
 def create_simulated_dataset(
-    session: Session, queue: JobQueue, scope: Scope, data: SimulatedDatasetCreate,
+    session: Session, queue: JobQueue, scope: Scope, settings: Settings,
+    data: SimulatedDatasetCreate,
 ) -> tuple[Dataset, Job]:
     """Create the dataset and queue its ``simulate`` job (refusing a bad request first)."""
     _materials(data.materials)
     _sizes(data.garment, [s.model_dump() for s in data.sizes])
     datasets.check_body_model(data.body_model)
+    motion = _motion_params(session, scope, settings, data.motion)
     dataset = datasets.create_dataset(session, scope, DatasetCreate(
         name=data.name, description=data.description))
     job = jobs.create_job(session, queue, studio_id=dataset.studio_id, kind="simulate", params={
         "dataset_id": dataset.id,
-        **data.model_dump(exclude={"name", "description"}),
+        **data.model_dump(exclude={"name", "description", "motion"}), "motion": motion,
     })
     return dataset, job
+
+
+def _job_motion(ctx: JobContext, body: Any, motion: dict[str, Any]) -> tuple[Any, Any, str]:
+    """Pose ``(T, J, 3)``, translation ``(T, 3)`` and a description of the job's motion."""
+    from clothlayer.motion import WalkParameters, walk
+
+    frames, fps = motion["frames"], motion["fps"]
+    if motion.get("bvh_upload_id") is None:
+        pose, translation = walk(body.joint_names, frames, fps,
+                                 WalkParameters(speed=motion["speed"]))
+        return pose, translation, f"a {motion['speed']:g} m/s walk"
+    from clothlayer.bvh import read_bvh, resample_motion
+    from clothlayer.errors import ClothlayerError
+
+    upload_id, start = motion["bvh_upload_id"], motion["start_frame"]
+    with ctx.reading() as session:
+        path, filename = _bvh_upload(session, Scope(ctx.studio_id), ctx.settings, upload_id)
+    try:
+        raw = read_bvh(_bvh_bytes(path, filename, upload_id), body=body, units=motion["units"])
+        # mocap is recorded at 120 fps: resampled to the dataset's rate, then the window
+        clip = resample_motion(raw, fps)
+    except ClothlayerError as exc:  # e.g. joints Anny cannot be driven by
+        raise _named_format_error(exc, filename) from None
+    _check_window(clip.n_frames, fps, start, frames, raw.n_frames, raw.fps, filename)
+    window = slice(start, start + frames)
+    return (clip.pose[window], clip.translation[window],
+            f"BVH clip {filename!r} from frame {start}")
 
 
 def _case_name(garment: str, mi: int, size: dict[str, float]) -> str:
@@ -86,7 +209,6 @@ def _case_name(garment: str, mi: int, size: dict[str, float]) -> str:
 def simulate(ctx: JobContext) -> Recorder:
     from clothlayer.body.anny_model import load_body_model
     from clothlayer.garment_sizes import garment_fit, sized_garment
-    from clothlayer.motion import WalkParameters, walk
     from clothlayer.simulation import SimulationCase, SimulationExploded, simulate_dataset
 
     p = ctx.params
@@ -101,8 +223,7 @@ def simulate(ctx: JobContext) -> Recorder:
     shape = dict(p.get("shape") or {})
     body.shape_vector(shape)  # unknown names, values outside [0, 1]: the job fails naming them
     motion = p["motion"]
-    pose, translation = walk(body.joint_names, motion["frames"], motion["fps"],
-                             WalkParameters(speed=motion["speed"]))
+    pose, translation, moving = _job_motion(ctx, body, motion)
     rest = body.rest_vertices(shape)
     kind = p.get("garment", "skirt")  # jobs queued before garments had a choice: skirts
     sizes = _sizes(kind, p["sizes"])
@@ -114,14 +235,21 @@ def simulate(ctx: JobContext) -> Recorder:
     cases = [SimulationCase(_case_name(kind, mi, size), binding, mat, fit=fit)
              for (mi, mat), (size, binding, fit) in itertools.product(enumerate(materials),
                                                                       built)]
-    ctx.log(f"simulating {len(cases)} sequence(s) of {motion['frames']} frames on "
-            f"{body.name} ({cases[0].garment.n_vertices} cloth vertices)")
+    ctx.log(f"simulating {len(cases)} sequence(s) of {motion['frames']} frames of "
+            f"{moving} on {body.name} ({cases[0].garment.n_vertices} cloth vertices)")
 
     def progress(case: str, fraction: float) -> None:
-        ctx.check()  # cancellation takes effect between sequences
+        ctx.check()
         ctx.progress("simulating", fraction, force=True)
         if case != "done":
             ctx.log(f"simulating {case}")
+
+    index = {c.name: i for i, c in enumerate(cases)}
+
+    def on_frame(case: str, frame: int, n_frames: int) -> None:
+        # cancellation takes effect within a sequence; both calls are throttled (0.2 s)
+        ctx.check()
+        ctx.progress("simulating", (index[case] + (frame + 1) / n_frames) / len(cases))
 
     # the varying groups are the regression inputs (as the CLI records them)
     groups = [g for g, n in (("material", len(materials)), ("fit", len(sizes))) if n > 1]
@@ -130,7 +258,7 @@ def simulate(ctx: JobContext) -> Recorder:
             body, cases, shape=shape, pose=pose, translation=translation, fps=motion["fps"],
             substeps=p["substeps"], iterations=p["iterations"],
             preroll_frames=p["preroll_frames"], parameters=groups or ("material", "fit"),
-            name=name, progress=progress,
+            name=name, progress=progress, on_frame=on_frame,
         )
     except SimulationExploded as exc:
         ctx.log(f"{exc.file}: simulation exploded at frame {exc.frame}: {exc.message}", "error")
@@ -146,7 +274,7 @@ def simulate(ctx: JobContext) -> Recorder:
         case = by_name[seq.name]
         ready.append((seq, {
             "body": "simulated", "body_model": body.name, "material": case.material.to_dict(),
-            "fit": dict(case.fit), "simulation": _json_ready(report),
+            "fit": dict(case.fit), "motion": dict(motion), "simulation": _json_ready(report),
         }))
     return datasets.store_sequences(ctx, dataset_id, studio_id, ready)
 

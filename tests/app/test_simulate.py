@@ -2,15 +2,21 @@
 4 frames) in two materials simulated with newton on the small Anny topology and stored as the
 dataset's sequences with their material parameters and simulation report; an exploding
 simulation fails the job naming the frame; bad materials and sizes are refused at request time.
-One backend (SQLite): the job machinery is the one test_flow checks on both."""
+The motion may be an uploaded BVH clip (a 40-frame cut of a CMU walk), resampled and windowed;
+bad uploads, bad files and windows beyond the clip are refused before anything is queued; a
+running simulation is cancelled within its sequence. One backend (SQLite): the job machinery
+is the one test_flow checks on both."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
-from service_env import ServiceEnv, service_env, wait_job
+from service_env import ServiceEnv, service_env, wait_job, wait_until
+from test_flow import raw_upload, tus_upload
 
 pytestmark = pytest.mark.slow
 
@@ -21,6 +27,22 @@ TINY: dict[str, Any] = {
     "motion": {"frames": 4, "fps": 30, "speed": 1.0}, "substeps": 5, "iterations": 3,
     "preroll_frames": 2,
 }
+
+
+CMU_WALK = Path(__file__).resolve().parents[2].parent / "shared/data/motion/cmu/scaled_131_01.bvh"
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The CMU walk's first 40 frames (120 fps): 10 frames once resampled to 30 fps."""
+    if not CMU_WALK.is_file():
+        pytest.skip("the CMU walk clip is not in /work/shared")
+    head, _, motion = CMU_WALK.read_text().partition("MOTION")
+    lines = motion.strip().splitlines()
+    path = tmp_path_factory.mktemp("bvh") / "walk.bvh"
+    path.write_text(head + "MOTION\nFrames: 40\n" + lines[1] + "\n" + "\n".join(lines[2:42])
+                    + "\n")
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -133,3 +155,119 @@ def test_a_trousers_request_is_simulated_and_an_unknown_garment_is_refused(
         assert 100 < seq["n_vertices"] < 400
         assert set(seq["metadata"]["fit"]) == {"length", "width"}
         assert seq["metadata"]["simulation"]["penetration_mm_max"] < 5.0
+
+
+def _nothing_stored(c: Any) -> None:
+    assert c.get("/v1/datasets").json()["items"] == []
+    assert c.get("/v1/jobs").json()["items"] == []
+
+
+def test_a_bvh_clip_is_resampled_windowed_and_simulated(senv: ServiceEnv, clip: Path) -> None:
+    from clothlayer.body.anny_model import load_body_model
+    from clothlayer.bvh import read_bvh, resample_motion
+    from clothlayer.formats import read_sequence_npz
+
+    key = senv.new_studio("bvh")
+    with senv.client(key) as c:
+        upload = tus_upload(senv, key, clip)
+        motion = {"bvh_upload_id": upload, "fps": 30, "frames": 4, "start_frame": 3,
+                  "units": "cm"}
+        r = c.post("/v1/datasets/simulated", json={**TINY, "name": "cmu", "motion": motion})
+        assert r.status_code == 202, r.text
+        ds = r.json()["dataset"]
+        job = wait_job(c, r.json()["job"]["id"], 120)
+        assert job["state"] == "succeeded", job
+        log = [line["message"] for line in c.get(f"/v1/jobs/{job['id']}").json()["log"]]
+        assert any("BVH clip 'walk.bvh' from frame 3" in m for m in log), log
+        (seq,) = c.get(f"/v1/datasets/{ds['id']}").json()["sequences"]
+        assert seq["n_frames"] == 4 and seq["n_vertices"] == 256
+        assert seq["metadata"]["motion"] == motion
+        studio = c.get("/v1/me").json()["studio_id"]
+        stored = read_sequence_npz(
+            senv.runtime.settings.sequences_dir / studio / ds["id"] / f"{seq['id']}.npz")
+        assert stored.clothing.fps == 30.0 and stored.clothing.n_frames == 4
+        # the body is the clip retargeted, resampled from 120 to 30 fps, frames 3-6
+        expected = resample_motion(read_bvh(clip, body=load_body_model(
+            TINY["body_model"]), units="cm"), 30.0)
+        assert stored.body.translation is not None
+        np.testing.assert_allclose(stored.body.translation, expected.translation[3:7],
+                                   atol=1e-9)
+
+        # windows beyond the clip, and fields of the other kind of motion: refused up front
+        for change, field, words in [
+            ({"frames": 8}, "motion.frames", "10 frames at 30 fps (40 at its own 120"),
+            ({"start_frame": 10}, "motion.start_frame", "10 frames at 30 fps"),
+            ({"fps": 120, "frames": 2, "start_frame": 39}, "motion.frames", "40 frames at 120"),
+            ({"speed": 1.0}, "motion.speed", "procedural walk"),
+        ]:
+            r = c.post("/v1/datasets/simulated", json={
+                **TINY, "name": "x", "motion": {**motion, **change}})
+            assert r.status_code == 422, (change, r.text)
+            assert r.json()["error"] == "invalid_data"
+            assert r.json()["detail"]["field"] == field, r.json()
+            assert words in r.json()["detail"]["message"], r.json()
+        r = c.post("/v1/datasets/simulated", json={
+            **TINY, "name": "x", "motion": {"frames": 4, "start_frame": 2}})
+        assert r.status_code == 422 and r.json()["detail"]["field"] == "motion.start_frame"
+        assert [d["name"] for d in c.get("/v1/datasets").json()["items"]] == ["cmu"]
+        assert len(c.get("/v1/jobs").json()["items"]) == 1
+
+
+def test_bad_bvh_uploads_are_refused_naming_the_field_or_the_line(senv: ServiceEnv,
+                                                                  clip: Path) -> None:
+    other = senv.new_studio("bvh-other")
+    theirs = tus_upload(senv, other, clip)
+    key = senv.new_studio("bvh-bad")
+    with senv.client(key) as c:
+        def post(upload_id: str) -> Any:
+            return c.post("/v1/datasets/simulated", json={
+                **TINY, "name": "x", "motion": {"bvh_upload_id": upload_id, "frames": 4}})
+
+        for upload_id in ("nope", theirs):  # unknown, or another studio's
+            r = post(upload_id)
+            assert r.status_code == 404, r.text
+            assert r.json()["detail"]["field"] == "motion.bvh_upload_id", r.json()
+            assert r.json()["detail"]["value"] == upload_id
+        r = c.post("/v1/uploads", headers={"Tus-Resumable": "1.0.0", "Upload-Length": "100"})
+        assert r.status_code == 201, r.text
+        r = post(r.headers["Location"].rsplit("/", 1)[1])  # not finished
+        assert r.status_code == 409, r.text
+        assert r.json()["detail"]["field"] == "motion.bvh_upload_id"
+        assert "not complete" in r.json()["detail"]["message"]
+
+        text = clip.read_text().replace("OFFSET 0.070429 -0.092715 0.040477",
+                                        "OFFSET 0.070429 oops 0.040477")
+        r = post(raw_upload(c, "broken.bvh", text.encode()))
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert r.json()["error"] == "invalid_data" and detail["file"] == "broken.bvh", detail
+        assert detail["message"].startswith("line 12: OFFSET") and detail["field"] == "OFFSET"
+        r = post(raw_upload(c, "garbage.bvh", b"\x00\x01 not a bvh"))
+        assert r.status_code == 422 and r.json()["detail"]["file"] == "garbage.bvh", r.text
+        assert "HIERARCHY" in r.json()["detail"]["message"]
+        _nothing_stored(c)
+
+
+def test_a_running_simulation_is_cancelled_within_its_sequence(senv: ServiceEnv) -> None:
+    key = senv.new_studio("sim-cancel")
+    with senv.client(key) as c:
+        # one sequence of 600 frames: a minute or more of simulation, never run to the end
+        r = c.post("/v1/datasets/simulated", json={
+            **TINY, "name": "long", "motion": {"frames": 600, "fps": 30, "speed": 1.0}})
+        assert r.status_code == 202, r.text
+        job_id, ds = r.json()["job"]["id"], r.json()["dataset"]["id"]
+
+        def simulating() -> bool:
+            job = c.get(f"/v1/jobs/{job_id}").json()
+            assert job["state"] in ("queued", "running"), job
+            return bool(job["stage"] == "simulating" and job["progress"] > 0)
+
+        wait_until(simulating, 120, 0.1, "frames of the sequence to be simulated")
+        assert c.post(f"/v1/jobs/{job_id}/cancel").status_code == 200
+        job = wait_job(c, job_id, 30)
+        assert job["state"] == "cancelled", job
+        assert 0 < job["progress"] < 0.5, job  # stopped within its one sequence
+        assert c.get(f"/v1/datasets/{ds}").json()["sequences"] == []
+        studio = c.get("/v1/me").json()["studio_id"]
+        stored = senv.runtime.settings.sequences_dir / studio
+        assert not stored.exists() or not any(p.is_file() for p in stored.rglob("*"))

@@ -235,3 +235,32 @@ def test_simulate_command_resamples_a_bvh_clip_to_its_frame_rate(tmp_path, share
 
     raw = read_bvh(clip, body=load_body_model("anny:notoes_collapse10pc"), units="cm")
     np.testing.assert_allclose(seq.body.translation, raw.translation[:16:4], atol=1e-9)
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_on_frame_reports_every_recorded_frame_and_a_raise_stops_the_simulation(
+        small_body, skirt, motion) -> None:  # type: ignore[no-untyped-def]
+    pose, translation = motion
+    calls: list[tuple[int, int]] = []
+
+    def stop_at_2(frame: int, n_frames: int) -> None:
+        calls.append((frame, n_frames))
+        if frame == 2:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        simulate_garment(small_body, skirt, pose=pose[:8], translation=translation[:8], fps=FPS,
+                         substeps=2, iterations=1, preroll_frames=2, on_frame=stop_at_2)
+    assert calls == [(0, 8), (1, 8), (2, 8)]
+
+    # through simulate_dataset: the case's name in front; without a preroll frame 0 comes first
+    seen: list[tuple[str, int, int]] = []
+    cases = [SimulationCase(f"c{i}", skirt, MATERIAL_PRESETS["cotton"]) for i in range(2)]
+    sim = simulate_dataset(small_body, cases, pose=pose[:3], translation=translation[:3],
+                           fps=FPS, substeps=2, iterations=1, preroll_frames=0,
+                           on_frame=lambda case, f, n: seen.append((case, f, n)))
+    assert seen == [(c, f, 3) for c in ("c0", "c1") for f in range(3)]
+    assert [s.clothing.n_frames for s in sim.dataset.sequences] == [3, 3]
