@@ -19,12 +19,11 @@ nothing is stored. Cancellation is checked after every simulated frame.
 from __future__ import annotations
 
 import itertools
-from pathlib import Path
 from typing import Any
 
 from sqlalchemy.orm import Session
 
-from app.errors import Conflict, Gone, NotFound
+from app.errors import NotFound
 from app.models import Dataset, Job
 from app.queue import JobQueue
 from app.repositories import datasets as repo
@@ -34,9 +33,6 @@ from app.services import datasets, jobs, uploads
 from app.services.jobs import JobContext, Recorder, handler
 from app.settings import Settings
 
-#: A BVH clip is read into memory (by the API to count its frames, then by the job): larger
-#: uploads are refused. 64 MiB is about 15 minutes of 120 fps CMU mocap.
-MAX_BVH_BYTES = 64 * 1024**2
 #: Defaults of the BVH-only motion fields.
 BVH_DEFAULTS: dict[str, Any] = {"start_frame": 0, "units": "cm"}
 
@@ -73,40 +69,6 @@ def _sizes(garment: str, sizes: list[dict[str, Any]]) -> list[dict[str, float]]:
     return out
 
 
-def _bvh_upload(session: Session, scope: Scope, settings: Settings, upload_id: str
-                ) -> tuple[Path, str]:
-    """The file and filename of the motion's BVH upload; a missing (or another studio's),
-    expired or unfinished upload raises naming ``motion.bvh_upload_id``."""
-    try:
-        path = uploads.completed_upload(session, scope, settings, upload_id)
-        filename = uploads.get_upload(session, scope, upload_id).filename
-    except (NotFound, Gone, Conflict) as exc:
-        raise type(exc)({"message": str(exc.detail), "field": "motion.bvh_upload_id",
-                         "value": upload_id}) from None
-    return path, filename or upload_id
-
-
-def _bvh_bytes(path: Path, filename: str, upload_id: str) -> bytes:
-    from clothlayer.errors import ValidationError
-
-    size = path.stat().st_size
-    if size > MAX_BVH_BYTES:
-        raise ValidationError(f"the BVH upload {filename!r} holds {size} bytes; at most "
-                              f"{MAX_BVH_BYTES} are read", field="motion.bvh_upload_id",
-                              value=upload_id)
-    return path.read_bytes()
-
-
-def _named_format_error(exc: Exception, filename: str) -> Exception:
-    """A core error about ``<bytes>`` renamed after the upload (never a server path)."""
-    from clothlayer.errors import ClothlayerError
-
-    if isinstance(exc, ClothlayerError) and exc.file in (None, "<bytes>"):
-        return type(exc)(exc.message, file=filename, frame=exc.frame, field=exc.field,
-                         value=exc.value)
-    return exc
-
-
 def _check_window(n_frames: int, fps: float, start: int, frames: int, clip_frames: int,
                   clip_fps: float, filename: str) -> None:
     """Refuse a window ``[start, start + frames)`` beyond the resampled clip, naming
@@ -141,11 +103,11 @@ def _motion_params(session: Session, scope: Scope, settings: Settings, motion: W
         raise ValidationError("speed is for the procedural walk; a BVH clip moves at its own",
                               field="motion.speed", value=motion.speed)
     params = {**BVH_DEFAULTS, **motion.model_dump(exclude={"speed"}, exclude_none=True)}
-    path, filename = _bvh_upload(session, scope, settings, motion.bvh_upload_id)
+    data, filename = uploads.bvh_upload(session, scope, settings, motion.bvh_upload_id)
     try:
-        clip = parse_bvh(_bvh_bytes(path, filename, motion.bvh_upload_id))
+        clip = parse_bvh(data)
     except ClothlayerError as exc:
-        raise _named_format_error(exc, filename) from None
+        raise uploads.named_after_upload(exc, filename) from None
     # the frame count resample_motion gives (its own formula, on a one-joint stand-in)
     n = clip.frames.shape[0]
     stand_in = Motion(np.zeros((n, 1, 3)), np.zeros((n, 3)), clip.fps)
@@ -187,13 +149,14 @@ def _job_motion(ctx: JobContext, body: Any, motion: dict[str, Any]) -> tuple[Any
 
     upload_id, start = motion["bvh_upload_id"], motion["start_frame"]
     with ctx.reading() as session:
-        path, filename = _bvh_upload(session, Scope(ctx.studio_id), ctx.settings, upload_id)
+        data, filename = uploads.bvh_upload(session, Scope(ctx.studio_id), ctx.settings,
+                                            upload_id)
     try:
-        raw = read_bvh(_bvh_bytes(path, filename, upload_id), body=body, units=motion["units"])
+        raw = read_bvh(data, body=body, units=motion["units"])
         # mocap is recorded at 120 fps: resampled to the dataset's rate, then the window
         clip = resample_motion(raw, fps)
     except ClothlayerError as exc:  # e.g. joints Anny cannot be driven by
-        raise _named_format_error(exc, filename) from None
+        raise uploads.named_after_upload(exc, filename) from None
     _check_window(clip.n_frames, fps, start, frames, raw.n_frames, raw.fps, filename)
     window = slice(start, start + frames)
     return (clip.pose[window], clip.translation[window],

@@ -148,11 +148,15 @@ def _motion(session: Session, ctx: JobContext, motion: dict[str, Any], model_fps
         if seq.body.pose is None:
             raise InvalidRequest(f"sequence {row.name!r} has no body pose to reuse")
         return seq.body.pose, seq.body.translation, float(motion.get("fps") or seq.clothing.fps)
+    from clothlayer.errors import ClothlayerError
     from clothlayer.motion import read_bvh, resample_motion
 
     # mocap is recorded at 120 fps: resampled to the requested rate, by default the model's
-    path = uploads.completed_upload(session, scope, ctx.settings, motion["bvh_upload_id"])
-    bvh = resample_motion(read_bvh(path), float(motion.get("fps") or model_fps))
+    data, filename = uploads.bvh_upload(session, scope, ctx.settings, motion["bvh_upload_id"])
+    try:
+        bvh = resample_motion(read_bvh(data), float(motion.get("fps") or model_fps))
+    except ClothlayerError as exc:
+        raise uploads.named_after_upload(exc, filename) from None
     return bvh.pose, bvh.translation, bvh.fps
 
 

@@ -270,3 +270,41 @@ def expire_uploads(session: Session, settings: Settings) -> int:
             part_path(settings, upload).unlink()
         repo.delete_upload(session, upload)
     return len(expired)
+
+
+#: A BVH clip is read into memory (by the API to check it, then by the job): larger uploads
+#: are refused. 64 MiB is about 15 minutes of 120 fps CMU mocap.
+MAX_BVH_BYTES = 64 * 1024**2
+
+
+def bvh_upload(session: Session, scope: Scope, settings: Settings, upload_id: str,
+               field: str = "motion.bvh_upload_id") -> tuple[bytes, str]:
+    """The bytes and filename of a finished BVH upload used as motion input.
+
+    A missing (or another studio's), expired or unfinished upload, or one over
+    :data:`MAX_BVH_BYTES`, raises naming ``field``. Readers get the bytes, never the server
+    path, so their errors cannot leak it (see :func:`named_after_upload`).
+    """
+    from clothlayer.errors import ValidationError
+
+    try:
+        path = completed_upload(session, scope, settings, upload_id)
+        filename = get_upload(session, scope, upload_id).filename or upload_id
+    except (NotFound, Gone, Conflict) as exc:
+        raise type(exc)({"message": str(exc.detail), "field": field,
+                         "value": upload_id}) from None
+    size = path.stat().st_size
+    if size > MAX_BVH_BYTES:
+        raise ValidationError(f"the BVH upload {filename!r} holds {size} bytes; at most "
+                              f"{MAX_BVH_BYTES} are read", field=field, value=upload_id)
+    return path.read_bytes(), filename
+
+
+def named_after_upload(exc: Exception, filename: str) -> Exception:
+    """A core error about ``<bytes>`` renamed after the upload's filename."""
+    from clothlayer.errors import ClothlayerError
+
+    if isinstance(exc, ClothlayerError) and exc.file in (None, "<bytes>"):
+        return type(exc)(exc.message, file=filename, frame=exc.frame, field=exc.field,
+                         value=exc.value)
+    return exc
