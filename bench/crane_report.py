@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -28,6 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import REPO, SHARED
 
+from clothlayer.features import moving_average
 from clothlayer.typed import FloatArray, IntArray
 
 CRANE = SHARED / "data/capture/crane_obj.zip"
@@ -70,9 +72,11 @@ def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[st
                     "vertices": data["vertices"], "outside_fraction": data["outside_fraction"],
                     "outside_max_mm": data["outside_max_mm"], "cached": str(cache), **meta}
     body = load_body_model(f"anny:{topology}")
+    load_before = os.getloadavg()[0]
     est = estimate_body(clothing, body, options, progress=log)
     meta = {"frames": clothing.n_frames, "options": repr(options), "seconds": est.seconds,
-            "shape": est.body.shape, "yaw": est.yaw, "log": est.log, "topology": topology}
+            "shape": est.body.shape, "yaw": est.yaw, "log": est.log, "topology": topology,
+            "load_average": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
     assert est.body.pose is not None and est.body.translation is not None
     cache.parent.mkdir(parents=True, exist_ok=True)
     np.savez(cache, pose=est.body.pose, translation=est.body.translation,
@@ -206,17 +210,6 @@ def panel(images: list[Any], labels: list[str]) -> Any:
     return out
 
 
-def moving_average(values: FloatArray, window: int) -> FloatArray:
-    """Centred moving average over the first axis (edges use the frames available)."""
-    v = np.asarray(values, dtype=np.float64)
-    csum = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v, axis=0)])
-    half = window // 2
-    idx = np.arange(len(v))
-    lo, hi = np.maximum(idx - half, 0), np.minimum(idx + half + 1, len(v))
-    shape = (-1,) + (1,) * (v.ndim - 1)
-    return np.asarray((csum[hi] - csum[lo]) / (hi - lo).reshape(shape))
-
-
 def region(joint: str) -> str:
     """Body region of an Anny joint name (for the error breakdown)."""
     if joint.startswith(("upperarm", "lowerarm", "wrist", "finger", "metacarpal", "hand",
@@ -233,6 +226,82 @@ def region(joint: str) -> str:
 def fmt(x: float) -> str:
     """Millimetres with two decimals."""
     return f"{x:.2f}"
+
+
+def compare(ours: float, paper: float) -> str:
+    """``"3.00 mm against the paper's 3.08 (better)"``: a measured comparison in words."""
+    word = "better" if ours < paper - 0.005 else "equal" if ours <= paper + 0.005 else "worse"
+    return f"{fmt(ours)} mm against the paper's {fmt(paper)} ({word})"
+
+
+def discussion(ours_t1: dict[str, float], raw_t1: dict[str, float], m: dict[str, Any],
+               raw_t2: dict[str, float], variants: list[tuple[str, dict[str, Any]]],
+               regions: list[tuple[str, float, float, float, float]], frac: FloatArray,
+               jitter_body: float, jitter_cloth: float, heights: tuple[float, float],
+               ) -> list[str]:
+    """The report's discussion, every sentence derived from this run's measurements.
+
+    Thresholds that turn a number into words: a variant "is not the cause" of an error when it
+    changes it by less than 1 mm; the issue's bound on the body is 2 % of its vertices.
+    """
+    lines = ["## Discussion (generated from the measurements above)", ""]
+    rows = [("Table 1, 1 component", ours_t1["1"], PAPER_T1["1"]),
+            ("Table 1, 5 components", ours_t1["5"], PAPER_T1["5"]),
+            ("Table 1, 40 components", ours_t1["40"], PAPER_T1["40"]),
+            ("Table 1, all components", ours_t1["all"], PAPER_T1["all"]),
+            ("E_train", m["E_train_mm"], PAPER_T2["E_train_mm"]),
+            ("E_pred", m["E_pred_mm"], PAPER_T2["E_pred_mm"])]
+    lines += ["**Against the paper.** " + "; ".join(
+        f"{name}: {compare(ours, paper)}" for name, ours, paper in rows) + ".", ""]
+    lines += [f"**What the offset layer buys.** With the same MLP and split, a global PCA of the"
+              f" raw vertices predicts the held-out frames at {fmt(raw_t2['E_pred_mm'])} mm"
+              f" against {fmt(m['E_pred_mm'])} mm for the offset layer"
+              f" ({raw_t2['E_pred_mm'] / max(m['E_pred_mm'], 1e-9):.1f}x); at 1 and 5"
+              f" components it needs {fmt(raw_t1['1'])} and {fmt(raw_t1['5'])} mm where the"
+              f" offset layer needs {fmt(ours_t1['1'])} and {fmt(ours_t1['5'])}. At 40"
+              f" components on the training frames the raw PCA is "
+              + ("lower" if raw_t1["40"] < ours_t1["40"] else "not lower")
+              + f" ({fmt(raw_t1['40'])} against {fmt(ours_t1['40'])} mm): one sequence's"
+              f" {m['n_train_frames']} training frames span at most"
+              f" {m['n_train_frames'] - 1} dimensions, which raw PCA fits without generalising.",
+              ""]
+    causes = []
+    for label, mv in variants:
+        pe = mv["pca_error_mm"]
+        d1, d5 = pe["1"] - ours_t1["1"], pe["5"] - ours_t1["5"]
+        dp = mv["E_pred_mm"] - m["E_pred_mm"]
+        verdict = ("is not what sets the 1- and 5-component errors"
+                   if max(abs(d1), abs(d5)) < 1.0 else "moves the 1- and 5-component errors")
+        causes.append(f"*{label}* changes PCA-1 by {d1:+.2f} mm, PCA-5 by {d5:+.2f} mm and"
+                      f" E_pred by {dp:+.2f} mm: it {verdict}")
+    worst = max(regions, key=lambda r: r[2])
+    legs = next((r for r in regions if r[0] == "legs"), None)
+    region_text = (f"The region breakdown puts the largest 1-component error on the {worst[0]}"
+                   f" ({fmt(worst[2])} mm, {100 * worst[1]:.0f} % of the vertices)"
+                   + (f" against {fmt(legs[2])} mm on the legs" if legs and legs is not worst
+                      else "") + ".")
+    body_h, cloth_h = heights
+    lines += ["**Where the error comes from (measured).** " + "; ".join(causes) + ". "
+              + region_text
+              + f" The fitted body is {body_h:.3f} m tall in a {cloth_h:.3f} m capture"
+              f" (frame 0, vertical extents).", ""]
+    bound = m["E_pca_test_mm"]
+    lowpass = next((mv for label, mv in variants if "low-passed" in label), None)
+    text = (f"**E_pred.** The subspace bound on the held-out frames is {fmt(bound)} mm, so the"
+            f" regression adds {fmt(m['E_pred_mm'] - bound)} mm to reach {fmt(m['E_pred_mm'])}."
+            f" Its inputs are the estimated body's joint angles and velocities; the body jitters"
+            f" {'more' if jitter_body > jitter_cloth else 'less'} than the clothing"
+            f" ({jitter_body:.2f} against {jitter_cloth:.2f} mm mean second difference)")
+    if lowpass is not None:
+        text += (f", and with the body low-passed over 5 frames E_pred is"
+                 f" {fmt(lowpass['E_pred_mm'])} mm")
+    lines += [text + ".", ""]
+    over = int((frac > 0.02).sum())
+    lines += [f"**Body inside the clothing.** {100 * frac.mean():.2f} % of the non-hand body"
+              f" vertices are more than 5 mm outside on average, worst frame"
+              f" {100 * frac.max():.2f} %; {over} of {len(frac)} frames exceed the issue's 2 %"
+              f" bound" + (" (met on every frame)." if over == 0 else "."), ""]
+    return lines
 
 
 def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: float,
@@ -309,6 +378,9 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
          est["pose"], est["translation"]),
         ("body pose and translation low-passed over time (5-frame moving average)",
          config, moving_average(est["pose"], 5), moving_average(est["translation"], 5)),
+        ("motion features low-passed over 5 frames (feature_smoothing = 5), body unchanged",
+         TrainingConfig(n_components=40, test_fraction=0.2, feature_smoothing=5),
+         est["pose"], est["translation"]),
     ):
         seq_v = Sequence("crane", clothing, BodySequence(
             shape=est["shape"], pose=pose, translation=trans, model=model_name))
@@ -434,6 +506,11 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         f"| raw-vertex PCA + MLP comparison | {raw_s:.1f} |",
         f"| whole script (read, estimation, training, comparisons, renders) | {total_s:.0f} |",
         "",
+        "Machine load (1-minute load average on 2 cores) around the body estimation: "
+        + (" -> ".join(f"{x:.1f}" for x in est["load_average"]) if "load_average" in est
+           else "not recorded by the run that measured it")
+        + f"; at the end of this script: {os.getloadavg()[0]:.1f}. Seconds scale with it.",
+        "",
         "Body estimation "
         + (f"loaded from the cache `{est['cached']}` written by an earlier run of this script with"
            " the same options; its time is the one measured in that run."
@@ -484,6 +561,9 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
               f" {np.median(per_frame_pred[test]):.2f} mm, worst"
               f" {per_frame_pred[test].max():.2f} mm.",
               ""]
+    heights = (float(np.ptp(body_v[0, :, 2])), float(np.ptp(clothing.vertices[0, :, 2])))
+    lines += discussion(ours_t1, raw_t1, m, raw_t2, variants, regions, frac, jitter_body,
+                        jitter_cloth, heights)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "crane.md").write_text("\n".join(lines) + "\n")
     (out_dir / "metrics.json").write_text(json.dumps({
