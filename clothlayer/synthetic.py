@@ -1,8 +1,9 @@
 """Generated training data with known ground truth, for tests, the demo and benchmarks.
 
 A garment bound to an Anny body (:mod:`clothlayer.garments`) is posed by procedural motion
-(:mod:`clothlayer.motion`). On top of rigid skinning it deforms with the motion, in the rest
-frame, so the regression has something to learn:
+(:mod:`clothlayer.motion`) or by a given one (pose and translation arrays, for example a BVH clip
+retargeted by :func:`clothlayer.bvh.read_bvh`). On top of rigid skinning it deforms with the
+motion, in the rest frame, so the regression has something to learn:
 
 - the free part of a skirt trails behind the body's velocity and swings with the torso twist;
 - it flares out as the thighs open (the hem widens with the angle between the legs);
@@ -109,22 +110,58 @@ def garment_dynamics(binding: GarmentBinding, rest: FloatArray, joint_names: lis
     return out
 
 
+def _explicit_motion(body: AnnyBody, motion: WalkParameters | None, pose: FloatArray | None,
+                    translation: FloatArray | None, n_frames: int | None,
+                    ) -> tuple[FloatArray, FloatArray]:
+    """Validated ``pose (T, J, 3)`` and ``translation (T, 3)`` of an explicit motion."""
+    if motion is not None:
+        raise ValidationError("give either motion= (a walk) or pose=/translation=, not both",
+                              field="motion")
+    if pose is None or translation is None:
+        raise ValidationError("pose= and translation= go together",
+                              field="pose" if pose is None else "translation")
+    p = np.asarray(pose, dtype=np.float64)
+    t = np.asarray(translation, dtype=np.float64)
+    if p.ndim != 3 or p.shape[1:] != (body.n_joints, 3) or p.shape[0] == 0:
+        raise ValidationError(f"pose must have shape (frames, {body.n_joints}, 3)",
+                              field="pose", value=tuple(p.shape))
+    if t.shape != (p.shape[0], 3):
+        raise ValidationError(f"translation must have shape ({p.shape[0]}, 3)",
+                              field="translation", value=tuple(t.shape))
+    if n_frames is not None and n_frames != p.shape[0]:
+        raise ValidationError(f"n_frames {n_frames} differs from the pose's {p.shape[0]} frames",
+                              field="n_frames", value=n_frames)
+    if not (np.isfinite(p).all() and np.isfinite(t).all()):
+        raise ValidationError("pose and translation must be finite", field="pose")
+    return p, t
+
+
 @dataclass(frozen=True)
 class GeneratedSequence:
-    """A generated sequence and the truth behind it."""
+    """A generated sequence and the truth behind it.
+
+    Attributes
+    ----------
+    sequence : Sequence
+    binding : GarmentBinding
+    motion : WalkParameters or None
+        The procedural walk, or None when the motion was given as pose arrays.
+    """
 
     sequence: Sequence
     binding: GarmentBinding
-    motion: WalkParameters
+    motion: WalkParameters | None
 
 
 def generate_sequence(
-    body: AnnyBody, binding: GarmentBinding, *, name: str, n_frames: int, fps: float = 30.0,
-    motion: WalkParameters | None = None, shape: Mapping[str, float] | None = None,
+    body: AnnyBody, binding: GarmentBinding, *, name: str, n_frames: int | None = None,
+    fps: float = 30.0, motion: WalkParameters | None = None,
+    shape: Mapping[str, float] | None = None,
     parameters: Mapping[str, float | list[float]] | None = None, dynamic: bool = True,
-    garment_body: AnnyBody | None = None,
+    garment_body: AnnyBody | None = None, pose: FloatArray | None = None,
+    translation: FloatArray | None = None,
 ) -> GeneratedSequence:
-    """Pose a bound garment on a body under a walk; ground truth by construction.
+    """Pose a bound garment on a body under a walk or a given motion; truth by construction.
 
     Parameters
     ----------
@@ -133,9 +170,13 @@ def generate_sequence(
         The garment, evaluated on ``shape`` (so a garment built on shape A and evaluated on
         shape B is "bound directly to B").
     name : str
-    n_frames : int
+    n_frames : int, optional
+        Frames of the walk (required with a walk); with ``pose`` it must equal ``len(pose)``
+        when given.
     fps : float
+        Frame rate (also of a given ``pose``: the dynamics use velocities).
     motion : WalkParameters, optional
+        The procedural walk (default ``WalkParameters()``); exclusive with ``pose``.
     shape : mapping, optional
     parameters : mapping, optional
         Per-sequence semantic parameters to record.
@@ -144,11 +185,30 @@ def generate_sequence(
     garment_body : AnnyBody, optional
         The body topology the binding refers to, when it differs from the recorded body
         (MakeHuman garments bind to ``anny-full``; both share Anny's skeleton).
+    pose : (T, J, 3) float, optional
+        An explicit motion (for example :func:`clothlayer.bvh.read_bvh`'s ``Motion.pose``):
+        rotation vectors in the body's joint order. Exclusive with ``motion``; needs
+        ``translation``.
+    translation : (T, 3) float, optional
+        Root translation of the explicit motion, metres, Z-up.
+
+    Raises
+    ------
+    ValidationError
+        ``pose`` together with ``motion``, ``pose`` without ``translation`` (or the
+        reverse), wrong shapes, or a walk without ``n_frames``.
     """
     shape = dict(shape or {})
-    motion = motion or WalkParameters()
     gbody = garment_body or body
-    pose, translation = walk(body.joint_names, n_frames, fps, motion)
+    walk_motion: WalkParameters | None = None
+    if pose is None and translation is None:
+        if n_frames is None:
+            raise ValidationError("n_frames is required for a walk", field="n_frames")
+        walk_motion = motion or WalkParameters()
+        pose, translation = walk(body.joint_names, n_frames, fps, walk_motion)
+    else:
+        pose, translation = _explicit_motion(body, motion, pose, translation, n_frames)
+        n_frames = int(pose.shape[0])
     garment_rest = binding.rest_vertices(gbody.rest_vertices(shape))
     transforms = gbody.joint_transforms(shape, pose, translation)
     deformed = np.broadcast_to(garment_rest, (n_frames,) + garment_rest.shape)
@@ -164,7 +224,7 @@ def generate_sequence(
                           source=name),
         parameters=dict(parameters or {}),
     )
-    return GeneratedSequence(seq, binding, motion)
+    return GeneratedSequence(seq, binding, walk_motion)
 
 
 def training_motions(n: int, seed: int = 0) -> list[WalkParameters]:

@@ -1,0 +1,689 @@
+"""Known-truth evaluation of the body fit under clothing -> ``docs/results/known_truth.md``.
+
+Run as ``.venv/bin/python bench/known_truth_report.py [--quick] [--out docs/results]``.
+
+Clothed sequences whose body is known go through the same estimation as the crane capture
+(:func:`clothlayer.estimation.estimate_body`, the crane report's options):
+
+1. sequences: the four MakeHuman garments (bound to Anny's ``anny-full`` topology) driven by
+   each CMU clip in ``data/motion/cmu`` (a window of the clip, subsampled to 30 fps), and the
+   procedural skirt (wide) and shirt (tight) under a CMU clip and under the procedural walk;
+   every garment with the generated motion-dependent deformation
+   (:func:`clothlayer.synthetic.garment_dynamics`);
+2. the captured-looking surface: garment plus the uncovered skin of the true body
+   (:func:`clothlayer.known_truth.dressed_capture`);
+3. the estimate is scored against the true body: mean vertex error, joint position error,
+   the share of body vertices outside the clothing, time per frame; tight garments against
+   the 20 mm target, wide ones against the 35 mm one (issue 4);
+4. diagnostics, all measured: error per body region (dominant skinning bone), error on the
+   first frame (initialisation) against the rest, the frame-0 objective at the truth against
+   at the estimate, the truth's joint-limit violations, and the facing found at
+   initialisation against the true one.
+
+Per-sequence results are cached (JSON, outside the repository) so the report stage can be
+re-run; ``--no-cache`` recomputes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import REPO, SHARED
+
+from clothlayer.typed import FloatArray
+
+GARMENT_DIR = SHARED / "data/garments/makehuman"
+CLIP_DIR = SHARED / "data/motion/cmu"
+#: Issue 4 targets, mean body vertex error (mm), per category.
+TARGET_MM = {"tight": 20.0, "wide": 35.0}
+#: A garment whose rest-pose vertices lie on average further than this from the body
+#: surface counts as wide (the measure is printed per garment).
+WIDE_MEAN_MM = 30.0
+#: The estimation options of ``bench/crane_report.py`` (its defaults, the measured run's).
+CRANE_OPTIONS: dict[str, int | float] = {
+    "init_iterations": 120, "track_iterations": 20, "anchor_iterations": 20,
+    "refine_iterations": 60, "nn_every": 3, "track_learning_rate": 0.005,
+    "smooth_learning_rate": 0.01}
+#: ... and the weights it changes from :class:`EstimationOptions`' defaults.
+CRANE_WEIGHTS = {"temporal": 60.0, "extent": 1.0}
+#: Body regions by the dominant skinning bone of a vertex (first match wins).
+REGIONS = (("head", r"^(neck|head|eye)"), ("hands", r"^(wrist|finger|metacarpal)"),
+           ("arms", r"^(clavicle|shoulder|upperarm|lowerarm)"), ("feet", r"^(foot|toe)"),
+           ("legs", r"^(upperleg|lowerleg)"), ("torso", r""))
+
+
+def log(line: str) -> None:
+    """Print a timestamped progress line."""
+    print(f"[{time.strftime('%H:%M:%S')}] {line}", flush=True)
+
+
+def regions(body: Any) -> dict[str, Any]:
+    """Vertex masks ``(V,)`` bool per region, by each vertex's dominant skinning bone."""
+    dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+    names = np.asarray(body.joint_names)[dominant]
+    label = np.full(len(names), "", dtype=object)
+    for region, pattern in REGIONS:
+        free = label == ""
+        hit = np.array([re.match(pattern, n) is not None for n in names[free]], dtype=bool)
+        label[np.flatnonzero(free)[hit]] = region
+    return {r: label == r for r, _ in REGIONS}
+
+
+def garment_measure(binding: Any, garment_body: Any, body: Any) -> dict[str, float]:
+    """Distance of the rest-pose garment to the estimation body's rest surface, mm."""
+    import trimesh
+
+    g = binding.rest_vertices(garment_body.rest_vertices({}))
+    surface = trimesh.Trimesh(body.rest_vertices({}), body.faces, process=False)
+    _, dist, _ = trimesh.proximity.closest_point(surface, g)
+    return {"mean_mm": float(dist.mean() * 1000), "p95_mm": float(np.percentile(dist, 95) * 1000),
+            "max_mm": float(dist.max() * 1000), "vertices": int(binding.n_vertices)}
+
+
+def facing_deg(root_rotvec: FloatArray) -> float:
+    """Yaw (degrees about Z) of the body's facing, from a root rotation vector ``(3,)``."""
+    from scipy.spatial.transform import Rotation
+
+    f = Rotation.from_rotvec(root_rotvec).apply([0.0, -1.0, 0.0])  # Anny faces -Y at rest
+    return float(np.degrees(np.arctan2(f[0], -f[1])))
+
+
+def limit_violations(body: Any, pose: FloatArray) -> dict[str, float]:
+    """Largest excess (rad) of the truth's rotation vectors over ``JOINT_LIMITS``, per bone."""
+    from clothlayer.estimation import JOINT_LIMITS
+
+    out = {}
+    for bone, (low, high) in JOINT_LIMITS.items():
+        if bone not in body.joint_names:
+            continue
+        p = pose[:, body.joint_names.index(bone)]
+        excess = np.maximum(p - np.asarray(high), 0) + np.maximum(np.asarray(low) - p, 0)
+        if excess.max() > 0.01:
+            out[bone] = float(excess.max())
+    return out
+
+
+def frame0_objective(body: Any, capture: Any, est: Any, options: Any) -> dict[str, float]:
+    """The estimation objective on frame 0 at the truth (fitted bones only) and the estimate.
+
+    Uses the estimation's own objective (read only): a lower value at the truth than at the
+    estimate means the optimiser stopped in another basin, not that the objective is wrong.
+    """
+    import torch
+
+    from clothlayer.estimation import _hand_weight, _Objective, vertex_normals
+
+    cloth = capture.clothing.vertices[:1]
+    obj = _Objective(body, cloth, vertex_normals(cloth, capture.clothing.faces), options,
+                     _hand_weight(body, options.hand_weight))
+    out = {}
+    for key, seq in (("truth", capture.truth), ("estimate", est.body)):
+        vec = np.asarray(body.shape_vector(seq.shape), dtype=np.float64)
+        logits = torch.from_numpy(np.log(np.clip(vec, 1e-6, 1 - 1e-6)
+                                         / np.clip(1 - vec, 1e-6, 1)))
+        with torch.no_grad():
+            obj.nn_cache = None
+            total, terms = obj(np.array([0]), torch.from_numpy(seq.pose[:1, obj.bones]),
+                               torch.from_numpy(seq.translation[:1]), logits, obj.rest(logits))
+        out[key] = float(total)
+        out[f"{key}_limits"] = terms["limits"] * options.weights["limits"]
+    return out
+
+
+def build_case(garment: str, clip: str, body: Any, full_body: Any, frames: int, step: int,
+               start: int) -> tuple[Any, Any, Any]:
+    """The generated sequence, its binding and the body the binding refers to."""
+    from clothlayer.bvh import read_bvh
+    from clothlayer.garments import load_mhclo
+    from clothlayer.motion import WalkParameters
+    from clothlayer.synthetic import generate_sequence, make_garment
+
+    if garment in ("skirt", "shirt"):
+        binding, gbody = make_garment(body, garment), body
+    else:
+        binding, gbody = load_mhclo(GARMENT_DIR / garment / f"{garment}.mhclo"), full_body
+    name = f"{garment}@{clip}"
+    if clip == "walk":
+        gen = generate_sequence(body, binding, name=name, n_frames=frames, fps=30.0,
+                                motion=WalkParameters(), garment_body=gbody)
+    else:
+        motion = read_bvh(CLIP_DIR / f"{clip}.bvh", body=body)
+        sel = slice(start, start + step * frames, step)
+        gen = generate_sequence(body, binding, name=name, fps=motion.fps / step,
+                                pose=motion.pose[sel], translation=motion.translation[sel],
+                                garment_body=gbody)
+    return gen.sequence, binding, gbody
+
+
+def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
+             args: argparse.Namespace, masks: dict[str, Any], patched: bool = False,
+             ) -> dict[str, Any]:
+    """Generate, dress, estimate and score one sequence (``patched``: see :func:`corrected_yaw`)."""
+    from clothlayer.estimation import _horizontal_yaw, estimate_body
+    from clothlayer.known_truth import dressed_capture, joint_positions
+
+    seq, binding, gbody = build_case(garment, clip, body, full_body, args.frames, args.step,
+                                     args.start)
+    capture = dressed_capture(seq, body)
+    log(f"{seq.name}: {capture.clothing.n_frames} frames, {binding.n_vertices} garment + "
+        f"{capture.clothing.n_vertices - binding.n_vertices} skin vertices")
+    if patched:
+        with PatchedYaw():
+            est = estimate_body(capture.clothing, body, options,
+                                progress=lambda s: log(f"  {s}"))
+    else:
+        est = estimate_body(capture.clothing, body, options, progress=lambda s: log(f"  {s}"))
+    truth = capture.truth
+    assert truth.pose is not None and truth.translation is not None
+    assert est.body.pose is not None and est.body.translation is not None
+    err = np.linalg.norm(est.vertices - capture.truth_vertices, axis=-1) * 1000  # (T, V)
+    jt = joint_positions(body, truth.shape, truth.pose, truth.translation)
+    je = joint_positions(body, est.body.shape, est.body.pose, est.body.translation)
+    jerr = np.linalg.norm(je - jt, axis=-1) * 1000  # (T, J)
+    from clothlayer.estimation import FITTED_BONES
+
+    fitted = [body.joint_names.index(b) for b in FITTED_BONES]
+    a = np.degrees((corrected_yaw if patched else _horizontal_yaw)(capture.clothing.vertices[0]))
+    obj = frame0_objective(body, capture, est, options)
+    return {
+        "garment": garment, "clip": clip, "frames": int(capture.clothing.n_frames),
+        "fps": float(seq.clothing.fps), "garment_vertices": int(binding.n_vertices),
+        "skin_vertices": int(capture.clothing.n_vertices - binding.n_vertices),
+        "vertex_mm": float(err.mean()), "vertex_mm_frame0": float(err[0].mean()),
+        "vertex_mm_rest": float(err[1:].mean()) if len(err) > 1 else float("nan"),
+        "vertex_mm_worst_frame": float(err.mean(1).max()),
+        "vertex_mm_per_frame": [float(x) for x in err.mean(1)],
+        "joint_mm": float(jerr.mean()), "joint_mm_fitted": float(jerr[:, fitted].mean()),
+        "outside_mean": float(est.outside_fraction.mean()),
+        "outside_worst": float(est.outside_fraction.max()),
+        "seconds": float(est.seconds), "s_per_frame": float(est.seconds / len(err)),
+        "regions_mm": {r: float(err[:, m].mean()) for r, m in masks.items() if m.any()},
+        "yaw_truth": facing_deg(truth.pose[0, 0]),
+        "yaw_candidates": [float(a), float(a + 180.0)],
+        "yaw_init": float(np.degrees(est.yaw)),
+        "yaw_fitted": facing_deg(est.body.pose[0, 0]),
+        "objective": obj, "limit_violations": limit_violations(body, truth.pose),
+        "limits_weight": float(options.weights["limits"]), "patched_yaw": patched,
+        "height_truth": float(np.ptp(capture.truth_vertices[0, :, 2])),
+        "height_estimate": float(np.ptp(est.vertices[0, :, 2])),
+        "shape": est.body.shape, "log": est.log,
+    }
+
+
+def corrected_yaw(points: FloatArray) -> float:
+    """Diagnostic stand-in for ``estimation._horizontal_yaw``: the body's own yaw, in (-pi, 0].
+
+    The widest horizontal axis of ``points (n, 3)`` is the shoulders; a body turned by a yaw
+    ``a`` about Z has them at angle ``a`` (mod pi). Returned in (-pi, 0] so that the
+    initialisation's second candidate (this + pi) stays inside the root's +-pi bounds.
+    """
+    xy = points[:, :2] - points[:, :2].mean(0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    a = float(np.arctan2(vecs[1, -1], vecs[0, -1]))
+    return float(np.mod(a, np.pi) - np.pi)
+
+
+class PatchedYaw:
+    """Within the block, the estimation's initialisation uses :func:`corrected_yaw`."""
+
+    def __enter__(self) -> None:
+        import clothlayer.estimation as e
+
+        self.saved = e._horizontal_yaw
+        e._horizontal_yaw = corrected_yaw
+
+    def __exit__(self, *exc: object) -> None:
+        import clothlayer.estimation as e
+
+        e._horizontal_yaw = self.saved
+
+
+def distance_from_rest(body: Any, clip: str, args: argparse.Namespace) -> dict[str, float]:
+    """Mean vertex distance (mm) of a motion's poses from Anny's rest pose, root removed.
+
+    The initialisation fits frame 0 starting from the rest pose: ``frame0`` is how far that
+    start is, ``min`` the closest frame of the whole clip (every ``args.step``th frame).
+    """
+    from clothlayer.bvh import read_bvh
+    from clothlayer.motion import WalkParameters, walk
+
+    if clip == "walk":
+        pose, _ = walk(body.joint_names, args.frames, 30.0, WalkParameters())
+        pose = np.concatenate([pose[:1], pose])
+    else:
+        pose = read_bvh(CLIP_DIR / f"{clip}.bvh", body=body).pose[::args.step]
+        pose = np.concatenate([pose[args.start // args.step:][:1], pose])
+    pose = pose.copy()
+    pose[:, 0] = 0.0
+    posed = body.posed_vertices({}, pose, np.zeros((len(pose), 3)))
+    rest = body.posed_vertices({}, *body.zero_pose(1))
+    d = np.linalg.norm(posed - rest, axis=-1).mean(1) * 1000
+    return {"frame0": float(d[0]), "min": float(d.min())}
+
+
+def yaw_check(body: Any) -> list[tuple[float, float, float]]:
+    """The initialisation's yaw candidates for Anny's rest pose turned by a known yaw (deg)."""
+    from clothlayer.estimation import _horizontal_yaw
+
+    out = []
+    for deg in (0.0, 30.0, 60.0, 90.0):
+        pose, trans = body.zero_pose(1)
+        pose = pose.copy()
+        pose[0, 0, 2] = np.radians(deg)
+        a = np.degrees(_horizontal_yaw(body.posed_vertices({}, pose, trans)[0]))
+        out.append((deg, float(a), float(a + 180.0)))
+    return out
+
+
+def _cases(quick: bool) -> list[tuple[str, str]]:
+    garments = sorted(p.parent.name for p in GARMENT_DIR.glob("*/*.mhclo"))
+    clips = sorted(p.stem for p in CLIP_DIR.glob("*.bvh"))
+    if quick:
+        return [(garments[0], clips[0]), ("shirt", "walk")]
+    cases = [(g, c) for c in clips for g in garments]  # every garment under one clip first
+    cases += [(g, m) for g in ("skirt", "shirt") for m in (clips[0], "walk")]
+    return cases
+
+
+def _fmt_pass(value: float, target: float) -> str:
+    return "**pass**" if value < target else "**FAIL**"
+
+
+def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, Any],
+                 category: dict[str, str], args: argparse.Namespace, options: Any,
+                 yaw_rows: list[tuple[float, float, float]], total_s: float,
+                 body: Any, diagnosed: list[tuple[dict[str, Any], dict[str, Any]]],
+                 missing: list[str], rest_distance: dict[str, dict[str, float]]) -> None:
+    """Write the markdown report from the measurements."""
+    est_opts = asdict(options)
+    lines = [
+        "# Known-truth evaluation of the body fit under clothing",
+        "",
+        f"Generated by `.venv/bin/python bench/known_truth_report.py"
+        f"{' --quick' if args.quick else ''}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
+        f"). Estimation time, measured when each sequence was computed: "
+        f"{sum(r['seconds'] for r in results) / 60:.1f} min for {len(results)} sequences, plus "
+        f"{sum(d['seconds'] for _, d in diagnosed) / 60:.1f} min for {len(diagnosed)} diagnostic "
+        f"reruns; this invocation took {total_s / 60:.1f} min (per-sequence results are cached "
+        "outside the repository and read back, not recomputed). The machine's 2 cores were "
+        f"shared with other jobs (load average {os.getloadavg()[1]:.1f} over the last 5 min when "
+        "written), so times per frame are several times an idle machine's. Every number "
+        "below is measured by that command; the text around the tables is generated from them.",
+        "",
+        "## Set-up",
+        "",
+        f"- **Body model** for the truth and the estimate: `anny:{args.topology}` "
+        f"({body.n_vertices} vertices), neutral shape. Chosen for time: the report was meant to "
+        "run in about 20 minutes on one busy core, and the default `anny:anny` (13,718 "
+        "vertices, 11x more) costs about 1-2 s per frame per fitting stage (FACTS); the table's "
+        "*s / frame* is what the small topology cost here (whole estimation over frames), "
+        f"{np.mean([r['s_per_frame'] for r in results]) if results else 0:.1f} s on average on "
+        "the loaded machine, so the planned sequences did not fit in 20 minutes. Errors are "
+        "measured "
+        "on this topology's vertices. MakeHuman garments are evaluated on `anny:anny-full` "
+        "(their binding's topology; same skeleton) and posed by the same motion.",
+        f"- **Motion**: each CMU clip from raw frame {args.start}, every {args.step}th frame "
+        f"({args.frames} frames); the procedural walk (`WalkParameters()`, {args.frames} frames "
+        "at 30 fps). Garments carry the generated motion-dependent deformation "
+        "(`garment_dynamics`, which works from any pose; MakeHuman garments have no free hem, "
+        "so they get only the spine-bend wrinkles).",
+        "- **Capture**: `dressed_capture` - the garment plus the true body pushed out 4 mm where "
+        "the garment does not cover it (it works on a garment of another topology: the garment "
+        "sequence is in world space).",
+        "- **Estimation**: `estimate_body` with the crane report's options: "
+        + ", ".join(f"`{k}={v}`" for k, v in est_opts.items() if k != "weights")
+        + "; weights " + ", ".join(f"`{k}={v}`" for k, v in est_opts["weights"].items()) + ".",
+        f"- **Metrics**: vertex error = mean over frames and all {body.n_vertices} body vertices "
+        "of the distance to the true body; joint error = mean over frames of the distance of "
+        f"every bone head ({body.n_joints} joints, fingers and toes included; the column "
+        "*20 fitted* is over the bones the estimation fits); outside = share of non-hand body "
+        "vertices more than 5 mm outside the clothing (the estimate's own measure), mean and "
+        "worst frame.",
+        "",
+        "## Garments: tight or wide",
+        "",
+        f"Measure: distance of the rest-pose garment vertices to the body surface. A garment is "
+        f"**wide** when the mean exceeds {WIDE_MEAN_MM:.0f} mm, otherwise **tight**.",
+        "",
+        "| garment | vertices | mean mm | p95 mm | max mm | category | target |",
+        "|---|---:|---:|---:|---:|---|---:|",
+    ]
+    for g, m in measures.items():
+        lines.append(f"| {g} | {m['vertices']} | {m['mean_mm']:.1f} | {m['p95_mm']:.1f} | "
+                     f"{m['max_mm']:.1f} | {category[g]} | < {TARGET_MM[category[g]]:.0f} mm |")
+    lines += [
+        "",
+        "## Results per sequence",
+        "",
+        "| garment | motion | frames | category | vertex mm | joint mm (all) | joint mm "
+        "(20 fitted) | outside mean % | outside worst % | s / frame | target |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in results:
+        c = category[r["garment"]]
+        lines.append(
+            f"| {r['garment']} | {r['clip']} | {r['frames']} | {c} | {r['vertex_mm']:.1f} | "
+            f"{r['joint_mm']:.1f} | {r['joint_mm_fitted']:.1f} | {100 * r['outside_mean']:.2f} "
+            f"| {100 * r['outside_worst']:.2f} | {r['s_per_frame']:.2f} | "
+            f"{_fmt_pass(r['vertex_mm'], TARGET_MM[c])} (< {TARGET_MM[c]:.0f}) |")
+    if missing:
+        lines += ["", f"**Not run** ({len(missing)} of {len(missing) + len(results)} planned "
+                  "sequences, for lack of time on the shared machine): " + ", ".join(missing)
+                  + "."]
+    lines += ["", "## Summary per category", ""]
+    for c in ("tight", "wide"):
+        rs = [r for r in results if category[r["garment"]] == c]
+        if not rs:
+            continue
+        n_pass = sum(r["vertex_mm"] < TARGET_MM[c] for r in rs)
+        v = np.array([r["vertex_mm"] for r in rs])
+        j = np.array([r["joint_mm"] for r in rs])
+        lines.append(f"- **{c}** (target < {TARGET_MM[c]:.0f} mm): {n_pass} of {len(rs)} "
+                     f"sequences pass; vertex error mean {v.mean():.1f} mm (range "
+                     f"{v.min():.1f}-{v.max():.1f}), joint error mean {j.mean():.1f} mm. "
+                     f"{'Target met.' if n_pass == len(rs) else 'Target missed.'}")
+        for kind, sel in (("CMU clips", [r for r in rs if r["clip"] != "walk"]),
+                          ("procedural walk", [r for r in rs if r["clip"] == "walk"])):
+            if sel:
+                vv = np.array([r["vertex_mm"] for r in sel])
+                lines.append(f"  - under {kind}: {sum(x < TARGET_MM[c] for x in vv)} of "
+                             f"{len(sel)} pass, vertex error mean {vv.mean():.1f} mm")
+    flipped = [r for r in results if abs(_wrap(r["yaw_fitted"] - r["yaw_truth"])) > 90]
+    right = [r for r in results if r not in flipped]
+    lines += ["", f"- **Facing**: {len(flipped)} of {len(results)} sequences were fitted facing "
+              "more than 90 degrees away from the truth (see *Facing at initialisation*)"
+              + (f"; their vertex error mean is "
+                 f"{np.mean([r['vertex_mm'] for r in flipped]):.1f} mm" if flipped else "")
+              + (f"; the {len(right)} fitted facing the right way: vertex error mean "
+                 f"{np.mean([r['vertex_mm'] for r in right]):.1f} mm ("
+                 + ", ".join(f"{r['garment']} / {r['clip']} {r['vertex_mm']:.1f}"
+                             for r in right) + ")" if right else "") + "."]
+    lines += _diagnosis(results, category, yaw_rows, rest_distance)
+    lines += _facing_diagnostic(diagnosed, category, len(flipped))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
+               yaw_rows: list[tuple[float, float, float]],
+               rest_distance: dict[str, dict[str, float]]) -> list[str]:
+    """The diagnostic sections (regions, initialisation, objective, limits, facing)."""
+    if not results:
+        return []
+    names = [r for r, _ in REGIONS]
+    lines = [
+        "",
+        "## Diagnosis",
+        "",
+        "### Where the error is: body regions",
+        "",
+        "Mean vertex error (mm) per region (vertices by their dominant skinning bone), and the "
+        "error of frame 0 (the initialisation) against the tracked frames after it.",
+        "",
+        "| garment | motion | " + " | ".join(names) + " | frame 0 | frames 1.. | worst frame |",
+        "|---|---|" + "---:|" * (len(names) + 3),
+    ]
+    for r in results:
+        reg = r["regions_mm"]
+        lines.append(f"| {r['garment']} | {r['clip']} | "
+                     + " | ".join(f"{reg[n]:.1f}" if n in reg else "-" for n in names)
+                     + f" | {r['vertex_mm_frame0']:.1f} | {r['vertex_mm_rest']:.1f} | "
+                     f"{r['vertex_mm_worst_frame']:.1f} |")
+    worst = {n: max(results, key=lambda r: r["regions_mm"].get(n, 0.0)) for n in names}
+    top = sorted(names, key=lambda n: -np.mean([r["regions_mm"].get(n, 0.0) for r in results]))
+    lines += ["", "Averaged over the sequences the largest region errors are "
+              + ", ".join(f"{n} {np.mean([r['regions_mm'].get(n, 0.0) for r in results]):.1f} mm"
+                          for n in top[:3])
+              + f" (the worst single value: {top[0]} {worst[top[0]]['regions_mm'][top[0]]:.1f} mm"
+              f" on {worst[top[0]]['garment']} / {worst[top[0]]['clip']})."]
+    lines += [
+        "",
+        "### Optimiser or objective: frame 0",
+        "",
+        "The estimation's own objective on frame 0, evaluated at the true body (its pose on the "
+        "fitted bones, true shape) and at the estimate; *limits* is the joint-limit term's share "
+        "of it. When the truth scores lower, the fit stopped in another basin (the optimiser, "
+        "not the objective, is at fault).",
+        "",
+        "| garment | motion | objective at truth | of which limits | objective at estimate "
+        "| truth lower? | height truth / estimate (m) |",
+        "|---|---|---:|---:|---:|---|---|",
+    ]
+    for r in results:
+        o = r["objective"]
+        lines.append(f"| {r['garment']} | {r['clip']} | {o['truth']:.2f} | "
+                     f"{o['truth_limits']:.2f} | {o['estimate']:.2f} | "
+                     f"{'yes' if o['truth'] < o['estimate'] else 'no'} | "
+                     f"{r['height_truth']:.3f} / {r['height_estimate']:.3f} |")
+    n_lower = sum(r["objective"]["truth"] < r["objective"]["estimate"] for r in results)
+    lines += ["", f"The truth scores lower than the estimate on {n_lower} of {len(results)} "
+              "sequences.", "",
+              "How far each motion's frame 0 is from the rest (A) pose the initialisation starts "
+              "from (mean vertex distance with the root rotation removed; *closest* is the "
+              "closest frame of the whole motion): "
+              + "; ".join(f"{c} {d['frame0']:.0f} mm (closest {d['min']:.0f} mm)"
+                          for c, d in rest_distance.items()) + "."]
+    lines += [
+        "",
+        "### Joint limits against the true motion",
+        "",
+        "Largest excess (rad) of the true pose over the estimation's `JOINT_LIMITS` (bones "
+        "exceeding by more than 0.01 rad on some frame): the estimate cannot reach these poses "
+        "without paying the limit penalty.",
+        "",
+    ]
+    seen: dict[str, dict[str, float]] = {}
+    for r in results:
+        seen.setdefault(r["clip"], r["limit_violations"])
+    for clip, viol in seen.items():
+        text = ", ".join(f"{b} {v:.2f}" for b, v in sorted(viol.items(), key=lambda x: -x[1]))
+        lines.append(f"- {clip}: {text or 'none'}")
+    lines += [
+        "",
+        "### Facing at initialisation",
+        "",
+        "The initialisation fits a yaw from the horizontal PCA of frame 0 and its opposite. "
+        "Check on Anny's rest pose turned by a known yaw (degrees):",
+        "",
+        "| true yaw | candidate 1 (PCA) | candidate 2 (+180) | a candidate within 5 deg "
+        "of the truth | a candidate beyond the root's +-180 deg bound |",
+        "|---:|---:|---:|---|---|",
+    ]
+    for deg, c1, c2 in yaw_rows:
+        hit = min(abs(_wrap(c - deg)) for c in (c1, c2)) < 5
+        out = max(abs(c1), abs(c2)) > 180
+        lines.append(f"| {deg:.0f} | {c1:.1f} | {c2:.1f} | {'yes' if hit else 'no'} | "
+                     f"{'yes' if out else 'no'} |")
+    sign_ok = all(min(abs(_wrap(c - d)) for c in (c1, c2)) < 5 for d, c1, c2 in yaw_rows)
+    beyond = [r for r in results if max(abs(c) for c in r["yaw_candidates"]) > 180]
+    lines += ["", ("Both candidates include the true yaw." if sign_ok else
+                   "The candidates are the *negated* yaw and its opposite: they include the true "
+                   "facing only when it is a multiple of 90 degrees (the crane capture faces "
+                   "about 88 degrees, where the sign does not matter). The negated yaw is "
+                   "`_horizontal_yaw`'s documented meaning (the yaw that turns the clothing onto "
+                   "X); the initialisation applies it to the body instead of its inverse."),
+              "",
+              "The second candidate is the first + 180 degrees, not wrapped: when the PCA's sign "
+              "puts the first in (0, 180], the second lies beyond 180 degrees, where the root's "
+              "rotation-vector bounds (+-pi per component, weight "
+              f"{results[0]['limits_weight'] if results else 0:.0f}) add a large limit penalty "
+              "to its loss, so it loses whatever its fit. Sequences here with a candidate beyond "
+              f"the bound: {len(beyond)} of {len(results)}"
+              + (" (their initialisation logs show the second candidate's loss several times the"
+                 " first's)." if beyond else "."),
+              "",
+              "Per sequence (degrees): true facing of frame 0, the two candidates, the "
+              "candidate kept, and the fitted frame-0 facing.", "",
+              "| garment | motion | true | candidates | kept | fitted |",
+              "|---|---|---:|---|---:|---:|"]
+    for r in results:
+        c = r["yaw_candidates"]
+        lines.append(f"| {r['garment']} | {r['clip']} | {r['yaw_truth']:.1f} | "
+                     f"{c[0]:.1f}, {c[1]:.1f} | {r['yaw_init']:.1f} | "
+                     f"{r['yaw_fitted']:.1f} |")
+    lines += ["", "### Estimation logs", ""]
+    for r in results:
+        lines.append(f"- {r['garment']} / {r['clip']}: " + "; ".join(r["log"]))
+    return lines
+
+
+def _facing_diagnostic(diagnosed: list[tuple[dict[str, Any], dict[str, Any]]],
+                       category: dict[str, str], n_flipped: int) -> list[str]:
+    """The reruns with the facing corrected, against the estimation as shipped."""
+    n_wrong = len(diagnosed)
+    lines = ["", "### Diagnostic rerun: the initialisation with the facing corrected", ""]
+    if not diagnosed:
+        return lines + [f"{n_flipped} sequences were fitted facing more than 90 degrees from "
+                        "the truth; none was rerun with the facing corrected"
+                        + (" (not run for lack of time)." if n_flipped else ".")]
+    lines += [
+        f"Sequences fitted facing more than 90 degrees away from the truth, one per category "
+        f"and motion kind ({n_wrong} rerun), estimated again with `estimation._horizontal_yaw` "
+        "replaced for the run by the report's `corrected_yaw` (the body's own yaw, in (-180, "
+        "0] so that both candidates stay within the root's bounds). Everything else is "
+        "unchanged; this is a diagnostic in the report script, not project code, and not the "
+        "result above.",
+        "",
+        "| garment | motion | vertex mm shipped -> corrected | joint mm shipped -> corrected "
+        "| outside mean % shipped -> corrected | fitted facing (truth) deg | target |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r, d in diagnosed:
+        c = category[r["garment"]]
+        lines.append(
+            f"| {r['garment']} | {r['clip']} | {r['vertex_mm']:.1f} -> {d['vertex_mm']:.1f} | "
+            f"{r['joint_mm']:.1f} -> {d['joint_mm']:.1f} | {100 * r['outside_mean']:.2f} -> "
+            f"{100 * d['outside_mean']:.2f} | {r['yaw_fitted']:.1f} -> {d['yaw_fitted']:.1f} "
+            f"({r['yaw_truth']:.1f}) | {_fmt_pass(d['vertex_mm'], TARGET_MM[c])} "
+            f"(< {TARGET_MM[c]:.0f}) |")
+    lines += ["", "Per region (mm) with the facing corrected: "]
+    for _, d in diagnosed:
+        lines.append(f"- {d['garment']} / {d['clip']}: "
+                     + ", ".join(f"{k} {v:.1f}" for k, v in d["regions_mm"].items())
+                     + f"; frame 0 {d['vertex_mm_frame0']:.1f}, objective at truth "
+                     f"{d['objective']['truth']:.2f} vs estimate {d['objective']['estimate']:.2f}; "
+                     "initialisation: " + "; ".join(x for x in d["log"] if x.startswith("init")))
+    return lines
+
+
+def _wrap(deg: float) -> float:
+    return float((deg + 180.0) % 360.0 - 180.0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point."""
+    from clothlayer.body.anny_model import load_body_model
+    from clothlayer.estimation import EstimationOptions
+    from clothlayer.garments import load_mhclo
+    from clothlayer.synthetic import make_garment
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2 sequences of 8 frames")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="report path (default docs/results/known_truth.md; "
+                         "known_truth_quick.md under /tmp with --quick)")
+    ap.add_argument("--topology", default="notoes_collapse10pc")
+    ap.add_argument("--frames", type=int, default=None, help="frames per sequence (20)")
+    ap.add_argument("--step", type=int, default=4, help="CMU frame step (120 fps -> 30 fps)")
+    ap.add_argument("--start", type=int, default=0, help="first raw CMU frame")
+    ap.add_argument("--cache", type=Path, default=Path.home() / ".cache/clothlayer/known_truth")
+    ap.add_argument("--no-cache", action="store_true")
+    ap.add_argument("--only", default="",
+                    help="comma-separated garments or garment@motion to run (default all)")
+    ap.add_argument("--rerun", default="",
+                    help="comma-separated garment@motion diagnostic reruns to compute first")
+    ap.add_argument("--cached-only", action="store_true",
+                    help="write the report from cached sequences only; list the others as not run")
+    ap.add_argument("--diagnose", type=int, default=4,
+                    help="sequences fitted facing the wrong way rerun with the facing corrected")
+    for name, value in {**CRANE_OPTIONS, **CRANE_WEIGHTS}.items():
+        ap.add_argument(f"--{name.replace('_', '-')}", type=type(value), default=value,
+                        help=f"estimation option or weight (crane report: {value})")
+    args = ap.parse_args(argv)
+    if args.frames is None:
+        args.frames = 8 if args.quick else 20
+    if args.out is None:
+        args.out = (Path("/tmp/known_truth_quick.md") if args.quick
+                    else REPO / "docs/results/known_truth.md")
+    t_start = time.perf_counter()
+    options = EstimationOptions(
+        **{k: getattr(args, k) for k in CRANE_OPTIONS},
+        weights={**EstimationOptions().weights, **{k: getattr(args, k) for k in CRANE_WEIGHTS}})
+    body = load_body_model(f"anny:{args.topology}")
+    full_body = load_body_model("anny:anny-full")
+    masks = regions(body)
+    cases = _cases(args.quick)
+    measures: dict[str, Any] = {}
+    for g in dict.fromkeys(g for g, _ in cases):
+        if g in ("skirt", "shirt"):
+            measures[g] = garment_measure(make_garment(body, g), body, body)
+        else:
+            measures[g] = garment_measure(load_mhclo(GARMENT_DIR / g / f"{g}.mhclo"),
+                                          full_body, body)
+        log(f"garment {g}: mean {measures[g]['mean_mm']:.1f} mm from the body")
+    category = {g: "wide" if m["mean_mm"] > WIDE_MEAN_MM else "tight"
+                for g, m in measures.items()}
+    key = json.dumps({"options": repr(options), "topology": args.topology,
+                      "frames": args.frames, "step": args.step, "start": args.start})
+
+    def case(g: str, c: str, patched: bool) -> dict[str, Any] | None:
+        name = f"{g}@{c}{'+yawfix' if patched else ''}"
+        cache = args.cache / f"{name}.json"
+        if cache.exists() and not args.no_cache:
+            data = json.loads(cache.read_text())
+            if data.get("key") == key:
+                log(f"{name}: cached ({data['result']['seconds']:.0f} s when measured)")
+                return dict(data["result"])
+        if args.cached_only:
+            log(f"{name}: not cached, not run")
+            return None
+        r = run_case(g, c, body, full_body, options, args, masks, patched)
+        log(f"{name}: vertex {r['vertex_mm']:.1f} mm, joints {r['joint_mm']:.1f} mm, outside "
+            f"{100 * r['outside_mean']:.2f} % (worst {100 * r['outside_worst']:.2f} %), "
+            f"{r['s_per_frame']:.2f} s/frame")
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"key": key, "result": r}))
+        return r
+
+    for name in filter(None, args.rerun.split(",")):
+        garment, motion = name.split("@")
+        case(garment, motion, True)
+    if args.only:
+        wanted = set(args.only.split(","))
+        cases = [(g, c) for g, c in cases if g in wanted or f"{g}@{c}" in wanted]
+    computed = [(g, c, case(g, c, False)) for g, c in cases]
+    results = [r for _, _, r in computed if r is not None]
+    missing = [f"{g} / {c}" for g, c, r in computed if r is None]
+    # diagnostic: sequences fitted facing the wrong way, rerun with the facing corrected
+    # (one per category and motion kind, at most --diagnose)
+    wrong = [r for r in results if abs(_wrap(r["yaw_fitted"] - r["yaw_truth"])) > 90]
+    # those already rerun first (a report written from the cache uses what was measured)
+    wrong.sort(key=lambda r: not (args.cache / f"{r['garment']}@{r['clip']}+yawfix.json")
+               .exists())
+    picked: dict[tuple[str, bool], dict[str, Any]] = {}
+    for r in wrong:
+        picked.setdefault((category[r["garment"]], r["clip"] == "walk"), r)
+    reruns = [(r, case(r["garment"], r["clip"], True))
+              for r in list(picked.values())[:args.diagnose]]
+    diagnosed = [(r, d) for r, d in reruns if d is not None]
+    total = time.perf_counter() - t_start
+    write_report(args.out, results, measures, category, args, options, yaw_check(body), total,
+                 body, diagnosed, missing,
+                 {c: distance_from_rest(body, c, args) for c in dict.fromkeys(c for _, c in cases)})
+    log(f"wrote {args.out} in {total / 60:.1f} min")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
