@@ -726,16 +726,23 @@ def estimate_body(
         pose_all[keys], trans[keys] = p, t
         say(f"shape: fitted on {len(keys)} key frames, loss {loss:.4f}")
 
+        def refit_chunks(starts: list[int], iterations: int) -> float:
+            """Adam over the chunks starting at ``starts``, the temporal term joining each to
+            the two frames before it; updates the poses in place, returns the last loss."""
+            last = float("nan")
+            for start in starts:
+                frames = np.arange(start, min(start + o.chunk, n_t))
+                before = (pose_all[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
+                    if start >= 2 else None
+                p, t, _, last = _adam(obj, frames, pose_all[frames], trans[frames], logits,
+                                      iterations, fit_shape=False,
+                                      lr=o.smooth_learning_rate or o.learning_rate / 2,
+                                      fixed_before=before)
+                pose_all[frames], trans[frames] = p, t
+            return last
+
         # 4. whole-sequence smoothing pass, chunk by chunk with the temporal term
-        for start in range(0, n_t, o.chunk):
-            frames = np.arange(start, min(start + o.chunk, n_t))
-            before = (pose_all[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
-                if start >= 2 else None
-            p, t, _, loss = _adam(obj, frames, pose_all[frames], trans[frames], logits,
-                                  o.refine_iterations, fit_shape=False,
-                                  lr=o.smooth_learning_rate or o.learning_rate / 2,
-                                  fixed_before=before)
-            pose_all[frames], trans[frames] = p, t
+        loss = refit_chunks(list(range(0, n_t, o.chunk)), o.refine_iterations)
         say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")
 
         full = np.zeros((n_t, body.n_joints, 3))
@@ -757,15 +764,7 @@ def estimate_body(
             if not starts:
                 break
             obj.outside_scale = o.contain_scale
-            for start in starts:
-                frames = np.arange(start, min(start + o.chunk, n_t))
-                before = (pose_all[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
-                    if start >= 2 else None
-                p, t, _, loss = _adam(obj, frames, pose_all[frames], trans[frames], logits,
-                                      o.contain_iterations, fit_shape=False,
-                                      lr=o.smooth_learning_rate or o.learning_rate / 2,
-                                      fixed_before=before)
-                pose_all[frames], trans[frames] = p, t
+            refit_chunks(starts, o.contain_iterations)
             obj.outside_scale = 1.0
             worst_before = float(frac.max())
             verts, frac, worst = report()
