@@ -6,13 +6,16 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
 
 - **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
   see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
-  (its widest axis is the shoulders, Anny's X) and both that yaw and yaw + 180° are fitted,
-  keeping the lower loss; the root starts at the clothing's horizontal centre with the soles
-  on the clothing's lowest point.
+  (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
+  turned by ±20° (:func:`facing_candidates`), get a global and a first pose fit, and the
+  lowest loss wins; the root starts at the clothing's horizontal centre with the soles on
+  the clothing's lowest point.
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
-    clothing vertex along its outward normal, with a margin (strong, quadratic);
+    clothing vertex along its outward normal, with a margin (strong, quadratic); a body
+    vertex whose normal disagrees with that clothing vertex's has found the wrong surface
+    and is left out of this term and the next;
   * *tight*: a saturating (Geman-McClure, σ = 1.5 cm) pull of every body vertex onto the
     nearest clothing point — it touches where the clothing is tight and saturates, so gives
     nothing, under wide clothing;
@@ -21,8 +24,9 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   * a pose prior (stiffer for spine and neck), joint limits (bounds on rotation-vector
     components per bone), a weak pull of the phenotypes to Anny's mean, and across frames a
     penalty on the second difference of pose and translation (temporal smoothness).
-- **Schedule**: frame 0 (both yaws, then the full pose); tracking frame by frame from the
-  previous frame with constant-velocity extrapolation; then the shape fitted jointly on key
+- **Schedule**: frame 0 (the facing candidates, then the full pose); tracking frame by
+  frame from the previous frame with constant-velocity extrapolation and an L-BFGS step on
+  anchors (body vertices embedded in the clothing at frame 0); then the shape fitted jointly on key
   frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
   with the temporal term, and a containment pass that refits the chunks whose worst frame
   still pokes out with a stronger outside penalty.
@@ -60,7 +64,7 @@ FITTED_BONES = (
 #: local-ref axes (world-aligned): X bends in the sagittal plane (negative swings a thigh
 #: forward, positive bends a knee), Y rolls about the forward axis, Z twists about the vertical.
 JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
-    "spine05": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "spine05": ((-0.5, -0.3, -0.4), (0.75, 0.3, 0.4)),
     "spine03": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
     "spine01": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
     "neck01": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
@@ -69,16 +73,16 @@ JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, fl
     "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.5, 0.7)),
     "lowerleg01.L": ((-0.05, -0.15, -0.3), (2.5, 0.15, 0.3)),
     "lowerleg01.R": ((-0.05, -0.15, -0.3), (2.5, 0.15, 0.3)),
-    "foot.L": ((-0.8, -0.4, -0.4), (0.8, 0.4, 0.4)),
-    "foot.R": ((-0.8, -0.4, -0.4), (0.8, 0.4, 0.4)),
-    "clavicle.L": ((-0.4, -0.4, -0.4), (0.4, 0.4, 0.4)),
-    "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.4, 0.4)),
-    "upperarm01.L": ((-2.0, -1.5, -1.5), (2.0, 1.5, 1.5)),
-    "upperarm01.R": ((-2.0, -1.5, -1.5), (2.0, 1.5, 1.5)),
-    "lowerarm01.L": ((-2.5, -0.6, -1.5), (0.1, 0.6, 1.5)),
-    "lowerarm01.R": ((-2.5, -0.6, -1.5), (0.1, 0.6, 1.5)),
-    "wrist.L": ((-1.0, -0.6, -0.6), (1.0, 0.6, 0.6)),
-    "wrist.R": ((-1.0, -0.6, -0.6), (1.0, 0.6, 0.6)),
+    "foot.L": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.6)),
+    "foot.R": ((-1.1, -0.6, -0.6), (0.9, 0.6, 1.1)),
+    "clavicle.L": ((-0.4, -0.75, -0.4), (0.4, 0.4, 0.4)),
+    "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.75, 0.4)),
+    "upperarm01.L": ((-2.0, -1.5, -1.7), (2.0, 1.75, 1.5)),
+    "upperarm01.R": ((-2.0, -1.75, -1.5), (2.0, 1.5, 1.7)),
+    "lowerarm01.L": ((-2.5, -1.5, -1.5), (0.6, 0.6, 1.5)),
+    "lowerarm01.R": ((-2.5, -0.6, -1.5), (0.6, 1.5, 1.5)),
+    "wrist.L": ((-1.4, -1.4, -1.4), (1.4, 1.4, 1.4)),
+    "wrist.R": ((-1.4, -1.4, -1.4), (1.4, 1.4, 1.4)),
 }
 
 #: Pose-prior weight per bone (spine and neck stiffer: they otherwise absorb fitting error).
@@ -130,7 +134,7 @@ class EstimationOptions:
         Metres: body vertices within about this distance of the clothing at frame 0 carry
         the anchors (Gaussian weight), so loose regions do not drag the body.
     track_learning_rate : float, optional
-        Adam rate of the tracked frames (default ``learning_rate``). After the anchor step a
+        Adam rate of the tracked frames (None: ``learning_rate``). After the anchor step a
         frame is already placed: Adam's first steps move every parameter by about the rate
         whatever its gradient, so a few steps at the full rate add pose jitter.
     smooth_learning_rate : float, optional
@@ -149,6 +153,16 @@ class EstimationOptions:
         Fraction of non-hand body vertices more than 5 mm outside that triggers the pass.
     contain_scale : float
     contain_rounds : int
+    init_yaw_offsets : tuple of float
+        Degrees: each of the two facings is tried turned by each of these
+        (:func:`facing_candidates`); every candidate costs a frame-0 global and pose fit.
+        The clothing's widest axis sits 10-25 degrees off the root's facing in a walk or a
+        motion-capture pose (arms, spine twist), and a fit started that far off can stay
+        there (known-truth report).
+    normal_check : bool
+        Drop a body vertex from the outside and tight terms while its outward normal and its
+        nearest clothing vertex's disagree (it found the wrong surface, e.g. the inner side
+        of a forearm held against the chest, and would count as outside).
     """
 
     init_iterations: int = 120
@@ -165,15 +179,17 @@ class EstimationOptions:
     threads: int = 2
     hand_weight: float = 0.1
     nn_every: int = 1
-    anchor_iterations: int = 0
+    anchor_iterations: int = 20
     anchor_sigma: float = 0.015
-    track_learning_rate: float | None = None
+    track_learning_rate: float | None = 0.01
     smooth_learning_rate: float | None = None
     extent_gap: float = 0.03
     contain_iterations: int = 40
     contain_target: float = 0.01
     contain_scale: float = 4.0
     contain_rounds: int = 2
+    init_yaw_offsets: tuple[float, ...] = (-20.0, 0.0, 20.0)
+    normal_check: bool = True
 
 
 @dataclass(frozen=True)
@@ -249,12 +265,33 @@ def vertex_normals(vertices: FloatArray, faces: IntArray) -> FloatArray:
     return np.asarray(vn / np.maximum(np.linalg.norm(vn, axis=-1, keepdims=True), 1e-12))
 
 
-def _horizontal_yaw(points: FloatArray) -> float:
-    """Yaw that turns the widest horizontal axis of ``points (n, 3)`` onto X."""
+def facing_candidates(points: FloatArray, offsets_deg: tuple[float, ...] = (0.0,),
+                      ) -> FloatArray:
+    """Root yaws (radians, in (-pi, pi]) a body inside ``points`` may face.
+
+    The widest horizontal axis of a standing person is the shoulders (Anny's X at yaw 0): a
+    body turned by yaw ``a`` about Z has it at angle ``a`` modulo pi, so its facing is ``a``
+    or ``a + pi``. The axis can sit 10-15 degrees off the shoulders (arms, a skirt's hem),
+    so each facing is also tried turned by ``offsets_deg``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        One frame of the clothing, Z-up.
+    offsets_deg : tuple of float
+        Turns tried around each of the two facings, degrees (0 is the axis itself).
+
+    Returns
+    -------
+    (2 * len(offsets_deg),) float64
+        Both facings for the first offset, then both for the next, and so on.
+    """
     xy = points[:, :2] - points[:, :2].mean(0)
     _, vecs = np.linalg.eigh(xy.T @ xy)
     wide = vecs[:, -1]
-    return float(-np.arctan2(wide[1], wide[0]))
+    axis = float(np.arctan2(wide[1], wide[0]))
+    yaws = np.array([axis + np.radians(d) + flip for d in offsets_deg for flip in (0.0, np.pi)])
+    return np.asarray(np.pi - np.mod(np.pi - yaws, 2 * np.pi))
 
 
 class _Objective:
@@ -285,7 +322,10 @@ class _Objective:
             if name in JOINT_LIMITS:
                 low[k], high[k] = JOINT_LIMITS[name]
             prior[k] = _PRIOR_WEIGHT.get(name, 1.0)
-        prior[0] = 0.0  # the root's orientation is free
+        # the root's orientation is free: no prior, and no bounds (a rotation vector past pi
+        # is still a rotation, and a facing near 180 degrees must be able to cross it)
+        prior[0] = 0.0
+        low[0], high[0] = -1e6, 1e6
         self.low = torch.from_numpy(low)
         self.high = torch.from_numpy(high)
         self.prior = torch.from_numpy(prior)
@@ -296,8 +336,33 @@ class _Objective:
         self.bone_index = torch.tensor(self.bones)
         self.root_index = torch.tensor([0])
         self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
+        faces = np.asarray(body.faces, dtype=np.int64)
+        self.faces = torch.from_numpy(faces)
+        rest_v = body.posed_vertices({}, *body.zero_pose(1))
+        #: +1 or -1: makes the body's face winding give outward normals
+        self.normal_sign = float(np.sign(np.einsum(
+            "vk,vk->", rest_v[0] - rest_v[0].mean(0), self._normals_np(rest_v[0], faces))) or 1.0)
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
         self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any]] | None = None
+
+    @staticmethod
+    def _normals_np(v: FloatArray, faces: IntArray) -> FloatArray:
+        fn = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
+        out = np.zeros_like(v)
+        np.add.at(out, faces.ravel(), np.repeat(fn, 3, axis=0))
+        return out
+
+    def body_normals(self, verts: Any) -> Any:
+        """Outward unit vertex normals ``(B, V, 3)`` of posed body vertices (no gradient)."""
+        torch = self.torch
+        with torch.no_grad():
+            f = self.faces
+            tri = verts[:, f]  # (B, F, 3, 3)
+            fn = torch.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0], dim=-1)
+            vn = torch.zeros_like(verts).index_add_(1, f.reshape(-1),
+                                                    fn.repeat_interleave(3, dim=1))
+            vn = vn * self.normal_sign
+            return vn / vn.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
     def shape_dict(self, logits: Any) -> dict[str, Any]:
         """Phenotypes in (0, 1) from unconstrained logits (one shape for every frame)."""
@@ -355,17 +420,11 @@ class _Objective:
             nc[i] = cKDTree(verts[i]).query(self.cloth_np[int(k)])[1]
         return self.torch.from_numpy(nb), self.torch.from_numpy(nc)
 
-    def __call__(self, frames: IntArray, pose: Any, trans: Any, logits: Any,
-                 rest: tuple[Any, Any], *, fixed_before: tuple[Any, Any] | None = None,
-                 temporal: bool = True) -> tuple[Any, dict[str, float]]:
-        """Total loss of frames ``frames`` and its terms (floats, for logs).
-
-        ``temporal=False`` drops the smoothness term: for batches of frames that are not
-        consecutive (the key frames of the shape fit), whose second differences are motion.
-        """
+    def _frame_terms(self, frames: IntArray, pose: Any, trans: Any,
+                     rest: tuple[Any, Any]) -> dict[str, Any]:
+        """The per-frame terms of the objective, each ``(B,)`` (unweighted)."""
         torch = self.torch
         o = self.options
-        w = o.weights
         verts = self.vertices(pose, trans, rest)  # (B, V, 3)
         cloth = self.cloth[frames]
         normals = self.normals[frames]
@@ -381,24 +440,45 @@ class _Objective:
         n_at = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
         signed = ((verts - c_at) * n_at).sum(-1)  # > 0 outside
         outside = torch.relu(signed + o.margin) / 0.01
-        e_out = (self.vertex_weight * outside**2).mean()
         d_b = ((verts - c_at) ** 2).sum(-1)
-        e_tight = (self.vertex_weight * d_b / (d_b + 0.015**2)).mean()
+        body_w = self.vertex_weight
+        if o.normal_check:
+            # a body vertex whose nearest clothing point faces the other way has found the
+            # wrong surface (a chest vertex under a forearm held across it): it neither
+            # counts as outside nor pulls
+            agree = (self.body_normals(verts) * n_at).sum(-1) > 0
+            body_w = body_w * agree.to(verts.dtype)
         b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
         d_c = ((cloth - b_at) ** 2).sum(-1)
-        e_cloth = (d_c / (d_c + 0.03**2)).mean()
-        e_prior = (self.prior[None, :, None] * pose**2).sum((1, 2)).mean()
-        e_lim = ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2).sum() / len(
-            frames)
-        e_shape = ((torch.sigmoid(logits) - 0.5) ** 2).sum()
+        terms = {
+            "outside": (body_w * outside**2).mean(1),
+            "tight": (body_w * d_b / (d_b + 0.015**2)).mean(1),
+            "cloth": (d_c / (d_c + 0.03**2)).mean(1),
+            "prior": (self.prior[None, :, None] * pose**2).sum((1, 2)),
+            "limits": ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2
+                       ).sum((1, 2)),
+        }
         # extent: the body reaches to within a few cm of the clothing's top (head, hair) and
         # bottom (soles); the saturating terms give no pull once the body is too short
-        e_ext = torch.zeros((), dtype=torch.float64)
-        if w.get("extent", 0.0) > 0:
+        if o.weights.get("extent", 0.0) > 0:
             top = cloth[..., 2].amax(1) - o.extent_gap
             bottom = cloth[..., 2].amin(1) + o.extent_gap
-            e_ext = ((torch.relu(top - verts[..., 2].amax(1)) ** 2
-                      + torch.relu(verts[..., 2].amin(1) - bottom) ** 2) / 0.01**2).mean()
+            terms["extent"] = (torch.relu(top - verts[..., 2].amax(1)) ** 2
+                               + torch.relu(verts[..., 2].amin(1) - bottom) ** 2) / 0.01**2
+        return terms
+
+    def __call__(self, frames: IntArray, pose: Any, trans: Any, logits: Any,
+                 rest: tuple[Any, Any], *, fixed_before: tuple[Any, Any] | None = None,
+                 temporal: bool = True) -> tuple[Any, dict[str, float]]:
+        """Total loss of frames ``frames`` and its terms (floats, for logs).
+
+        ``temporal=False`` drops the smoothness term: for batches of frames that are not
+        consecutive (the key frames of the shape fit), whose second differences are motion.
+        """
+        torch = self.torch
+        w = self.options.weights
+        means = {k: v.mean() for k, v in self._frame_terms(frames, pose, trans, rest).items()}
+        e_shape = ((torch.sigmoid(logits) - 0.5) ** 2).sum()
         e_temp = torch.zeros((), dtype=torch.float64)
         p_all, t_all = pose, trans
         if fixed_before is not None:
@@ -408,13 +488,11 @@ class _Objective:
             acc_p = p_all[2:] - 2 * p_all[1:-1] + p_all[:-2]
             acc_t = (t_all[2:] - 2 * t_all[1:-1] + t_all[:-2]) / 0.01
             e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
-        total = (self.outside_scale * w["outside"] * e_out + w["tight"] * e_tight
-                 + w["cloth"] * e_cloth + w["prior"] * e_prior + w["limits"] * e_lim
-                 + w["shape"] * e_shape + w["temporal"] * e_temp
-                 + w.get("extent", 0.0) * e_ext)
-        terms = {k: float(v.detach()) for k, v in (
-            ("outside", e_out), ("tight", e_tight), ("cloth", e_cloth), ("prior", e_prior),
-            ("limits", e_lim), ("temporal", e_temp))}
+        total = (self.outside_scale * w["outside"] * means["outside"]
+                 + sum(w.get(k, 0.0) * v for k, v in means.items() if k != "outside")
+                 + w["shape"] * e_shape + w["temporal"] * e_temp)
+        terms = {k: float(v.detach()) for k, v in means.items() if k != "extent"}
+        terms["temporal"] = float(e_temp.detach())
         return total, terms
 
 
@@ -662,29 +740,33 @@ def estimate_body(
         trans[:, :2] = centre
         trans[:, 2] = cloth[:, :, 2].min(1) - rest[:, 2].min()
 
-        # 1. frame 0: the facing (yaw or yaw + 180°) with a weak outside penalty and the
-        #    neutral shape, then the full pose with the penalty at full strength
-        yaw0 = _horizontal_yaw(cloth[0])
-        best: tuple[float, FloatArray, FloatArray, float] | None = None
+        # 1. frame 0: every facing candidate gets the global fit (root only, weak outside
+        #    penalty, neutral shape) and a first full-pose fit; the lowest loss after the pose
+        #    fit wins (a body turned 180 degrees fills the silhouette as well as the right
+        #    one, but its knees and elbows bend the wrong way), then the penalty goes to full
+        #    strength and the shape is freed
         f0 = np.array([0])
-        obj.outside_scale = 0.05
-        for yaw in (yaw0, yaw0 + np.pi):
+        best: tuple[float, FloatArray, FloatArray, float] | None = None
+        for yaw in facing_candidates(cloth[0], o.init_yaw_offsets):
             pose = np.zeros((1, n_b, 3))
             pose[0, 0, 2] = yaw
-            p, t, _, loss = _adam(obj, f0, pose, trans[:1], logits, o.init_iterations // 2,
-                                  fit_shape=False, fit_pose=False, lr=o.learning_rate)
-            say(f"init: yaw {np.degrees(yaw):.1f} deg -> loss {loss:.4f}")
+            obj.outside_scale = 0.05
+            p, t, _, _ = _adam(obj, f0, pose, trans[:1], logits, o.init_iterations // 2,
+                               fit_shape=False, fit_pose=False, lr=o.learning_rate)
+            obj.outside_scale = 0.2
+            p, t, _, loss = _adam(obj, f0, p, t, logits, o.init_iterations // 2,
+                                  fit_shape=False, lr=o.learning_rate)
+            say(f"init: facing {np.degrees(yaw):.1f} deg -> loss {loss:.4f}")
             if best is None or loss < best[0]:
-                best = (loss, p, t, yaw)
+                best = (loss, p, t, float(yaw))
         assert best is not None
         _, p0, t0, yaw_best = best
-        for scale in (0.2, 1.0):
-            obj.outside_scale = scale
-            p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
-                                    fit_shape=False, lr=o.learning_rate)
+        obj.outside_scale = 1.0
+        p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
+                                fit_shape=False, lr=o.learning_rate)
         p0, t0, logits, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
                                      fit_shape=True, lr=o.learning_rate)
-        say(f"init: frame 0 fitted, yaw {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")
+        say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")
 
         # 2. tracking, frame by frame from the previous one (constant-velocity start)
         pose_all = np.zeros((n_t, n_b, 3))
