@@ -63,18 +63,21 @@ FITTED_BONES = (
 #: Rotation-vector component bounds (radians) per bone: (low xyz, high xyz). Read off Anny's
 #: local-ref axes (world-aligned): X bends in the sagittal plane (negative swings a thigh
 #: forward, positive bends a knee), Y rolls about the forward axis, Z twists about the vertical.
+#: They admit every frame of the CMU clips in ``../shared/data/motion`` retargeted onto Anny
+#: (tested): real motion reaches clavicles at ±0.59 rad (the clips' rest offset) and forearm
+#: rolls past ±1.2 rad.
 JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "spine05": ((-0.5, -0.3, -0.4), (0.75, 0.3, 0.4)),
     "spine03": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
     "spine01": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
     "neck01": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
     "head": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
-    "upperleg01.L": ((-2.0, -0.5, -0.7), (0.8, 0.9, 0.7)),
-    "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.5, 0.7)),
-    "lowerleg01.L": ((-0.05, -0.15, -0.3), (2.5, 0.15, 0.3)),
-    "lowerleg01.R": ((-0.05, -0.15, -0.3), (2.5, 0.15, 0.3)),
-    "foot.L": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.6)),
-    "foot.R": ((-1.1, -0.6, -0.6), (0.9, 0.6, 1.1)),
+    "upperleg01.L": ((-2.0, -0.65, -0.7), (0.8, 0.9, 0.7)),
+    "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.65, 0.7)),
+    "lowerleg01.L": ((-0.2, -0.15, -0.3), (2.5, 0.15, 0.3)),
+    "lowerleg01.R": ((-0.2, -0.15, -0.3), (2.5, 0.15, 0.3)),
+    "foot.L": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.7)),
+    "foot.R": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.7)),
     "clavicle.L": ((-0.4, -0.75, -0.4), (0.4, 0.4, 0.4)),
     "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.75, 0.4)),
     "upperarm01.L": ((-2.0, -1.5, -1.7), (2.0, 1.75, 1.5)),

@@ -5,30 +5,54 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from clothlayer.estimation import EstimationOptions, estimate_body, vertex_normals
+from clothlayer.bvh import read_bvh
+from clothlayer.estimation import (
+    FITTED_BONES,
+    JOINT_LIMITS,
+    EstimationOptions,
+    estimate_body,
+    facing_candidates,
+    vertex_normals,
+)
 from clothlayer.known_truth import dressed_capture, joint_positions
+from clothlayer.sequence import MeshSequence
 from clothlayer.synthetic import generate_dataset
+from clothlayer.typed import FloatArray
 
 #: Issue targets: mean body vertex error under tight clothing and under a wide skirt (mm).
 TARGET_MM = {"shirt": 20.0, "skirt": 35.0}
 
 
-@pytest.mark.parametrize("garment", ["shirt", "skirt"])
-def test_estimate_meets_targets(small_body, garment: str) -> None:  # type: ignore[no-untyped-def]
+def _turned(yaw_deg: float) -> FloatArray:
+    a = np.radians(yaw_deg)
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0, 0, 1.0]])
+
+
+# The capture turned about the vertical: the facing is found from the data, whichever way the
+# actor faces (the known-truth report found every sequence fitted facing backwards before).
+@pytest.mark.parametrize(("garment", "yaw_deg"),
+                         [("shirt", 0.0), ("skirt", 0.0), ("shirt", 35.0), ("skirt", -125.0)])
+def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-untyped-def]
+                                yaw_deg: float) -> None:
     ds = generate_dataset(n_sequences=1, n_frames=8, topology="notoes_collapse10pc",
                           garment=garment)
     capture = dressed_capture(ds.sequences[0], small_body)
+    rot = _turned(yaw_deg)
+    c = capture.clothing
+    clothing = MeshSequence(c.vertices @ rot.T, c.faces, c.fps, source=c.source)
+    truth_vertices = capture.truth_vertices @ rot.T
     lines: list[str] = []
-    est = estimate_body(capture.clothing, small_body,
+    est = estimate_body(clothing, small_body,
                         EstimationOptions(init_iterations=80, track_iterations=30,
                                           refine_iterations=80), progress=lines.append)
-    err = np.linalg.norm(est.vertices - capture.truth_vertices, axis=-1) * 1000
+    err = np.linalg.norm(est.vertices - truth_vertices, axis=-1) * 1000
     truth = capture.truth
     joints = np.linalg.norm(
-        joint_positions(small_body, truth.shape, truth.pose, truth.translation)
+        joint_positions(small_body, truth.shape, truth.pose, truth.translation) @ rot.T
         - joint_positions(small_body, est.body.shape, est.body.pose, est.body.translation),
         axis=-1) * 1000
-    print(f"{garment}: vertex {err.mean():.1f} mm, joints {joints.mean():.1f} mm, outside "
+    print(f"{garment} at {yaw_deg} deg: vertex {err.mean():.1f} mm, joints "
+          f"{joints.mean():.1f} mm, outside "
           f"{100 * est.outside_fraction.max():.2f} % (max), {est.seconds:.1f} s")
     assert err.mean() < TARGET_MM[garment]
     assert est.body.pose is not None and est.body.pose.shape == (8, small_body.n_joints, 3)
@@ -49,3 +73,32 @@ def test_normals_point_outward_on_open_and_closed_meshes(small_body) -> None:  #
     assert (np.einsum("vk,vk->v", rest[0] - centre, n[0]) > 0).mean() > 0.6
     flipped = vertex_normals(rest, small_body.faces[:, ::-1])
     np.testing.assert_allclose(flipped, n, atol=1e-12)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 30.0, 60.0, 90.0, 150.0, -120.0, 180.0])
+def test_facing_candidates_include_the_true_facing(small_body, yaw_deg: float) -> None:  # type: ignore[no-untyped-def]
+    pose, trans = small_body.zero_pose(1)
+    pose = pose.copy()
+    pose[0, 0, 2] = np.radians(yaw_deg)
+    points = small_body.posed_vertices({}, pose, trans)[0]
+    yaws = facing_candidates(points, (-20.0, 0.0, 20.0))
+    assert yaws.shape == (6,)
+    assert np.all((yaws > -np.pi) & (yaws <= np.pi))  # inside the root's principal range
+    # the unturned pair: one of them is the truth (the rest pose's widest axis is X exactly)
+    off = np.degrees(np.angle(np.exp(1j * (yaws[2:4] - np.radians(yaw_deg)))))
+    assert np.abs(off).min() < 2.0, (yaw_deg, np.degrees(yaws))
+    assert np.abs(np.abs(off).max() - 180.0) < 2.0
+
+
+def test_joint_limits_admit_the_cmu_clips(small_body, shared_dir) -> None:  # type: ignore[no-untyped-def]
+    """Real motion, retargeted onto Anny, lies inside the bounds the estimation imposes."""
+    names = small_body.joint_names
+    for path in sorted((shared_dir / "data/motion/cmu").glob("*.bvh")):
+        pose = read_bvh(path, body=small_body).pose
+        for bone in FITTED_BONES:
+            if bone not in JOINT_LIMITS:
+                continue
+            low, high = (np.asarray(b) for b in JOINT_LIMITS[bone])
+            p = pose[:, names.index(bone)]
+            excess = np.maximum(p - high, 0) + np.maximum(low - p, 0)
+            assert excess.max() < 1e-9, (path.name, bone, p.min(0), p.max(0))
