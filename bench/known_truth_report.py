@@ -18,7 +18,9 @@ Clothed sequences whose body is known go through the same estimation as the cran
 4. diagnostics, all measured: error per body region (dominant skinning bone), error on the
    first frame (initialisation) against the rest, the frame-0 objective at the truth against
    at the estimate, the truth's joint-limit violations, and the facing found at
-   initialisation against the true one.
+   initialisation against the true one. (The report's first run found every sequence fitted
+   facing backwards: the facing candidates were the negated yaw. Fixed in
+   ``estimation.facing_candidates``; the git history holds that run.)
 
 Per-sequence results are cached (JSON, outside the repository) so the report stage can be
 re-run; ``--no-cache`` recomputes.
@@ -167,10 +169,9 @@ def build_case(garment: str, clip: str, body: Any, full_body: Any, frames: int, 
 
 
 def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
-             args: argparse.Namespace, masks: dict[str, Any], patched: bool = False,
-             ) -> dict[str, Any]:
-    """Generate, dress, estimate and score one sequence (``patched``: see :func:`corrected_yaw`)."""
-    from clothlayer.estimation import _horizontal_yaw, estimate_body
+             args: argparse.Namespace, masks: dict[str, Any]) -> dict[str, Any]:
+    """Generate, dress, estimate and score one sequence."""
+    from clothlayer.estimation import estimate_body, facing_candidates
     from clothlayer.known_truth import dressed_capture, joint_positions
 
     seq, binding, gbody = build_case(garment, clip, body, full_body, args.frames, args.step,
@@ -178,12 +179,7 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
     capture = dressed_capture(seq, body)
     log(f"{seq.name}: {capture.clothing.n_frames} frames, {binding.n_vertices} garment + "
         f"{capture.clothing.n_vertices - binding.n_vertices} skin vertices")
-    if patched:
-        with PatchedYaw():
-            est = estimate_body(capture.clothing, body, options,
-                                progress=lambda s: log(f"  {s}"))
-    else:
-        est = estimate_body(capture.clothing, body, options, progress=lambda s: log(f"  {s}"))
+    est = estimate_body(capture.clothing, body, options, progress=lambda s: log(f"  {s}"))
     truth = capture.truth
     assert truth.pose is not None and truth.translation is not None
     assert est.body.pose is not None and est.body.translation is not None
@@ -194,7 +190,8 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
     from clothlayer.estimation import FITTED_BONES
 
     fitted = [body.joint_names.index(b) for b in FITTED_BONES]
-    a = np.degrees((corrected_yaw if patched else _horizontal_yaw)(capture.clothing.vertices[0]))
+    candidates = np.degrees(facing_candidates(capture.clothing.vertices[0],
+                                              options.init_yaw_offsets))
     obj = frame0_objective(body, capture, est, options)
     return {
         "garment": garment, "clip": clip, "frames": int(capture.clothing.n_frames),
@@ -210,43 +207,15 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
         "seconds": float(est.seconds), "s_per_frame": float(est.seconds / len(err)),
         "regions_mm": {r: float(err[:, m].mean()) for r, m in masks.items() if m.any()},
         "yaw_truth": facing_deg(truth.pose[0, 0]),
-        "yaw_candidates": [float(a), float(a + 180.0)],
+        "yaw_candidates": [float(a) for a in candidates],
         "yaw_init": float(np.degrees(est.yaw)),
         "yaw_fitted": facing_deg(est.body.pose[0, 0]),
         "objective": obj, "limit_violations": limit_violations(body, truth.pose),
-        "limits_weight": float(options.weights["limits"]), "patched_yaw": patched,
+        "limits_weight": float(options.weights["limits"]),
         "height_truth": float(np.ptp(capture.truth_vertices[0, :, 2])),
         "height_estimate": float(np.ptp(est.vertices[0, :, 2])),
         "shape": est.body.shape, "log": est.log,
     }
-
-
-def corrected_yaw(points: FloatArray) -> float:
-    """Diagnostic stand-in for ``estimation._horizontal_yaw``: the body's own yaw, in (-pi, 0].
-
-    The widest horizontal axis of ``points (n, 3)`` is the shoulders; a body turned by a yaw
-    ``a`` about Z has them at angle ``a`` (mod pi). Returned in (-pi, 0] so that the
-    initialisation's second candidate (this + pi) stays inside the root's +-pi bounds.
-    """
-    xy = points[:, :2] - points[:, :2].mean(0)
-    _, vecs = np.linalg.eigh(xy.T @ xy)
-    a = float(np.arctan2(vecs[1, -1], vecs[0, -1]))
-    return float(np.mod(a, np.pi) - np.pi)
-
-
-class PatchedYaw:
-    """Within the block, the estimation's initialisation uses :func:`corrected_yaw`."""
-
-    def __enter__(self) -> None:
-        import clothlayer.estimation as e
-
-        self.saved = e._horizontal_yaw
-        e._horizontal_yaw = corrected_yaw
-
-    def __exit__(self, *exc: object) -> None:
-        import clothlayer.estimation as e
-
-        e._horizontal_yaw = self.saved
 
 
 def distance_from_rest(body: Any, clip: str, args: argparse.Namespace) -> dict[str, float]:
@@ -273,16 +242,16 @@ def distance_from_rest(body: Any, clip: str, args: argparse.Namespace) -> dict[s
 
 
 def yaw_check(body: Any) -> list[tuple[float, float, float]]:
-    """The initialisation's yaw candidates for Anny's rest pose turned by a known yaw (deg)."""
-    from clothlayer.estimation import _horizontal_yaw
+    """The two unturned facing candidates for Anny's rest pose turned by a known yaw (deg)."""
+    from clothlayer.estimation import facing_candidates
 
     out = []
-    for deg in (0.0, 30.0, 60.0, 90.0):
+    for deg in (0.0, 30.0, 60.0, 90.0, 150.0, -120.0):
         pose, trans = body.zero_pose(1)
         pose = pose.copy()
         pose[0, 0, 2] = np.radians(deg)
-        a = np.degrees(_horizontal_yaw(body.posed_vertices({}, pose, trans)[0]))
-        out.append((deg, float(a), float(a + 180.0)))
+        a, b = np.degrees(facing_candidates(body.posed_vertices({}, pose, trans)[0]))
+        out.append((deg, float(a), float(b)))
     return out
 
 
@@ -303,8 +272,7 @@ def _fmt_pass(value: float, target: float) -> str:
 def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, Any],
                  category: dict[str, str], args: argparse.Namespace, options: Any,
                  yaw_rows: list[tuple[float, float, float]], total_s: float,
-                 body: Any, diagnosed: list[tuple[dict[str, Any], dict[str, Any]]],
-                 missing: list[str], rest_distance: dict[str, dict[str, float]]) -> None:
+                 body: Any, missing: list[str], rest_distance: dict[str, dict[str, float]]) -> None:
     """Write the markdown report from the measurements."""
     est_opts = asdict(options)
     lines = [
@@ -313,9 +281,8 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         f"Generated by `.venv/bin/python bench/known_truth_report.py"
         f"{' --quick' if args.quick else ''}` ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
         f"). Estimation time, measured when each sequence was computed: "
-        f"{sum(r['seconds'] for r in results) / 60:.1f} min for {len(results)} sequences, plus "
-        f"{sum(d['seconds'] for _, d in diagnosed) / 60:.1f} min for {len(diagnosed)} diagnostic "
-        f"reruns; this invocation took {total_s / 60:.1f} min (per-sequence results are cached "
+        f"{sum(r['seconds'] for r in results) / 60:.1f} min for {len(results)} sequences; "
+        f"this invocation took {total_s / 60:.1f} min (per-sequence results are cached "
         "outside the repository and read back, not recomputed). The machine's 2 cores were "
         f"shared with other jobs (load average {os.getloadavg()[1]:.1f} over the last 5 min when "
         "written), so times per frame are several times an idle machine's. Every number "
@@ -410,7 +377,6 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
                  + ", ".join(f"{r['garment']} / {r['clip']} {r['vertex_mm']:.1f}"
                              for r in right) + ")" if right else "") + "."]
     lines += _diagnosis(results, category, yaw_rows, rest_distance)
-    lines += _facing_diagnostic(diagnosed, category, len(flipped))
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
 
@@ -493,87 +459,30 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
         "",
         "### Facing at initialisation",
         "",
-        "The initialisation fits a yaw from the horizontal PCA of frame 0 and its opposite. "
-        "Check on Anny's rest pose turned by a known yaw (degrees):",
+        "The initialisation tries both facings along the widest horizontal axis of frame 0 "
+        "(`estimation.facing_candidates`), each also turned by the offsets "
+        "`init_yaw_offsets`; every candidate gets a global and a first pose fit and the lowest "
+        "loss wins. Check of the two unturned candidates on Anny's rest pose turned by a known "
+        "yaw (degrees):",
         "",
-        "| true yaw | candidate 1 (PCA) | candidate 2 (+180) | a candidate within 5 deg "
-        "of the truth | a candidate beyond the root's +-180 deg bound |",
-        "|---:|---:|---:|---|---|",
+        "| true yaw | candidate 1 | candidate 2 | a candidate within 5 deg of the truth |",
+        "|---:|---:|---:|---|",
     ]
     for deg, c1, c2 in yaw_rows:
         hit = min(abs(_wrap(c - deg)) for c in (c1, c2)) < 5
-        out = max(abs(c1), abs(c2)) > 180
-        lines.append(f"| {deg:.0f} | {c1:.1f} | {c2:.1f} | {'yes' if hit else 'no'} | "
-                     f"{'yes' if out else 'no'} |")
-    sign_ok = all(min(abs(_wrap(c - d)) for c in (c1, c2)) < 5 for d, c1, c2 in yaw_rows)
-    beyond = [r for r in results if max(abs(c) for c in r["yaw_candidates"]) > 180]
-    lines += ["", ("Both candidates include the true yaw." if sign_ok else
-                   "The candidates are the *negated* yaw and its opposite: they include the true "
-                   "facing only when it is a multiple of 90 degrees (the crane capture faces "
-                   "about 88 degrees, where the sign does not matter). The negated yaw is "
-                   "`_horizontal_yaw`'s documented meaning (the yaw that turns the clothing onto "
-                   "X); the initialisation applies it to the body instead of its inverse."),
-              "",
-              "The second candidate is the first + 180 degrees, not wrapped: when the PCA's sign "
-              "puts the first in (0, 180], the second lies beyond 180 degrees, where the root's "
-              "rotation-vector bounds (+-pi per component, weight "
-              f"{results[0]['limits_weight'] if results else 0:.0f}) add a large limit penalty "
-              "to its loss, so it loses whatever its fit. Sequences here with a candidate beyond "
-              f"the bound: {len(beyond)} of {len(results)}"
-              + (" (their initialisation logs show the second candidate's loss several times the"
-                 " first's)." if beyond else "."),
-              "",
-              "Per sequence (degrees): true facing of frame 0, the two candidates, the "
-              "candidate kept, and the fitted frame-0 facing.", "",
-              "| garment | motion | true | candidates | kept | fitted |",
-              "|---|---|---:|---|---:|---:|"]
+        lines.append(f"| {deg:.0f} | {c1:.1f} | {c2:.1f} | {'yes' if hit else 'no'} |")
+    lines += ["", "Per sequence (degrees): true facing of frame 0 (the root's yaw), the "
+              "candidates, the candidate kept, and the fitted frame-0 facing.", "",
+              "| garment | motion | true | candidates | kept | fitted | fitted - true |",
+              "|---|---|---:|---|---:|---:|---:|"]
     for r in results:
-        c = r["yaw_candidates"]
-        lines.append(f"| {r['garment']} | {r['clip']} | {r['yaw_truth']:.1f} | "
-                     f"{c[0]:.1f}, {c[1]:.1f} | {r['yaw_init']:.1f} | "
-                     f"{r['yaw_fitted']:.1f} |")
+        c = ", ".join(f"{x:.0f}" for x in r["yaw_candidates"])
+        lines.append(f"| {r['garment']} | {r['clip']} | {r['yaw_truth']:.1f} | {c} | "
+                     f"{r['yaw_init']:.1f} | {r['yaw_fitted']:.1f} | "
+                     f"{_wrap(r['yaw_fitted'] - r['yaw_truth']):.1f} |")
     lines += ["", "### Estimation logs", ""]
     for r in results:
         lines.append(f"- {r['garment']} / {r['clip']}: " + "; ".join(r["log"]))
-    return lines
-
-
-def _facing_diagnostic(diagnosed: list[tuple[dict[str, Any], dict[str, Any]]],
-                       category: dict[str, str], n_flipped: int) -> list[str]:
-    """The reruns with the facing corrected, against the estimation as shipped."""
-    n_wrong = len(diagnosed)
-    lines = ["", "### Diagnostic rerun: the initialisation with the facing corrected", ""]
-    if not diagnosed:
-        return lines + [f"{n_flipped} sequences were fitted facing more than 90 degrees from "
-                        "the truth; none was rerun with the facing corrected"
-                        + (" (not run for lack of time)." if n_flipped else ".")]
-    lines += [
-        f"Sequences fitted facing more than 90 degrees away from the truth, one per category "
-        f"and motion kind ({n_wrong} rerun), estimated again with `estimation._horizontal_yaw` "
-        "replaced for the run by the report's `corrected_yaw` (the body's own yaw, in (-180, "
-        "0] so that both candidates stay within the root's bounds). Everything else is "
-        "unchanged; this is a diagnostic in the report script, not project code, and not the "
-        "result above.",
-        "",
-        "| garment | motion | vertex mm shipped -> corrected | joint mm shipped -> corrected "
-        "| outside mean % shipped -> corrected | fitted facing (truth) deg | target |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for r, d in diagnosed:
-        c = category[r["garment"]]
-        lines.append(
-            f"| {r['garment']} | {r['clip']} | {r['vertex_mm']:.1f} -> {d['vertex_mm']:.1f} | "
-            f"{r['joint_mm']:.1f} -> {d['joint_mm']:.1f} | {100 * r['outside_mean']:.2f} -> "
-            f"{100 * d['outside_mean']:.2f} | {r['yaw_fitted']:.1f} -> {d['yaw_fitted']:.1f} "
-            f"({r['yaw_truth']:.1f}) | {_fmt_pass(d['vertex_mm'], TARGET_MM[c])} "
-            f"(< {TARGET_MM[c]:.0f}) |")
-    lines += ["", "Per region (mm) with the facing corrected: "]
-    for _, d in diagnosed:
-        lines.append(f"- {d['garment']} / {d['clip']}: "
-                     + ", ".join(f"{k} {v:.1f}" for k, v in d["regions_mm"].items())
-                     + f"; frame 0 {d['vertex_mm_frame0']:.1f}, objective at truth "
-                     f"{d['objective']['truth']:.2f} vs estimate {d['objective']['estimate']:.2f}; "
-                     "initialisation: " + "; ".join(x for x in d["log"] if x.startswith("init")))
     return lines
 
 
@@ -601,12 +510,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-cache", action="store_true")
     ap.add_argument("--only", default="",
                     help="comma-separated garments or garment@motion to run (default all)")
-    ap.add_argument("--rerun", default="",
-                    help="comma-separated garment@motion diagnostic reruns to compute first")
     ap.add_argument("--cached-only", action="store_true",
                     help="write the report from cached sequences only; list the others as not run")
-    ap.add_argument("--diagnose", type=int, default=4,
-                    help="sequences fitted facing the wrong way rerun with the facing corrected")
     for name, value in {**CRANE_OPTIONS, **CRANE_WEIGHTS}.items():
         ap.add_argument(f"--{name.replace('_', '-')}", type=type(value), default=value,
                         help=f"estimation option or weight (crane report: {value})")
@@ -637,8 +542,8 @@ def main(argv: list[str] | None = None) -> int:
     key = json.dumps({"options": repr(options), "topology": args.topology,
                       "frames": args.frames, "step": args.step, "start": args.start})
 
-    def case(g: str, c: str, patched: bool) -> dict[str, Any] | None:
-        name = f"{g}@{c}{'+yawfix' if patched else ''}"
+    def case(g: str, c: str) -> dict[str, Any] | None:
+        name = f"{g}@{c}"
         cache = args.cache / f"{name}.json"
         if cache.exists() and not args.no_cache:
             data = json.loads(cache.read_text())
@@ -648,7 +553,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.cached_only:
             log(f"{name}: not cached, not run")
             return None
-        r = run_case(g, c, body, full_body, options, args, masks, patched)
+        r = run_case(g, c, body, full_body, options, args, masks)
         log(f"{name}: vertex {r['vertex_mm']:.1f} mm, joints {r['joint_mm']:.1f} mm, outside "
             f"{100 * r['outside_mean']:.2f} % (worst {100 * r['outside_worst']:.2f} %), "
             f"{r['s_per_frame']:.2f} s/frame")
@@ -656,30 +561,15 @@ def main(argv: list[str] | None = None) -> int:
         cache.write_text(json.dumps({"key": key, "result": r}))
         return r
 
-    for name in filter(None, args.rerun.split(",")):
-        garment, motion = name.split("@")
-        case(garment, motion, True)
     if args.only:
         wanted = set(args.only.split(","))
         cases = [(g, c) for g, c in cases if g in wanted or f"{g}@{c}" in wanted]
-    computed = [(g, c, case(g, c, False)) for g, c in cases]
+    computed = [(g, c, case(g, c)) for g, c in cases]
     results = [r for _, _, r in computed if r is not None]
     missing = [f"{g} / {c}" for g, c, r in computed if r is None]
-    # diagnostic: sequences fitted facing the wrong way, rerun with the facing corrected
-    # (one per category and motion kind, at most --diagnose)
-    wrong = [r for r in results if abs(_wrap(r["yaw_fitted"] - r["yaw_truth"])) > 90]
-    # those already rerun first (a report written from the cache uses what was measured)
-    wrong.sort(key=lambda r: not (args.cache / f"{r['garment']}@{r['clip']}+yawfix.json")
-               .exists())
-    picked: dict[tuple[str, bool], dict[str, Any]] = {}
-    for r in wrong:
-        picked.setdefault((category[r["garment"]], r["clip"] == "walk"), r)
-    reruns = [(r, case(r["garment"], r["clip"], True))
-              for r in list(picked.values())[:args.diagnose]]
-    diagnosed = [(r, d) for r, d in reruns if d is not None]
     total = time.perf_counter() - t_start
     write_report(args.out, results, measures, category, args, options, yaw_check(body), total,
-                 body, diagnosed, missing,
+                 body, missing,
                  {c: distance_from_rest(body, c, args) for c in dict.fromkeys(c for _, c in cases)})
     log(f"wrote {args.out} in {total / 60:.1f} min")
     return 0
