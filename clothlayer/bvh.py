@@ -488,6 +488,23 @@ def motion_from_arrays(
     return Motion(p, t, float(fps), {}, name, source)
 
 
+def _source_rate(fps: float) -> float:
+    """A BVH frame rate as the data means it: frame times are written to a few decimals
+    (0.008333 s is 120.005 fps), so a rate within 1e-4 of an integer is that integer and
+    120 -> 30 fps keeps every 4th frame."""
+    src = float(round(fps))
+    return fps if src == 0 or abs(fps - src) > 1e-4 * fps else src
+
+
+def resampled_length(n_frames: int, source_fps: float, fps: float) -> int:
+    """Frames :func:`resample_motion` gives for ``n_frames`` at ``source_fps`` resampled to
+    ``fps``: ``floor((n_frames - 1) * fps / source_fps) + 1`` (the source's duration from
+    its first frame); ``n_frames`` when the rates agree or there is a single frame."""
+    if abs(fps - source_fps) < 1e-9 * source_fps or n_frames < 2:
+        return n_frames
+    return int(np.floor((n_frames - 1) * fps / _source_rate(source_fps) + 1e-6)) + 1
+
+
 def resample_motion(motion: Motion, fps: float) -> Motion:
     """The same motion sampled at another frame rate (mocap at 120 fps -> a model's 30).
 
@@ -521,12 +538,8 @@ def resample_motion(motion: Motion, fps: float) -> Motion:
         return Motion(motion.pose, motion.translation, float(fps), dict(motion.joint_map),
                       motion.body_model, motion.source)
     n_t, n_j = motion.pose.shape[:2]
-    # BVH frame times are written to a few decimals (0.008333 s is 120.005 fps): a rate
-    # within 1e-4 of an integer is that integer, so 120 -> 30 fps keeps every 4th frame
-    src = float(round(motion.fps))
-    if src == 0 or abs(motion.fps - src) > 1e-4 * motion.fps:
-        src = motion.fps
-    n_out = int(np.floor((n_t - 1) * fps / src + 1e-6)) + 1
+    src = _source_rate(motion.fps)
+    n_out = resampled_length(n_t, motion.fps, fps)
     at = np.minimum(np.arange(n_out) * (src / fps), n_t - 1)  # output times, source frames
     lo = np.minimum(np.floor(at).astype(np.int64), n_t - 2)
     alpha = (at - lo)[:, None]  # (T', 1)

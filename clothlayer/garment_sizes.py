@@ -39,7 +39,13 @@ from clothlayer.garments import (
     procedural_trousers,
     procedural_tshirt,
 )
-from clothlayer.simulation import measure_body, sized_skirt, skirt_fit, unique_edges
+from clothlayer.simulation import (
+    measure_body,
+    ring_measure,
+    sized_skirt,
+    skirt_fit,
+    unique_edges,
+)
 from clothlayer.typed import FloatArray, IntArray
 
 #: Every procedural garment's size ratios, in the order ``LENGTHxWIDTH``-style sizes give them.
@@ -202,12 +208,8 @@ def dress_fit(binding: GarmentBinding, body: AnnyBody, rest: FloatArray, n_aroun
     circumference / hip girth).
     """
     m = measure_body(body, rest)
-    garment = binding.rest_vertices(rest)
-    top, hem = garment[:n_around], garment[-n_around:]
-    hem_perimeter = float(np.linalg.norm(hem - np.roll(hem, 1, axis=0), axis=1).sum())
-    top_z = float(top[:, 2].mean())
-    return {"length": (top_z - float(hem[:, 2].mean())) / (top_z - m.floor_z),
-            "width": hem_perimeter / m.hip_girth}
+    top_z, hem_z, hem_perimeter = ring_measure(binding, rest, n_around)
+    return {"length": (top_z - hem_z) / (top_z - m.floor_z), "width": hem_perimeter / m.hip_girth}
 
 
 def sized_dress(

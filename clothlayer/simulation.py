@@ -296,6 +296,29 @@ def measure_body(body: AnnyBody, rest: FloatArray) -> BodyMeasurements:
                             floor_z=floor)
 
 
+def ring_measure(binding: GarmentBinding, rest: FloatArray, n_around: int
+                 ) -> tuple[float, float, float]:
+    """Top-ring height, hem-ring height and hem circumference of a ring-grid garment.
+
+    Parameters
+    ----------
+    binding : GarmentBinding
+        A ring grid: the first ``n_around`` vertices are the top ring, the last the hem.
+    rest : (V, 3) float
+        The body's rest vertices the garment is placed on.
+    n_around : int
+
+    Returns
+    -------
+    top_z, hem_z, hem_perimeter : float
+        Metres.
+    """
+    garment = binding.rest_vertices(rest)
+    top, hem = garment[:n_around], garment[-n_around:]
+    perimeter = float(np.linalg.norm(hem - np.roll(hem, 1, axis=0), axis=1).sum())
+    return float(top[:, 2].mean()), float(hem[:, 2].mean()), perimeter
+
+
 def skirt_fit(binding: GarmentBinding, body: AnnyBody, rest: FloatArray, n_around: int
               ) -> dict[str, float]:
     """Measured fit of a ring-grid skirt on a body, as ratios to body measurements (§5.3).
@@ -306,11 +329,8 @@ def skirt_fit(binding: GarmentBinding, body: AnnyBody, rest: FloatArray, n_aroun
     hip girth).
     """
     m = measure_body(body, rest)
-    garment = binding.rest_vertices(rest)
-    waist, hem = garment[:n_around], garment[-n_around:]
-    hem_perimeter = float(np.linalg.norm(hem - np.roll(hem, 1, axis=0), axis=1).sum())
-    length = float(waist[:, 2].mean() - hem[:, 2].mean())
-    return {"length": length / m.waist_to_floor, "width": hem_perimeter / m.hip_girth}
+    waist_z, hem_z, hem_perimeter = ring_measure(binding, rest, n_around)
+    return {"length": (waist_z - hem_z) / m.waist_to_floor, "width": hem_perimeter / m.hip_girth}
 
 
 def sized_skirt(

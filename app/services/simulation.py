@@ -87,9 +87,8 @@ def _check_window(n_frames: int, fps: float, start: int, frames: int, clip_frame
 def _motion_params(session: Session, scope: Scope, settings: Settings, motion: WalkMotion
                    ) -> dict[str, Any]:
     """The job's ``motion`` parameters; a BVH clip is checked first (upload, file, window)."""
-    import numpy as np
 
-    from clothlayer.bvh import Motion, parse_bvh, resample_motion
+    from clothlayer.bvh import parse_bvh, resampled_length
     from clothlayer.errors import ClothlayerError, ValidationError
 
     bvh_only = [k for k in BVH_DEFAULTS if getattr(motion, k) is not None]
@@ -108,10 +107,8 @@ def _motion_params(session: Session, scope: Scope, settings: Settings, motion: W
         clip = parse_bvh(data)
     except ClothlayerError as exc:
         raise uploads.named_after_upload(exc, filename) from None
-    # the frame count resample_motion gives (its own formula, on a one-joint stand-in)
     n = clip.frames.shape[0]
-    stand_in = Motion(np.zeros((n, 1, 3)), np.zeros((n, 3)), clip.fps)
-    resampled = resample_motion(stand_in, motion.fps).n_frames
+    resampled = resampled_length(n, clip.fps, motion.fps)
     _check_window(resampled, motion.fps, params["start_frame"], motion.frames, n, clip.fps,
                   filename)
     return params

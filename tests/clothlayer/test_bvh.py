@@ -307,7 +307,7 @@ def test_motionbuilder_names_retarget_like_cmu_names(small_body) -> None:  # typ
 
 
 def test_resample_keeps_the_motion_and_its_duration(small_body) -> None:  # type: ignore[no-untyped-def]
-    from clothlayer.bvh import resample_motion
+    from clothlayer.bvh import resample_motion, resampled_length
 
     motion = read_bvh(make_bvh(n_frames=61, fps=120.0).encode(), body=small_body)
     # 120 -> 30 fps lands on every 4th source frame exactly
@@ -331,5 +331,8 @@ def test_resample_keeps_the_motion_and_its_duration(small_body) -> None:  # type
     # a rate that does not divide: the duration is kept, never extrapolated
     odd = resample_motion(motion, 50.0)
     assert odd.n_frames == 26 and (odd.n_frames - 1) / 50.0 <= (motion.n_frames - 1) / 120.0
+    # the count alone (what the service checks a requested window against) is the same one
+    for fps, out in ((30.0, quarter), (240.0, double), (50.0, odd), (120.0, motion)):
+        assert resampled_length(motion.n_frames, motion.fps, fps) == out.n_frames
     with pytest.raises(ValidationError, match="fps"):
         resample_motion(motion, 0.0)
