@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import statistics
 import time
@@ -13,6 +14,15 @@ os.environ.setdefault("WARP_CACHE_PATH", str(Path.home() / ".cache/clothlayer/wa
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("CLOTHLAYER_SHARED_DIR", REPO.parent / "shared"))
+
+
+def source_digest(*modules: str) -> str:
+    """Short SHA-256 of library modules' source (``"clothlayer/estimation.py"``, ...): part of
+    a result cache's key, so a cached result is recomputed when the code behind it changes."""
+    h = hashlib.sha256()
+    for m in modules:
+        h.update((REPO / m).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def best_of(fn: Callable[[], object], repeat: int = 3) -> float:

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, SHARED
+from _common import REPO, SHARED, source_digest
 
 from clothlayer.features import moving_average
 from clothlayer.typed import FloatArray, IntArray
@@ -58,6 +58,10 @@ def read_crane(frames: int | None) -> tuple[Any, str, float]:
     return seq, message, time.perf_counter() - t0
 
 
+#: The modules whose code decides the estimate (the cache is recomputed when they change).
+ESTIMATION_SOURCES = ("clothlayer/estimation.py", "clothlayer/body/anny_model.py")
+
+
 def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[str, Any]:
     """Estimate (or load from ``cache``) the body under ``clothing``."""
     from clothlayer.body.anny_model import load_body_model
@@ -66,7 +70,8 @@ def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[st
     if cache.exists():
         data = np.load(cache, allow_pickle=False)
         meta = json.loads(str(data["meta"]))
-        if meta["frames"] == clothing.n_frames and meta["options"] == repr(options):
+        if (meta["frames"] == clothing.n_frames and meta["options"] == repr(options)
+                and meta.get("code") == source_digest(*ESTIMATION_SOURCES)):
             log(f"body: cached estimate {cache} ({meta['seconds']:.0f} s when measured)")
             return {"pose": data["pose"], "translation": data["translation"],
                     "vertices": data["vertices"], "outside_fraction": data["outside_fraction"],
@@ -74,7 +79,8 @@ def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[st
     body = load_body_model(f"anny:{topology}")
     load_before = os.getloadavg()[0]
     est = estimate_body(clothing, body, options, progress=log)
-    meta = {"frames": clothing.n_frames, "options": repr(options), "seconds": est.seconds,
+    meta = {"frames": clothing.n_frames, "options": repr(options),
+            "code": source_digest(*ESTIMATION_SOURCES), "seconds": est.seconds,
             "shape": est.body.shape, "yaw": est.yaw, "log": est.log, "topology": topology,
             "load_average": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
     assert est.body.pose is not None and est.body.translation is not None

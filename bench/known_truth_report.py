@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, SHARED
+from _common import REPO, SHARED, source_digest
 
 from clothlayer.typed import FloatArray
 
@@ -540,6 +540,8 @@ def main(argv: list[str] | None = None) -> int:
     category = {g: "wide" if m["mean_mm"] > WIDE_MEAN_MM else "tight"
                 for g, m in measures.items()}
     key = json.dumps({"options": repr(options), "topology": args.topology,
+                      "code": source_digest("clothlayer/estimation.py", "clothlayer/known_truth.py",
+                                            "clothlayer/synthetic.py", "clothlayer/bvh.py"),
                       "frames": args.frames, "step": args.step, "start": args.start})
 
     def case(g: str, c: str) -> dict[str, Any] | None:
