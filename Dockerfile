@@ -22,7 +22,7 @@ COPY app ./app
 COPY workers ./workers
 COPY models_store ./models_store
 COPY alembic.ini openapi.yaml ./
-RUN pip install .
+RUN pip install ".[sim]"
 
 RUN useradd --system --uid 1000 clothlayer && mkdir -p /data /store /cache \
     && chown -R clothlayer /data /store /cache

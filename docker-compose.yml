@@ -69,7 +69,7 @@ services:
     image: clothlayer:latest
     environment: *clothlayer-env
     command: ["celery", "-A", "workers.celery_app", "worker", "--concurrency=1",
-              "-Q", "default,synthesis", "--without-gossip", "--loglevel=INFO"]
+              "-Q", "default,synthesis,simulation", "--without-gossip", "--loglevel=INFO"]
     volumes:
       - data:/data
       - store:/store

@@ -80,7 +80,7 @@ def serve_command(args: argparse.Namespace) -> int:
         for i in range(max(args.workers, 1)):
             children.append(subprocess.Popen(
                 [sys.executable, "-m", "celery", "-A", "workers.celery_app", "worker",
-                 "--pool=solo", "-Q", "default,synthesis", "--without-gossip",
+                 "--pool=solo", "-Q", "default,synthesis,simulation", "--without-gossip",
                  "--without-mingle", "-n", f"embedded{i}@%h", "--loglevel=WARNING"],
                 env=env,
             ))

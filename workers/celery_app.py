@@ -2,7 +2,8 @@
 
 Messages carry job ids only, as JSON. Tasks are acknowledged late and rejected (so re-delivered)
 when the worker process dies; the job row, not a result backend, is the truth, so results are
-ignored. Two queues: ``synthesis`` (short, latency-sensitive) and ``default`` (ingest, training).
+ignored. Three queues: ``synthesis`` (short, latency-sensitive), ``default`` (ingest, training)
+and ``simulation`` (cloth simulation jobs, which hold a worker for minutes to hours).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from celery import Celery
 from app.settings import Settings, get_settings
 
 RUN_JOB_TASK = "clothlayer.run_job"
-QUEUES = ("default", "synthesis")
+QUEUES = ("default", "synthesis", "simulation")
 
 
 def make_celery(settings: Settings) -> Celery:

@@ -195,7 +195,7 @@ def workers_overview(session: Session, queue: JobQueue) -> dict[str, Any]:
     queued = repo.queued_by_queue(session)
     depth = getattr(queue, "depth", None)
     queues = []
-    for name in sorted({"default", "synthesis", *queued}):
+    for name in sorted({*jobs.KIND_QUEUES.values(), *queued}):
         broker = depth(name) if callable(depth) else None
         queues.append({"name": name, "queued_jobs": queued.get(name, 0), "broker": broker})
     failures = [job_row(j, studios, now) for j in repo.failed_jobs(session, limit=20)]

@@ -38,8 +38,9 @@ def refresh_gauges(runtime: Any) -> None:
     except Exception:
         return
     metrics.JOBS_BY_STATE.clear()
-    depth: dict[str, int] = {"default": 0, "synthesis": 0}
     from app.services.jobs import KIND_QUEUES
+
+    depth: dict[str, int] = dict.fromkeys(KIND_QUEUES.values(), 0)
 
     for (kind, state), n in counts.items():
         metrics.JOBS_BY_STATE.labels(kind=kind, state=state).set(n)

@@ -43,7 +43,7 @@ KIND_QUEUES = {
     "sleep": "default",
     "ingest": "default",
     "train": "default",
-    "simulate": "default",
+    "simulate": "simulation",  # minutes to hours a sequence: kept off ingest and training
     "synthesize": "synthesis",
 }
 DIAGNOSTIC_KINDS = ("noop", "sleep")

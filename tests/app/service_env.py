@@ -132,8 +132,8 @@ class Worker:
         self._log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "celery", "-A", "workers.celery_app", "worker",
-             "--pool=solo", "--concurrency=1", "-Q", "default,synthesis", "--without-gossip",
-             "--without-mingle", "--without-heartbeat",
+             "--pool=solo", "--concurrency=1", "-Q", "default,synthesis,simulation",
+             "--without-gossip", "--without-mingle", "--without-heartbeat",
              "-n", f"{self.name}-{uuid.uuid4().hex[:6]}@%h",
              "--loglevel=INFO"],
             cwd=ROOT, env=self.env, stdout=self._log, stderr=subprocess.STDOUT,
