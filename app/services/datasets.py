@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import hashlib
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -127,15 +128,42 @@ def estimation_options(values: dict[str, Any]) -> Any:
                 field="estimation.weights", value=weights)
         merged["weights"] = {**defaults.weights, **weights}
     for name, value in merged.items():
-        default = fields[name]
-        if isinstance(default, int) and not (isinstance(value, int) and not isinstance(
-                value, bool) and value >= 1):
-            raise ValidationError("must be an integer >= 1", field=f"estimation.{name}",
-                                  value=value)
-        if isinstance(default, float) and not (_number(value) and value >= 0):
-            raise ValidationError("must be a number >= 0", field=f"estimation.{name}",
-                                  value=value)
+        if name != "weights":
+            merged[name] = _checked_option(name, value, fields[name])
     return EstimationOptions(**merged)
+
+
+#: Estimation options that must be at least 1 (the other counts may be 0: that stage is off).
+_AT_LEAST_ONE = ("init_iterations", "track_iterations", "refine_iterations", "key_frames",
+                 "chunk", "threads", "nn_every")
+
+
+def _checked_option(name: str, value: Any, default: Any) -> Any:
+    """One estimation option checked against the type of its default; the value to use."""
+    from clothlayer.errors import ValidationError
+
+    field = f"estimation.{name}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ValidationError("must be true or false", field=field, value=value)
+        return value
+    if isinstance(default, int):
+        low = 1 if name in _AT_LEAST_ONE else 0
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
+            raise ValidationError(f"must be an integer >= {low}", field=field, value=value)
+        return value
+    if isinstance(default, tuple):  # init_yaw_offsets: degrees
+        if not (isinstance(value, list | tuple) and 1 <= len(value) <= 12
+                and all(_number(v) and math.isfinite(v) and abs(v) <= 180 for v in value)):
+            raise ValidationError("must be a list of 1 to 12 angles in [-180, 180] degrees",
+                                  field=field, value=value)
+        return tuple(float(v) for v in value)
+    # floats, and the optional rates whose default is None
+    if value is None and default is None:
+        return value
+    if not (_number(value) and math.isfinite(value) and value >= 0):
+        raise ValidationError("must be a number >= 0", field=field, value=value)
+    return float(value)
 
 
 def _number(value: Any) -> bool:

@@ -119,6 +119,10 @@ def test_unknown_estimation_options_are_refused_before_queueing(
             ({"estimation": {"init_iterationz": 3}}, "estimation.init_iterationz"),
             ({"estimation": {"track_iterations": 0}}, "estimation.track_iterations"),
             ({"estimation": {"weights": {"outsidee": 1.0}}}, "estimation.weights"),
+            ({"estimation": {"normal_check": 1}}, "estimation.normal_check"),
+            ({"estimation": {"init_yaw_offsets": [0, 400]}}, "estimation.init_yaw_offsets"),
+            ({"estimation": {"smooth_learning_rate": "fast"}},
+             "estimation.smooth_learning_rate"),
             ({"body_model": "smpl:neutral"}, "body_model"),
         ):
             r = c.post(f"/v1/datasets/{ds['id']}/sequences",

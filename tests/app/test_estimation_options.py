@@ -1,0 +1,38 @@
+"""Estimation options from a request: typed by their defaults, refused by name."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from app.services.datasets import estimation_options
+from clothlayer.errors import ValidationError
+
+
+def test_options_are_converted_and_stages_can_be_switched_off() -> None:
+    o = estimation_options({"anchor_iterations": 0, "contain_iterations": 0,
+                            "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
+                            "smooth_learning_rate": None, "weights": {"outside": 40}})
+    assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
+    assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
+    assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
+
+
+@pytest.mark.parametrize(("values", "field"), [
+    ({"track_iterations": 0}, "estimation.track_iterations"),
+    ({"anchor_iterations": -1}, "estimation.anchor_iterations"),
+    ({"anchor_iterations": True}, "estimation.anchor_iterations"),
+    ({"normal_check": "yes"}, "estimation.normal_check"),
+    ({"init_yaw_offsets": []}, "estimation.init_yaw_offsets"),
+    ({"init_yaw_offsets": [0, float("nan")]}, "estimation.init_yaw_offsets"),
+    ({"learning_rate": float("inf")}, "estimation.learning_rate"),
+    ({"track_learning_rate": "fast"}, "estimation.track_learning_rate"),
+    ({"smooth_learning_rate": -0.1}, "estimation.smooth_learning_rate"),
+    ({"weights": {"outside": -1}}, "estimation.weights"),
+    ({"bogus": 1}, "estimation.bogus"),
+])
+def test_bad_options_are_refused_by_name(values: dict[str, Any], field: str) -> None:
+    with pytest.raises(ValidationError) as info:
+        estimation_options(values)
+    assert info.value.field == field
