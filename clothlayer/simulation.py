@@ -550,8 +550,9 @@ def simulate_garment(
         Used in error messages.
     on_frame : callable(frame, n_frames), optional
         Called after every recorded frame is simulated and checked, with its 0-based index
-        and the number of recorded frames (preroll frames are not reported; without a preroll
-        frame 0, the skinned start, is reported before the first substep). For progress and
+        and the number of recorded frames; preroll frames come first with negative indices
+        (the last one is -1), so a caller can cancel during the preroll too; without a preroll
+        frame 0, the skinned start, is reported before the first substep. For progress and
         cancellation: an exception it raises propagates out of this function, which then
         returns nothing.
 
@@ -670,9 +671,11 @@ def simulate_garment(
                 qd[pinned] = pin_velocity
             solver.step(state_a, state_b, control, None, dt)
             state_a, state_b = state_b, state_a
-        if k < first_recorded:
-            continue
         f = k - first_recorded
+        if f < 0:  # the preroll: reported (negative), not recorded
+            if on_frame is not None:
+                on_frame(f, n_frames)
+            continue
         x = state_a.particle_q.numpy().astype(np.float64)
         _check_frame(x, f, edges, rest_lengths, lo_box, hi_box, name)
         out[f] = x

@@ -209,7 +209,8 @@ def simulate(ctx: JobContext) -> Recorder:
     def on_frame(case: str, frame: int, n_frames: int) -> None:
         # cancellation takes effect within a sequence; both calls are throttled (0.2 s)
         ctx.check()
-        ctx.progress("simulating", (index[case] + (frame + 1) / n_frames) / len(cases))
+        # (preroll frames come with negative indices: progress stays at the case's start)
+        ctx.progress("simulating", (index[case] + max(frame + 1, 0) / n_frames) / len(cases))
 
     # the varying groups are the regression inputs (as the CLI records them)
     groups = [g for g, n in (("material", len(materials)), ("fit", len(sizes))) if n > 1]

@@ -253,8 +253,19 @@ def test_on_frame_reports_every_recorded_frame_and_a_raise_stops_the_simulation(
 
     with pytest.raises(_Stop):
         simulate_garment(small_body, skirt, pose=pose[:8], translation=translation[:8], fps=FPS,
-                         substeps=2, iterations=1, preroll_frames=2, on_frame=stop_at_2)
-    assert calls == [(0, 8), (1, 8), (2, 8)]
+                         substeps=2, iterations=1, preroll_frames=3, on_frame=stop_at_2)
+    # the preroll's frames first, negative: a caller can stop there too
+    assert calls == [(-2, 8), (-1, 8), (0, 8), (1, 8), (2, 8)]
+    calls.clear()
+
+    def stop_in_preroll(frame: int, n_frames: int) -> None:
+        calls.append((frame, n_frames))
+        raise _Stop
+
+    with pytest.raises(_Stop):
+        simulate_garment(small_body, skirt, pose=pose[:8], translation=translation[:8], fps=FPS,
+                         substeps=2, iterations=1, preroll_frames=3, on_frame=stop_in_preroll)
+    assert calls == [(-2, 8)]
 
     # through simulate_dataset: the case's name in front; without a preroll frame 0 comes first
     seen: list[tuple[str, int, int]] = []
