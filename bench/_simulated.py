@@ -4,8 +4,9 @@ Cache: every simulated dataset is stored as a bundle (``clothlayer.formats.write
 its simulation reports as JSON under ``${CLOTHLAYER_CACHE_DIR:-~/.cache/clothlayer}/simulated/
 <key>/``; the key hashes every setting that changes the simulation: the garment's arrays and
 size, materials, body shape, the motion arrays, frames, fps, substeps, iterations, preroll, the
-solver constants of ``clothlayer.simulation``, the newton and warp versions and
-:data:`CACHE_VERSION` (bump it after a change of the simulation code itself). An entry is
+solver constants of ``clothlayer.simulation``, the newton and warp versions, a digest of the
+simulation and garment code (:data:`SIMULATION_SOURCES`: a change there re-simulates) and
+:data:`CACHE_VERSION` (bump it for any other reason to re-simulate). An entry is
 written into a temporary folder and renamed into place, so a folder under its key is always
 complete.
 """
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import source_digest
 
 from clothlayer.body.anny_model import AnnyBody
 from clothlayer.body.skinning import skin
@@ -43,6 +45,10 @@ from clothlayer.typed import FloatArray
 #: Bump to invalidate every cached simulation (e.g. after a solver change newton's version
 #: does not show).
 CACHE_VERSION = 1
+#: The library code a simulation's result depends on (part of the cache key).
+SIMULATION_SOURCES = ("clothlayer/simulation.py", "clothlayer/garments.py",
+                      "clothlayer/garment_sizes.py", "clothlayer/body/anny_model.py",
+                      "clothlayer/body/skinning.py")
 
 
 def cache_root() -> Path:
@@ -94,7 +100,7 @@ def simulation_settings(
 ) -> dict[str, Any]:
     """Every setting that changes a simulated dataset, as JSON-ready data."""
     return {
-        "cache_version": CACHE_VERSION,
+        "cache_version": CACHE_VERSION, "code": source_digest(*SIMULATION_SOURCES),
         "newton": _version("newton"), "warp": _version("warp-lang"),
         "body": body.name,
         "shape": dict(zip(body.shape_names, body.shape_vector(shape), strict=True)),
