@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import statistics
@@ -16,9 +17,15 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("CLOTHLAYER_SHARED_DIR", REPO.parent / "shared"))
 
 
+#: The modules whose code decides a body estimate (part of the estimation caches' keys).
+ESTIMATION_SOURCES = ("clothlayer/estimation.py", "clothlayer/body/anny_model.py")
+
+
+@functools.cache
 def source_digest(*modules: str) -> str:
     """Short SHA-256 of library modules' source (``"clothlayer/estimation.py"``, ...): part of
-    a result cache's key, so a cached result is recomputed when the code behind it changes."""
+    a result cache's key, so a cached result is recomputed when the code behind it changes.
+    Read once per process: the digest is of the code the run imported at its start."""
     h = hashlib.sha256()
     for m in modules:
         h.update((REPO / m).read_bytes())

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, SHARED, source_digest
+from _common import ESTIMATION_SOURCES, REPO, SHARED, source_digest
 
 from clothlayer.features import moving_average
 from clothlayer.typed import FloatArray, IntArray
@@ -56,10 +56,6 @@ def read_crane(frames: int | None) -> tuple[Any, str, float]:
     if frames is not None:
         seq = seq.with_vertices(seq.vertices[:frames])
     return seq, message, time.perf_counter() - t0
-
-
-#: The modules whose code decides the estimate (the cache is recomputed when they change).
-ESTIMATION_SOURCES = ("clothlayer/estimation.py", "clothlayer/body/anny_model.py")
 
 
 def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[str, Any]:

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import REPO, SHARED, source_digest
+from _common import ESTIMATION_SOURCES, REPO, SHARED, source_digest
 
 from clothlayer.typed import FloatArray
 
@@ -540,7 +540,7 @@ def main(argv: list[str] | None = None) -> int:
     category = {g: "wide" if m["mean_mm"] > WIDE_MEAN_MM else "tight"
                 for g, m in measures.items()}
     key = json.dumps({"options": repr(options), "topology": args.topology,
-                      "code": source_digest("clothlayer/estimation.py", "clothlayer/known_truth.py",
+                      "code": source_digest(*ESTIMATION_SOURCES, "clothlayer/known_truth.py",
                                             "clothlayer/synthetic.py", "clothlayer/bvh.py"),
                       "frames": args.frames, "step": args.step, "start": args.start})
 

@@ -339,21 +339,16 @@ class _Objective:
         self.bone_index = torch.tensor(self.bones)
         self.root_index = torch.tensor([0])
         self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
-        faces = np.asarray(body.faces, dtype=np.int64)
-        self.faces = torch.from_numpy(faces)
+        self.faces = torch.from_numpy(np.asarray(body.faces, dtype=np.int64))
+        #: +1 or -1: makes the body's face winding give outward normals (as
+        #: :func:`vertex_normals` orients them on the rest pose)
+        self.normal_sign = 1.0
         rest_v = body.posed_vertices({}, *body.zero_pose(1))
-        #: +1 or -1: makes the body's face winding give outward normals
-        self.normal_sign = float(np.sign(np.einsum(
-            "vk,vk->", rest_v[0] - rest_v[0].mean(0), self._normals_np(rest_v[0], faces))) or 1.0)
+        wound = self.body_normals(torch.from_numpy(rest_v))[0].numpy()
+        outward = vertex_normals(rest_v, body.faces)[0]
+        self.normal_sign = float(np.sign(np.einsum("vk,vk->", wound, outward)) or 1.0)
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
         self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any]] | None = None
-
-    @staticmethod
-    def _normals_np(v: FloatArray, faces: IntArray) -> FloatArray:
-        fn = np.cross(v[faces[:, 1]] - v[faces[:, 0]], v[faces[:, 2]] - v[faces[:, 0]])
-        out = np.zeros_like(v)
-        np.add.at(out, faces.ravel(), np.repeat(fn, 3, axis=0))
-        return out
 
     def body_normals(self, verts: Any) -> Any:
         """Outward unit vertex normals ``(B, V, 3)`` of posed body vertices (no gradient)."""

@@ -41,7 +41,6 @@ def refresh_gauges(runtime: Any) -> None:
     from app.services.jobs import KIND_QUEUES
 
     depth: dict[str, int] = dict.fromkeys(KIND_QUEUES.values(), 0)
-
     for (kind, state), n in counts.items():
         metrics.JOBS_BY_STATE.labels(kind=kind, state=state).set(n)
         if state == "queued":

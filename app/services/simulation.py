@@ -87,7 +87,6 @@ def _check_window(n_frames: int, fps: float, start: int, frames: int, clip_frame
 def _motion_params(session: Session, scope: Scope, settings: Settings, motion: WalkMotion
                    ) -> dict[str, Any]:
     """The job's ``motion`` parameters; a BVH clip is checked first (upload, file, window)."""
-
     from clothlayer.bvh import parse_bvh, resampled_length
     from clothlayer.errors import ClothlayerError, ValidationError
 
