@@ -43,6 +43,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ESTIMATION_SOURCES, REPO, SHARED, source_digest
 
+from clothlayer.estimation import FITTED_BONES
 from clothlayer.typed import FloatArray
 
 GARMENT_DIR = SHARED / "data/garments/makehuman"
@@ -172,11 +173,13 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
              args: argparse.Namespace, masks: dict[str, Any]) -> dict[str, Any]:
     """Generate, dress, estimate and score one sequence."""
     from clothlayer.estimation import estimate_body, facing_candidates
-    from clothlayer.known_truth import dressed_capture, joint_positions
+    from clothlayer.known_truth import dressed_capture, joint_positions, truth_outside
 
     seq, binding, gbody = build_case(garment, clip, body, full_body, args.frames, args.step,
                                      args.start)
     capture = dressed_capture(seq, body)
+    raw_outside = truth_outside(dressed_capture(seq, body, resolve=False))
+    resolved_outside = truth_outside(capture)
     log(f"{seq.name}: {capture.clothing.n_frames} frames, {binding.n_vertices} garment + "
         f"{capture.clothing.n_vertices - binding.n_vertices} skin vertices")
     est = estimate_body(capture.clothing, body, options, progress=lambda s: log(f"  {s}"))
@@ -202,6 +205,8 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
         "vertex_mm_worst_frame": float(err.mean(1).max()),
         "vertex_mm_per_frame": [float(x) for x in err.mean(1)],
         "joint_mm": float(jerr.mean()), "joint_mm_fitted": float(jerr[:, fitted].mean()),
+        "truth_outside_raw": [float(raw_outside.mean()), float(raw_outside.max())],
+        "truth_outside": [float(resolved_outside.mean()), float(resolved_outside.max())],
         "outside_mean": float(est.outside_fraction.mean()),
         "outside_worst": float(est.outside_fraction.max()),
         "seconds": float(est.seconds), "s_per_frame": float(est.seconds / len(err)),
@@ -307,16 +312,21 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "so they get only the spine-bend wrinkles).",
         "- **Capture**: `dressed_capture` - the garment plus the true body pushed out 4 mm where "
         "the garment does not cover it (it works on a garment of another topology: the garment "
-        "sequence is in world space).",
+        "sequence is in world space). Garments are bound to the body by skinning, so a pose "
+        "folds them through it; as real cloth rests on the actor, garment vertices inside the "
+        "true body are pushed out to 4 mm first (`resolve_penetration`), and only skin inside "
+        "the garment is hidden (a hand hanging beside the trousers stays in the capture; before "
+        "this, any skin within 3 cm of the garment was removed, arms beside a top included). "
+        "*Truth inside the capture* below measures what is left.",
         "- **Estimation**: `estimate_body` with the crane report's options: "
         + ", ".join(f"`{k}={v}`" for k, v in est_opts.items() if k != "weights")
         + "; weights " + ", ".join(f"`{k}={v}`" for k, v in est_opts["weights"].items()) + ".",
         f"- **Metrics**: vertex error = mean over frames and all {body.n_vertices} body vertices "
         "of the distance to the true body; joint error = mean over frames of the distance of "
         f"every bone head ({body.n_joints} joints, fingers and toes included; the column "
-        "*20 fitted* is over the bones the estimation fits); outside = share of non-hand body "
-        "vertices more than 5 mm outside the clothing (the estimate's own measure), mean and "
-        "worst frame.",
+        f"*{len(FITTED_BONES)} fitted* is over the bones the estimation fits); outside = share "
+        "of non-hand body vertices more than 5 mm outside the clothing (the estimate's own "
+        "measure), mean and worst frame.",
         "",
         "## Garments: tight or wide",
         "",
@@ -334,7 +344,7 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "## Results per sequence",
         "",
         "| garment | motion | frames | category | vertex mm | joint mm (all) | joint mm "
-        "(20 fitted) | outside mean % | outside worst % | s / frame | target |",
+        f"({len(FITTED_BONES)} fitted) | outside mean % | outside worst % | s / frame | target |",
         "|---|---|---:|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in results:
@@ -391,6 +401,26 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
     lines = [
         "",
         "## Diagnosis",
+        "",
+        "### Truth inside the capture",
+        "",
+        "Share of the true body's vertices more than 5 mm outside the capture's clothing, by the "
+        "estimator's own measure (`known_truth.truth_outside`: nearest clothing vertex, its "
+        "normal, the normal check), mean and worst frame: with the garment as its skinning "
+        "binding poses it, and after `resolve_penetration` (what the estimation sees). The "
+        "estimation's outside penalty is strong; wherever the truth itself is outside, the "
+        "optimum moves away from the truth.",
+        "",
+        "| garment | motion | as bound: mean % | worst % | resolved: mean % | worst % |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in results:
+        if "truth_outside" not in r:
+            continue
+        raw, res = r["truth_outside_raw"], r["truth_outside"]
+        lines.append(f"| {r['garment']} | {r['clip']} | {100 * raw[0]:.2f} | {100 * raw[1]:.2f} "
+                     f"| {100 * res[0]:.2f} | {100 * res[1]:.2f} |")
+    lines += [
         "",
         "### Where the error is: body regions",
         "",

@@ -4,18 +4,24 @@ A capture stage sees the whole dressed actor: garment where there is one, tight 
 skin elsewhere. :func:`dressed_capture` builds that surface from a generated sequence (its
 garment plus the true body pushed out by a few millimetres wherever the garment does not
 cover it), so an estimate can be scored against the body that made it.
+
+A garment bound to the body by skinning (MakeHuman's ``.mhclo`` offsets, the procedural
+garments) passes through the body where a pose folds it: under the CMU clips' arms-down poses
+2-3 % of the true body lies more than 5 mm outside the garment, up to 48 mm (sleeves and waist).
+Real cloth rests on the actor, never inside, so :func:`resolve_penetration` pushes such garment
+vertices back out before the capture is assembled; :func:`truth_outside` measures what is left.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from clothlayer.body.anny_model import AnnyBody
 from clothlayer.sequence import BodySequence, MeshSequence, Sequence
-from clothlayer.typed import FloatArray
+from clothlayer.typed import FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -28,15 +34,83 @@ class DressedCapture:
         Garment plus uncovered skin, one topology.
     truth : BodySequence
     truth_vertices : (T, V, 3) float64
+    body_faces : (F, 3) int
+        The body model's faces (of ``truth_vertices``).
     """
 
     clothing: MeshSequence
     truth: BodySequence
     truth_vertices: FloatArray
+    body_faces: IntArray
+
+
+def resolve_penetration(garment: FloatArray, body_vertices: FloatArray,
+                        body_normals: FloatArray, *, clearance: float = 0.004,
+                        reach: float = 0.05, rounds: int = 3) -> FloatArray:
+    """Push garment vertices that lie inside the body (or closer than ``clearance``) out.
+
+    A garment vertex is tested against its nearest body vertex: its offset along that
+    vertex's outward normal below ``clearance`` moves it out along the normal to
+    ``clearance``. Only vertices within ``reach`` of the body are tested (the normal field of
+    a limb says nothing far from it); a few rounds settle vertices whose nearest body vertex
+    changes as they move. A body vertex merely outside the garment (an arm hanging beside a
+    top) is left alone: it is skin the capture sees (:func:`dressed_capture`).
+
+    Parameters
+    ----------
+    garment : (T, n, 3) float
+        Garment vertices per frame.
+    body_vertices, body_normals : (T, V, 3) float
+        The body and its outward unit vertex normals.
+    clearance, reach : float
+        Metres.
+    rounds : int
+
+    Returns
+    -------
+    (T, n, 3) float64
+        The garment, moved where it was inside the body.
+    """
+    out = np.array(garment, dtype=np.float64, copy=True)
+    for t in range(len(out)):  # one KD-tree per frame
+        tree = cKDTree(body_vertices[t])
+        for _ in range(rounds):
+            dist, idx = tree.query(out[t])
+            n = body_normals[t][idx]
+            depth = clearance - np.einsum("vk,vk->v", out[t] - body_vertices[t][idx], n)
+            move = (depth > 0) & (dist < reach)
+            if not move.any():
+                break
+            out[t][move] += depth[move, None] * n[move]
+    return out
+
+
+def truth_outside(capture: DressedCapture, normals: FloatArray | None = None,
+                  threshold: float = 0.005) -> FloatArray:
+    """Per frame, the share of true-body vertices outside the capture's clothing, ``(T,)``.
+
+    The estimator's own measure (:func:`clothlayer.estimation.outside_report`), including its
+    normal check: a body vertex whose normal disagrees with its nearest clothing vertex's is
+    not counted (it found another surface).
+    """
+    from clothlayer.estimation import vertex_normals
+
+    cloth = capture.clothing.vertices
+    c_n = vertex_normals(cloth, capture.clothing.faces) if normals is None else normals
+    v = capture.truth_vertices
+    faces = capture.body_faces
+    b_n = vertex_normals(v, faces)
+    frac = np.empty(len(v))
+    for t in range(len(v)):  # one KD-tree per frame
+        _, idx = cKDTree(cloth[t]).query(v[t])
+        s = np.einsum("vk,vk->v", v[t] - cloth[t][idx], c_n[t][idx])
+        agree = np.einsum("vk,vk->v", b_n[t], c_n[t][idx]) > 0
+        frac[t] = float(((s > threshold) & agree).mean())
+    return frac
 
 
 def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 0.004,
-                    cover_radius: float = 0.03) -> DressedCapture:
+                    cover_radius: float = 0.03, resolve: bool = True) -> DressedCapture:
     """Combine a generated garment with the uncovered part of its (known) body.
 
     Parameters
@@ -50,6 +124,8 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
     cover_radius : float
         A body vertex whose nearest garment vertex on frame 0 is closer than this, or which
         lies inside the garment, is hidden by the garment.
+    resolve : bool
+        Push garment vertices inside the body out first (:func:`resolve_penetration`).
     """
     from clothlayer.estimation import vertex_normals
 
@@ -59,13 +135,19 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
     normals = vertex_normals(verts, body.faces)
     skin = verts + skin_offset * normals
     garment = sequence.clothing
+    if resolve:
+        garment = replace(garment, vertices=resolve_penetration(
+            garment.vertices, verts, normals, clearance=skin_offset))
     g_normals = vertex_normals(garment.vertices, garment.faces)
     dist, idx = cKDTree(garment.vertices[0]).query(verts[0])
     inside = np.einsum("vk,vk->v", verts[0] - garment.vertices[0][idx], g_normals[0][idx]) < 0
-    # inside a garment's normal field only counts near it (an open skirt's plane extends far)
-    hidden = (dist < cover_radius) | (inside & (dist < 0.25)
-                                      & (verts[0, :, 2] <= garment.vertices[0, :, 2].max())
-                                      & (verts[0, :, 2] >= garment.vertices[0, :, 2].min()))
+    # only skin inside the garment is hidden (a hand hanging beside the trousers stays
+    # visible), and inside a garment's normal field only counts near it (an open skirt's
+    # plane extends far)
+    hidden = inside & ((dist < cover_radius)
+                       | ((dist < 0.25)
+                          & (verts[0, :, 2] <= garment.vertices[0, :, 2].max())
+                          & (verts[0, :, 2] >= garment.vertices[0, :, 2].min())))
     keep_faces = ~hidden[body.faces].any(axis=1)
     used = np.unique(body.faces[keep_faces])
     remap = -np.ones(body.n_vertices, dtype=np.int64)
@@ -73,7 +155,7 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
     faces = np.concatenate([remap[body.faces[keep_faces]], garment.faces + len(used)])
     vertices = np.concatenate([skin[:, used], garment.vertices], axis=1)
     clothing = MeshSequence(vertices, faces, fps=garment.fps, source=f"{sequence.name}+skin")
-    return DressedCapture(clothing, truth, verts)
+    return DressedCapture(clothing, truth, verts, np.asarray(body.faces))
 
 
 def joint_positions(body: AnnyBody, shape: dict[str, float], pose: FloatArray,
