@@ -7,9 +7,10 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
 - **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
   see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
   (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
-  turned by ±20° (:func:`facing_candidates`), get a global and a first pose fit, and the
-  lowest loss wins; the root starts at the clothing's horizontal centre with the soles on
-  the clothing's lowest point.
+  turned by ±20° (:func:`facing_candidates`), get a global and a first pose fit without the
+  arms, and the lowest loss wins; the root starts at the clothing's horizontal centre with
+  the soles on the clothing's lowest point. Then each arm is moved onto the clothing the
+  rest of the body leaves unexplained (:func:`_place_arms`).
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
@@ -29,7 +30,9 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   anchors (body vertices embedded in the clothing at frame 0); then the shape fitted jointly on key
   frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
   with the temporal term, and a containment pass that refits the chunks whose worst frame
-  still pokes out with a stronger outside penalty.
+  still pokes out with a stronger outside penalty. Every Adam stage hands on the lowest-loss
+  iterate it saw, not its last one (the objective is piecewise in its correspondences, and
+  Adam started at a good point can climb out of it).
 
 The loops here run over optimisation iterations and over tracked frames (each frame starts
 from the last): both inherent. Everything inside an iteration is batched over frames and
@@ -54,7 +57,7 @@ from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 #: Bones fitted (the rest keep Anny's standard pose): the ones that move a body's silhouette.
 FITTED_BONES = (
-    "root", "spine05", "spine03", "spine01", "neck01", "head",
+    "root", "spine05", "spine03", "spine01", "neck01", "neck02", "head",
     "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R", "lowerleg01.R", "foot.R",
     "clavicle.L", "upperarm01.L", "lowerarm01.L", "wrist.L",
     "clavicle.R", "upperarm01.R", "lowerarm01.R", "wrist.R",
@@ -71,6 +74,7 @@ JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, fl
     "spine03": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
     "spine01": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
     "neck01": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
+    "neck02": ((-0.9, -0.4, -0.8), (0.9, 0.4, 0.8)),
     "head": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
     "upperleg01.L": ((-2.0, -0.65, -0.7), (0.8, 0.9, 0.7)),
     "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.65, 0.7)),
@@ -89,8 +93,18 @@ JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, fl
 }
 
 #: Pose-prior weight per bone (spine and neck stiffer: they otherwise absorb fitting error).
-_PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, "head": 3.0,
+_PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, "neck02": 3.0,
+                 "head": 3.0,
                  "clavicle.L": 4.0, "clavicle.R": 4.0, "wrist.L": 1.0, "wrist.R": 1.0}
+
+#: Vertices whose dominant skinning bone starts with one of these belong to an arm (its side
+#: is the bone name's last letter); :func:`_place_arms` fits them apart from the rest.
+_ARM_BONES = ("clavicle", "shoulder", "upperarm", "lowerarm", "wrist", "finger", "metacarpal")
+#: The arm placement covers clothing above the hips less this share of the body's height
+#: (mid-thigh: a hanging hand, not a skirt's hem).
+_ARM_FLOOR = 0.15
+#: The bones :func:`_place_arms` moves, per side.
+_ARM_FITTED = ("clavicle", "upperarm01", "lowerarm01", "wrist")
 
 #: A body vertex further than this outside the clothing counts as "outside" in the report.
 OUTSIDE_REPORT_M = 0.005
@@ -166,6 +180,15 @@ class EstimationOptions:
         Drop a body vertex from the outside and tight terms while its outward normal and its
         nearest clothing vertex's disagree (it found the wrong surface, e.g. the inner side
         of a forearm held against the chest, and would count as outside).
+    arm_iterations : int
+        Adam steps of the arm placement at frame 0 (0: off, and the facing candidates are
+        fitted with the arms). On: the facing candidates are fitted without the arm vertices
+        in the body-side terms, then each arm is moved to cover the clothing the rest of the
+        body leaves unexplained (:func:`_place_arms`). From the rest pose's A the outside
+        penalty pushes hanging or bent arms into the torso, where nothing sees them
+        (known-truth report: shirt under a CMU clip 78.9 -> 30.3 mm over 8 frames).
+    arm_sigma : float
+        Metres: scale of the saturating distance the arm placement minimises.
     """
 
     init_iterations: int = 120
@@ -193,6 +216,8 @@ class EstimationOptions:
     contain_rounds: int = 2
     init_yaw_offsets: tuple[float, ...] = (-20.0, 0.0, 20.0)
     normal_check: bool = True
+    arm_iterations: int = 100
+    arm_sigma: float = 0.08
 
 
 @dataclass(frozen=True)
@@ -533,24 +558,30 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
     if not fit_shape:
         with torch.no_grad():
             fixed_rest = objective.rest(s)
-    for _ in range(iterations):
+    # the lowest loss seen wins, not the last iterate: the objective is piecewise (nearest
+    # neighbours, the normal check switch vertices in and out), and Adam started at a good
+    # point can climb out of it (from the true pose of a known-truth capture at 1.39 to 2.4-4.0
+    # at the default rate, 16-31 mm away)
+    best: tuple[float, Any, Any, Any] | None = None
+    for step in range(iterations + 1):
         opt.zero_grad()
         t = t_dm / 10.0
         p_use = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
         rest = fixed_rest if fixed_rest is not None else objective.rest(s)
         loss, _ = objective(frames, p_use, t, s, rest, fixed_before=fixed, temporal=temporal)
+        loss_value = float(loss.detach())
+        if np.isfinite(loss_value) and (best is None or loss_value < best[0]):
+            best = (loss_value, p_use.detach().clone(), t.detach().clone(), s.detach().clone())
+        if step == iterations:  # the last evaluation scores the final step only
+            break
         loss.backward()  # type: ignore[no-untyped-call]
         opt.step()
         sched.step()
-        loss_value = float(loss.detach())
-    with torch.no_grad():
-        t = t_dm / 10.0
-        p_out = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
-        objective.nn_cache = None
-        final, _ = objective(frames, p_out, t, s, objective.rest(s), fixed_before=fixed,
-                             temporal=temporal)
-    return (p_out.detach().numpy().copy(), t.detach().numpy().copy(),
-            s.detach().numpy().copy(), float(final) if np.isfinite(float(final)) else loss_value)
+    if best is None:  # every evaluation was not finite: hand the start back
+        return (np.array(pose, dtype=np.float64), np.array(trans, dtype=np.float64),
+                np.array(logits, dtype=np.float64), loss_value)
+    loss_value, p_out, t_out, s_out = best
+    return (p_out.numpy().copy(), t_out.numpy().copy(), s_out.numpy().copy(), loss_value)
 
 
 @dataclass(frozen=True)
@@ -634,6 +665,113 @@ def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: Fl
 
     opt.step(closure)  # type: ignore[no-untyped-call]
     return p.detach().numpy()[0].copy(), t.detach().numpy()[0].copy()
+
+
+def _arm_sides(body: AnnyBody) -> FloatArray:
+    """Per body vertex: +1 on the left arm, -1 on the right arm, 0 elsewhere, ``(V,)``."""
+    dominant = [body.joint_names[j]
+                for j in np.asarray(body.skinning_weights.argmax(axis=1)).ravel()]
+    return np.array([(1.0 if n.endswith(".L") else -1.0) if n.startswith(_ARM_BONES) else 0.0
+                     for n in dominant])
+
+
+def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
+                logits: FloatArray, iterations: int, lr: float,
+                ) -> tuple[FloatArray, list[str]]:
+    """Move each arm of frame 0 onto the clothing the rest of the body does not explain.
+
+    A clothing vertex is *explained* when a non-arm body vertex lies within 4 cm of it with
+    a normal that agrees (cosine > 0.3): the underside of a forearm resting on the belly, or
+    the inner side of an arm hanging beside the torso, faces the torso and is not. The
+    unexplained vertices above mid-thigh (the body's hip height less 15 % of its height) are
+    split by side of the body (the axis through the two arms' centroids); each arm's
+    clavicle, upper arm, forearm and wrist are fitted by Adam to cover its side's vertices:
+    the mean of ``d^2 / (d^2 + arm_sigma^2)`` over them, d the distance to the nearest
+    vertex of the arm, plus the joint limits of those bones and a uniform pose prior (not
+    the objective's stiffer clavicle prior, which keeps the clavicle from absorbing fitting
+    error later: here it must reach a shrug; known-truth shirt under a CMU clip 53.8 mm with
+    the stiff prior, 30.3 without). The torso, legs and root stay where they are.
+
+    Parameters
+    ----------
+    pose : (1, J', 3) float
+        Frame 0's fitted-bone rotation vectors.
+    trans : (1, 3) float
+    logits : (S,) float
+        The shape (fixed here).
+    iterations : int
+    lr : float
+
+    Returns
+    -------
+    pose : (1, J', 3) float64
+    log : list of str
+    """
+    import torch
+    from scipy.spatial import cKDTree
+
+    o = objective.options
+    body = objective.body
+    names = [body.joint_names[j] for j in objective.bones]
+    side = _arm_sides(body)
+    with torch.no_grad():
+        rest = objective.rest(torch.from_numpy(logits))
+        posed = objective.vertices(torch.from_numpy(pose), torch.from_numpy(trans), rest)
+        body_n = objective.body_normals(posed)[0].numpy()
+    verts = posed[0].numpy()
+    cloth = objective.cloth_np[0]
+    cloth_n = objective.normals[0].numpy()
+    rest_of_body = np.flatnonzero(side == 0)
+    dist, idx = cKDTree(verts[rest_of_body]).query(cloth)
+    agree = np.einsum("vk,vk->v", cloth_n, body_n[rest_of_body[idx]]) > 0.3
+    dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+    legs = np.isin(dominant, [body.joint_names.index(n) for n in body.joint_names
+                              if n.startswith(("pelvis", "upperleg", "lowerleg"))])
+    # near the torso the clothing is tight; over the legs it may be a skirt, explained by
+    # the legs as far as it flares (a hand beside a thigh faces it: not explained)
+    explained = agree & ((dist < 0.04) | (legs[rest_of_body[idx]] & (dist < 0.3)))
+    left, right = verts[side > 0].mean(0), verts[side < 0].mean(0)
+    across = (left - right) * np.array([1.0, 1.0, 0.0])
+    across /= max(float(np.linalg.norm(across)), 1e-9)
+    cloth_side = np.where((cloth - (left + right) / 2) @ across > 0, 1.0, -1.0)
+    hips = np.isin(dominant, [body.joint_names.index(n) for n in body.joint_names
+                              if n.startswith(("pelvis", "upperleg01"))])
+    floor = float(verts[hips, 2].mean() - _ARM_FLOOR * np.ptp(verts[:, 2]))
+    out = np.array(pose, dtype=np.float64)
+    log = []
+    w = o.weights
+    for sign, letter in ((1.0, "L"), (-1.0, "R")):
+        target = cloth[~explained & (cloth[:, 2] > floor) & (cloth_side == sign)]
+        if len(target) < 10:
+            log.append(f"arms: {letter}: {len(target)} unexplained clothing vertices, "
+                       "left as fitted")
+            continue
+        arm = torch.from_numpy(np.flatnonzero(side == sign))
+        cols = [names.index(f"{b}.{letter}") for b in _ARM_FITTED]
+        q = torch.tensor(out[0, cols], dtype=torch.float64, requires_grad=True)
+        opt = torch.optim.Adam([q], lr=lr)
+        goal = torch.from_numpy(target)
+        base = torch.from_numpy(out)
+        t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
+        low, high = objective.low[cols], objective.high[cols]
+        first = last = float("nan")
+        for _ in range(iterations):  # Adam steps: inherent
+            opt.zero_grad()
+            full = base.index_copy(1, torch.tensor(cols), q[None])
+            v = objective.vertices(full, t, rest)[0, arm]
+            near = torch.from_numpy(cKDTree(v.detach().numpy()).query(target)[1])
+            d2 = ((goal - v[near]) ** 2).sum(-1)
+            cover = (d2 / (d2 + o.arm_sigma**2)).mean()
+            loss = (cover + w["prior"] * (q**2).sum()
+                    + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+            last = float(cover.detach())
+            first = last if np.isnan(first) else first
+        out[0, cols] = q.detach().numpy()
+        log.append(f"arms: {letter}: {len(target)} unexplained clothing vertices, cover "
+                   f"{first:.3f} -> {last:.3f}")
+    return out, log
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -745,6 +883,10 @@ def estimate_body(
         #    strength and the shape is freed
         f0 = np.array([0])
         best: tuple[float, FloatArray, FloatArray, float] | None = None
+        all_weights = obj.vertex_weight
+        if o.arm_iterations > 0:  # the arms are placed after the facing: leave them out
+            obj.vertex_weight = all_weights * torch.from_numpy(
+                (_arm_sides(body) == 0).astype(np.float64))
         for yaw in facing_candidates(cloth[0], o.init_yaw_offsets):
             pose = np.zeros((1, n_b, 3))
             pose[0, 0, 2] = yaw
@@ -759,6 +901,11 @@ def estimate_body(
                 best = (loss, p, t, float(yaw))
         assert best is not None
         _, p0, t0, yaw_best = best
+        obj.vertex_weight = all_weights
+        if o.arm_iterations > 0:
+            p0, lines = _place_arms(obj, p0, t0, logits, o.arm_iterations, o.learning_rate)
+            for line in lines:
+                say(line)
         obj.outside_scale = 1.0
         p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
                                 fit_shape=False, lr=o.learning_rate)

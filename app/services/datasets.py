@@ -136,6 +136,8 @@ def estimation_options(values: dict[str, Any]) -> Any:
 #: Estimation options that must be at least 1 (the other counts may be 0: that stage is off).
 _AT_LEAST_ONE = ("init_iterations", "track_iterations", "refine_iterations", "key_frames",
                  "chunk", "threads", "nn_every")
+#: Estimation options that must be above 0 (scales that divide).
+_POSITIVE = ("arm_sigma",)
 
 
 def _checked_option(name: str, value: Any, default: Any) -> Any:
@@ -161,6 +163,10 @@ def _checked_option(name: str, value: Any, default: Any) -> Any:
     # floats, and the optional rates whose default is None
     if value is None and default is None:
         return value
+    if name in _POSITIVE:
+        if not (_number(value) and math.isfinite(value) and value > 0):
+            raise ValidationError("must be a number > 0", field=field, value=value)
+        return float(value)
     if not (_number(value) and math.isfinite(value) and value >= 0):
         raise ValidationError("must be a number >= 0", field=field, value=value)
     return float(value)

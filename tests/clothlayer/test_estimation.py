@@ -102,3 +102,26 @@ def test_joint_limits_admit_the_cmu_clips(small_body, shared_dir) -> None:  # ty
             p = pose[:, names.index(bone)]
             excess = np.maximum(p - high, 0) + np.maximum(low - p, 0)
             assert excess.max() < 1e-9, (path.name, bone, p.min(0), p.max(0))
+
+
+def test_adam_never_ends_above_its_start(small_body) -> None:  # type: ignore[no-untyped-def]
+    """Started at the true body, a fitting stage keeps it (it used to climb out: the
+    objective is piecewise in its nearest neighbours)."""
+    from clothlayer.estimation import _adam, _hand_weight, _Objective
+
+    ds = generate_dataset(n_sequences=1, n_frames=1, topology="notoes_collapse10pc",
+                          garment="shirt")
+    capture = dressed_capture(ds.sequences[0], small_body)
+    cloth = capture.clothing.vertices
+    options = EstimationOptions()
+    obj = _Objective(small_body, cloth, vertex_normals(cloth, capture.clothing.faces), options,
+                     _hand_weight(small_body, options.hand_weight))
+    pose = capture.truth.pose[:1, obj.bones]
+    trans = capture.truth.translation[:1]
+    logits = np.zeros(len(small_body.shape_names))
+    _, _, _, start = _adam(obj, np.array([0]), pose, trans, logits, 0, fit_shape=False,
+                           lr=0.03)
+    p, t, _, end = _adam(obj, np.array([0]), pose, trans, logits, 40, fit_shape=False,
+                         lr=0.1)
+    assert end <= start
+    assert np.isfinite(p).all() and np.isfinite(t).all()
