@@ -560,8 +560,8 @@ def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: Floa
             fixed_rest = objective.rest(s)
     # the lowest loss seen wins, not the last iterate: the objective is piecewise (nearest
     # neighbours, the normal check switch vertices in and out), and Adam started at a good
-    # point can climb out of it (from the true pose of a known-truth capture at 1.39 to 2.4-4.0
-    # at the default rate, 16-31 mm away)
+    # point can climb out of it (from the true pose of a known-truth capture at loss 1.39 to
+    # 2.4-4.0 at the default rate, 28-31 mm away)
     best: tuple[float, Any, Any, Any] | None = None
     for step in range(iterations + 1):
         opt.zero_grad()

@@ -6,10 +6,12 @@ garment plus the true body pushed out by a few millimetres wherever the garment 
 cover it), so an estimate can be scored against the body that made it.
 
 A garment bound to the body by skinning (MakeHuman's ``.mhclo`` offsets, the procedural
-garments) passes through the body where a pose folds it: under the CMU clips' arms-down poses
-2-3 % of the true body lies more than 5 mm outside the garment, up to 48 mm (sleeves and waist).
-Real cloth rests on the actor, never inside, so :func:`resolve_penetration` pushes such garment
-vertices back out before the capture is assembled; :func:`truth_outside` measures what is left.
+garments) passes through the body where a pose folds it (under the CMU clips' poses up to 4 cm
+of the true body poke through). Real cloth rests on the actor, never inside, so
+:func:`resolve_penetration` pushes such garment vertices back out before the capture is
+assembled; :func:`truth_outside` measures how much of the truth still lies outside (the
+known-truth report prints it with and without the resolution: it helps on some sequences and
+not on others).
 """
 
 from __future__ import annotations
