@@ -186,7 +186,7 @@ class EstimationOptions:
         in the body-side terms, then each arm is moved to cover the clothing the rest of the
         body leaves unexplained (:func:`_place_arms`). From the rest pose's A the outside
         penalty pushes hanging or bent arms into the torso, where nothing sees them
-        (known-truth report: shirt under a CMU clip 78.9 -> 30.3 mm over 8 frames).
+        (known-truth report: the shirt under CMU clip 131_01, 82.8 -> 29.9 mm).
     arm_sigma : float
         Metres: scale of the saturating distance the arm placement minimises.
     """
@@ -680,9 +680,10 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
                 ) -> tuple[FloatArray, list[str]]:
     """Move each arm of frame 0 onto the clothing the rest of the body does not explain.
 
-    A clothing vertex is *explained* when a non-arm body vertex lies within 4 cm of it with
-    a normal that agrees (cosine > 0.3): the underside of a forearm resting on the belly, or
-    the inner side of an arm hanging beside the torso, faces the torso and is not. The
+    A clothing vertex is *explained* when its nearest non-arm body vertex lies within 4 cm
+    of it (30 cm if it is a leg's: a skirt flares) with a normal that agrees (cosine > 0.3):
+    the underside of a forearm resting on the belly, or the inner side of an arm hanging
+    beside the torso, faces the torso and is not. The
     unexplained vertices above mid-thigh (the body's hip height less 15 % of its height) are
     split by side of the body (the axis through the two arms' centroids); each arm's
     clavicle, upper arm, forearm and wrist are fitted by Adam to cover its side's vertices:
