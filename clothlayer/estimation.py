@@ -667,16 +667,20 @@ def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: Fl
     return p.detach().numpy()[0].copy(), t.detach().numpy()[0].copy()
 
 
-def _arm_sides(body: AnnyBody) -> FloatArray:
+def _dominant_bones(body: AnnyBody) -> list[str]:
+    """Per body vertex, the name of the bone with the largest skinning weight."""
+    return [body.joint_names[j]
+            for j in np.asarray(body.skinning_weights.argmax(axis=1)).ravel()]
+
+
+def _arm_sides(dominant: list[str]) -> FloatArray:
     """Per body vertex: +1 on the left arm, -1 on the right arm, 0 elsewhere, ``(V,)``."""
-    dominant = [body.joint_names[j]
-                for j in np.asarray(body.skinning_weights.argmax(axis=1)).ravel()]
     return np.array([(1.0 if n.endswith(".L") else -1.0) if n.startswith(_ARM_BONES) else 0.0
                      for n in dominant])
 
 
 def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
-                logits: FloatArray, iterations: int, lr: float,
+                logits: FloatArray, dominant: list[str], iterations: int, lr: float,
                 ) -> tuple[FloatArray, list[str]]:
     """Move each arm of frame 0 onto the clothing the rest of the body does not explain.
 
@@ -700,6 +704,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     trans : (1, 3) float
     logits : (S,) float
         The shape (fixed here).
+    dominant : list of str
+        Per body vertex, its dominant bone (:func:`_dominant_bones`).
     iterations : int
     lr : float
 
@@ -714,7 +720,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     o = objective.options
     body = objective.body
     names = [body.joint_names[j] for j in objective.bones]
-    side = _arm_sides(body)
+    side = _arm_sides(dominant)
     with torch.no_grad():
         rest = objective.rest(torch.from_numpy(logits))
         posed = objective.vertices(torch.from_numpy(pose), torch.from_numpy(trans), rest)
@@ -725,9 +731,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     rest_of_body = np.flatnonzero(side == 0)
     dist, idx = cKDTree(verts[rest_of_body]).query(cloth)
     agree = np.einsum("vk,vk->v", cloth_n, body_n[rest_of_body[idx]]) > 0.3
-    dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
-    legs = np.isin(dominant, [body.joint_names.index(n) for n in body.joint_names
-                              if n.startswith(("pelvis", "upperleg", "lowerleg"))])
+    legs = np.array([n.startswith(("pelvis", "upperleg", "lowerleg")) for n in dominant])
     # near the torso the clothing is tight; over the legs it may be a skirt, explained by
     # the legs as far as it flares (a hand beside a thigh faces it: not explained)
     explained = agree & ((dist < 0.04) | (legs[rest_of_body[idx]] & (dist < 0.3)))
@@ -735,8 +739,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     across = (left - right) * np.array([1.0, 1.0, 0.0])
     across /= max(float(np.linalg.norm(across)), 1e-9)
     cloth_side = np.where((cloth - (left + right) / 2) @ across > 0, 1.0, -1.0)
-    hips = np.isin(dominant, [body.joint_names.index(n) for n in body.joint_names
-                              if n.startswith(("pelvis", "upperleg01"))])
+    hips = np.array([n.startswith(("pelvis", "upperleg01")) for n in dominant])
     floor = float(verts[hips, 2].mean() - _ARM_FLOOR * np.ptp(verts[:, 2]))
     out = np.array(pose, dtype=np.float64)
     log = []
@@ -785,11 +788,14 @@ def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
 
 def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: FloatArray,
                    threshold: float = OUTSIDE_REPORT_M, mask: BoolArray | None = None,
+                   body_normals: FloatArray | None = None,
                    ) -> tuple[FloatArray, FloatArray]:
     """How far the body pokes out of the clothing, per frame.
 
     The signed distance of a body vertex is its offset from the nearest clothing vertex
-    along that vertex's outward normal (positive outside).
+    along that vertex's outward normal (positive outside). With ``body_normals``, a body
+    vertex whose normal disagrees with that clothing vertex's (the objective's normal
+    check) found another surface and is never outside.
 
     Parameters
     ----------
@@ -801,6 +807,8 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
         Metres beyond which a vertex counts as outside.
     mask : (V,) bool, optional
         The body vertices counted (default all).
+    body_normals : (T, V, 3) float, optional
+        Outward body normals, for the normal check (default: no check).
 
     Returns
     -------
@@ -816,6 +824,9 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
     for k in range(len(body_vertices)):  # one KD-tree per frame
         _, idx = cKDTree(clothing[k]).query(body_vertices[k])
         s = np.einsum("vk,vk->v", body_vertices[k] - clothing[k][idx], normals[k][idx])
+        if body_normals is not None:
+            agree = np.einsum("vk,vk->v", body_normals[k], normals[k][idx]) > 0
+            s = np.where(agree, s, -np.inf)
         if mask is not None:
             s = s[np.asarray(mask, dtype=bool)]
         frac[k] = float((s > threshold).mean())
@@ -885,9 +896,10 @@ def estimate_body(
         f0 = np.array([0])
         best: tuple[float, FloatArray, FloatArray, float] | None = None
         all_weights = obj.vertex_weight
+        dominant = _dominant_bones(body)
         if o.arm_iterations > 0:  # the arms are placed after the facing: leave them out
             obj.vertex_weight = all_weights * torch.from_numpy(
-                (_arm_sides(body) == 0).astype(np.float64))
+                (_arm_sides(dominant) == 0).astype(np.float64))
         for yaw in facing_candidates(cloth[0], o.init_yaw_offsets):
             pose = np.zeros((1, n_b, 3))
             pose[0, 0, 2] = yaw
@@ -904,7 +916,8 @@ def estimate_body(
         _, p0, t0, yaw_best = best
         obj.vertex_weight = all_weights
         if o.arm_iterations > 0:
-            p0, lines = _place_arms(obj, p0, t0, logits, o.arm_iterations, o.learning_rate)
+            p0, lines = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
+                                    o.learning_rate)
             for line in lines:
                 say(line)
         obj.outside_scale = 1.0

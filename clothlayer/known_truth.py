@@ -87,27 +87,19 @@ def resolve_penetration(garment: FloatArray, body_vertices: FloatArray,
     return out
 
 
-def truth_outside(capture: DressedCapture, normals: FloatArray | None = None,
-                  threshold: float = 0.005) -> FloatArray:
+def truth_outside(capture: DressedCapture, threshold: float = 0.005) -> FloatArray:
     """Per frame, the share of true-body vertices outside the capture's clothing, ``(T,)``.
 
-    The estimator's own measure (:func:`clothlayer.estimation.outside_report`), including its
-    normal check: a body vertex whose normal disagrees with its nearest clothing vertex's is
-    not counted (it found another surface).
+    The estimator's own measure (:func:`clothlayer.estimation.outside_report` with its
+    normal check): a body vertex whose normal disagrees with its nearest clothing vertex's
+    found another surface and is not counted.
     """
-    from clothlayer.estimation import vertex_normals
+    from clothlayer.estimation import outside_report, vertex_normals
 
-    cloth = capture.clothing.vertices
-    c_n = vertex_normals(cloth, capture.clothing.faces) if normals is None else normals
+    cloth = capture.clothing
     v = capture.truth_vertices
-    faces = capture.body_faces
-    b_n = vertex_normals(v, faces)
-    frac = np.empty(len(v))
-    for t in range(len(v)):  # one KD-tree per frame
-        _, idx = cKDTree(cloth[t]).query(v[t])
-        s = np.einsum("vk,vk->v", v[t] - cloth[t][idx], c_n[t][idx])
-        agree = np.einsum("vk,vk->v", b_n[t], c_n[t][idx]) > 0
-        frac[t] = float(((s > threshold) & agree).mean())
+    frac, _ = outside_report(v, cloth.vertices, vertex_normals(cloth.vertices, cloth.faces),
+                             threshold, body_normals=vertex_normals(v, capture.body_faces))
     return frac
 
 
@@ -124,8 +116,10 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
     skin_offset : float
         Metres the visible skin (tight clothing) lies above the true body.
     cover_radius : float
-        A body vertex whose nearest garment vertex on frame 0 is closer than this, or which
-        lies inside the garment, is hidden by the garment.
+        A body vertex inside the garment on frame 0 (by its nearest garment vertex's normal)
+        is hidden by it when that vertex is closer than this, or within 25 cm and the body
+        vertex is within the garment's height range (an open skirt's normal field extends
+        far); skin merely near a garment stays in the capture.
     resolve : bool
         Push garment vertices inside the body out first (:func:`resolve_penetration`).
     """
