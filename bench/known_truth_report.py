@@ -220,6 +220,12 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
         "height_truth": float(np.ptp(capture.truth_vertices[0, :, 2])),
         "height_estimate": float(np.ptp(est.vertices[0, :, 2])),
         "shape": est.body.shape, "log": est.log,
+        "frame0_stages_mm": {
+            name: {"all": float(e.mean()), "hands": float(e[masks["hands"]].mean()),
+                   "arms": float(e[masks["arms"]].mean())}
+            for name, v in {**est.frame0_stages, "final": est.vertices[0]}.items()
+            for e in [np.linalg.norm(v - capture.truth_vertices[0], axis=-1) * 1000]},
+        "stage_seconds": est.stage_seconds,
     }
 
 
@@ -470,6 +476,44 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
               "closest frame of the whole motion): "
               + "; ".join(f"{c} {d['frame0']:.0f} mm (closest {d['min']:.0f} mm)"
                           for c, d in rest_distance.items()) + "."]
+    staged = [r for r in results if "frame0_stages_mm" in r]
+    if staged:
+        stage_names = list(dict.fromkeys(n for r in staged for n in r["frame0_stages_mm"]))
+        lines += [
+            "",
+            "### Frame 0 stage by stage",
+            "",
+            "Frame 0's vertex error (mm; all / hands / arms) after each stage of the "
+            "initialisation (`BodyEstimate.frame0_stages`): the winning facing candidate "
+            "(fitted without the arms), the arm placement (`_place_arms`), the frame-0 fit with "
+            "the full outside penalty and the shape, and the final estimate (after tracking, "
+            "the shape fit, smoothing and containment).",
+            "",
+            "| garment | motion | " + " | ".join(stage_names) + " |",
+            "|---|---|" + "---|" * len(stage_names),
+        ]
+        for r in staged:
+            st = r["frame0_stages_mm"]
+            lines.append(f"| {r['garment']} | {r['clip']} | " + " | ".join(
+                f"{st[n]['all']:.1f} / {st[n]['hands']:.1f} / {st[n]['arms']:.1f}"
+                if n in st else "-" for n in stage_names) + " |")
+        if "arms placed" in stage_names and "frame 0 fitted" in stage_names:
+            both = [r["frame0_stages_mm"] for r in staged
+                    if {"arms placed", "frame 0 fitted"} <= set(r["frame0_stages_mm"])]
+            placed = np.mean([st["arms placed"]["hands"] for st in both])
+            fitted = np.mean([st["frame 0 fitted"]["hands"] for st in both])
+            worse = sum(st["frame 0 fitted"]["all"] > st["arms placed"]["all"] for st in both)
+            lines += ["", f"Hands at frame 0, averaged over the sequences: {placed:.1f} mm after "
+                      f"the arm placement, {fitted:.1f} mm after the frame-0 fit; the frame-0 fit "
+                      f"raises the whole body's error on {worse} of {len(both)} sequences."]
+        timed = [r["stage_seconds"] for r in staged if r.get("stage_seconds")]
+        if timed:
+            keys = list(dict.fromkeys(k for t in timed for k in t))
+            total = sum(sum(t.values()) for t in timed)
+            lines += ["", "Wall time per stage, summed over the sequences (s, share): "
+                      + ", ".join(f"{k} {sum(t.get(k, 0.0) for t in timed):.0f} "
+                                  f"({100 * sum(t.get(k, 0.0) for t in timed) / total:.0f} %)"
+                                  for k in keys) + "."]
     lines += [
         "",
         "### Joint limits against the true motion",

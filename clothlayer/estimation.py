@@ -241,6 +241,15 @@ class BodyEstimate:
         Wall time of the fit.
     log : list of str
         What the estimation did, for the job log.
+    frame0_stages : dict of str to (V, 3) float64
+        Frame 0's body after each stage of the initialisation, in order: ``facing`` (the
+        winning facing candidate's global and first pose fit), ``arms placed`` (after
+        :func:`_place_arms`; absent when it is off) and ``frame 0 fitted`` (full outside
+        penalty, shape freed), for diagnosis against a known truth. The final frame 0 is
+        ``vertices[0]``.
+    stage_seconds : dict of str to float
+        Wall time of the stages ``init`` (facing candidates), ``arms`` (the arm placement),
+        ``frame 0``, ``tracking``, ``shape``, ``smoothing`` and ``containment``.
     """
 
     body: BodySequence
@@ -250,6 +259,8 @@ class BodyEstimate:
     yaw: float
     seconds: float
     log: list[str]
+    frame0_stages: dict[str, FloatArray] = field(default_factory=dict)
+    stage_seconds: dict[str, float] = field(default_factory=dict)
 
 
 def vertex_normals(vertices: FloatArray, faces: IntArray) -> FloatArray:
@@ -834,6 +845,22 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
     return frac, worst
 
 
+class _StageClock:
+    """Wall time per named stage: each :meth:`lap` closes the stage running since the last."""
+
+    def __init__(self, start: float) -> None:
+        self.last = start
+        self.seconds: dict[str, float] = {}
+
+    def lap(self, name: str) -> float:
+        """Close stage ``name`` (seconds since the previous lap, added to any earlier)."""
+        now = time.perf_counter()
+        spent = now - self.last
+        self.last = now
+        self.seconds[name] = self.seconds.get(name, 0.0) + spent
+        return spent
+
+
 def estimate_body(
     clothing: MeshSequence, body: AnnyBody, options: EstimationOptions | None = None, *,
     progress: Callable[[str], None] | None = None,
@@ -861,6 +888,7 @@ def estimate_body(
 
     o = options or EstimationOptions()
     started = time.perf_counter()
+    clock = _StageClock(started)
     log: list[str] = []
 
     def say(line: str) -> None:
@@ -914,17 +942,31 @@ def estimate_body(
                 best = (loss, p, t, float(yaw))
         assert best is not None
         _, p0, t0, yaw_best = best
+        stages: dict[str, FloatArray] = {}
+
+        def snapshot(name: str, p: FloatArray, t: FloatArray, lg: FloatArray) -> None:
+            with torch.no_grad():
+                v = obj.vertices(torch.from_numpy(p), torch.from_numpy(t),
+                                 obj.rest(torch.from_numpy(lg)))
+            stages[name] = v[0].numpy().copy()
+
+        snapshot("facing", p0, t0, logits)
+        clock.lap("init")
         obj.vertex_weight = all_weights
         if o.arm_iterations > 0:
             p0, lines = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
                                     o.learning_rate)
             for line in lines:
                 say(line)
+            snapshot("arms placed", p0, t0, logits)
+            say(f"arms: placed in {clock.lap('arms'):.1f} s")
         obj.outside_scale = 1.0
         p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
                                 fit_shape=False, lr=o.learning_rate)
         p0, t0, logits, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
                                      fit_shape=True, lr=o.learning_rate)
+        snapshot("frame 0 fitted", p0, t0, logits)
+        clock.lap("frame 0")
         say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")
 
         # 2. tracking, frame by frame from the previous one (constant-velocity start)
@@ -955,6 +997,7 @@ def estimate_body(
             if k % 25 == 0:
                 say(f"tracking: frame {k}, {time.perf_counter() - track_start:.0f} s")
         per_frame = (time.perf_counter() - track_start) / max(n_t - 1, 1)
+        clock.lap("tracking")
         say(f"tracking: {n_t - 1} frames, {per_frame:.2f} s per frame")
 
         # 3. one shape for the sequence, fitted jointly on key frames
@@ -965,6 +1008,7 @@ def estimate_body(
                                    o.refine_iterations, fit_shape=True, lr=o.learning_rate,
                                    temporal=consecutive, pose_lr=o.track_learning_rate)
         pose_all[keys], trans[keys] = p, t
+        clock.lap("shape")
         say(f"shape: fitted on {len(keys)} key frames, loss {loss:.4f}")
 
         def refit_chunks(starts: list[int], iterations: int) -> float:
@@ -984,6 +1028,7 @@ def estimate_body(
 
         # 4. whole-sequence smoothing pass, chunk by chunk with the temporal term
         loss = refit_chunks(list(range(0, n_t, o.chunk)), o.refine_iterations)
+        clock.lap("smoothing")
         say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")
 
         full = np.zeros((n_t, body.n_joints, 3))
@@ -1011,11 +1056,13 @@ def estimate_body(
             verts, frac, worst = report()
             say(f"containment: round {round_ + 1}, {len(starts)} chunk(s), worst frame "
                 f"{100 * worst_before:.2f} % -> {100 * frac.max():.2f} % outside")
+        clock.lap("containment")
         seconds = time.perf_counter() - started
         say(f"done in {seconds:.1f} s: {100 * frac.mean():.2f} % of non-hand body vertices > 5 mm "
             f"outside on average (worst frame {100 * frac.max():.2f} %)")
         seq = BodySequence(shape=shape, pose=full, translation=trans, model=body.name,
                            source=clothing.source)
-        return BodyEstimate(seq, verts, frac, worst, float(yaw_best), seconds, log)
+        return BodyEstimate(seq, verts, frac, worst, float(yaw_best), seconds, log,
+                            frame0_stages=stages, stage_seconds=dict(clock.seconds))
     finally:
         torch.set_num_threads(prev_threads)

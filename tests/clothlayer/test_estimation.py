@@ -64,6 +64,15 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     assert (est.outside_fraction <= 0.02).all(), est.outside_fraction
     assert any(line.startswith("containment") for line in lines) or \
         est.outside_fraction.max() <= EstimationOptions().contain_target
+    # the initialisation's stages are kept for diagnosis, and the stage clock covers the fit
+    assert list(est.frame0_stages) == ["facing", "arms placed", "frame 0 fitted"]
+    assert all(v.shape == est.vertices[0].shape for v in est.frame0_stages.values())
+    # an arm the placement fitted (its log gives the cover) has moved
+    moved = any("cover" in line for line in lines)
+    assert moved != np.allclose(est.frame0_stages["facing"], est.frame0_stages["arms placed"])
+    assert set(est.stage_seconds) == {"init", "arms", "frame 0", "tracking", "shape",
+                                      "smoothing", "containment"}
+    assert sum(est.stage_seconds.values()) == pytest.approx(est.seconds, rel=0.01)
 
 
 def test_normals_point_outward_on_open_and_closed_meshes(small_body) -> None:  # type: ignore[no-untyped-def]
