@@ -9,7 +9,7 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
   turned by ±20° (:func:`facing_candidates`), get a global and a first pose fit without the
   arms, and the lowest loss wins; the root starts at the clothing's horizontal centre with
-  the soles on the clothing's lowest point. Then each arm is moved onto the clothing the
+  the soles on the clothing's lowest point. Then both arms are moved onto the clothing the
   rest of the body leaves unexplained (:func:`_place_arms`).
 - **Objective** per frame (``_Objective``):
 
@@ -189,6 +189,17 @@ class EstimationOptions:
         (known-truth report: the shirt under CMU clip 131_01, 82.8 -> 29.9 mm).
     arm_sigma : float
         Metres: scale of the saturating distance the arm placement minimises.
+    arm_back : float
+        Weight of the arm placement's pull of every arm vertex towards the clothing it is
+        placed on (0: off, the arm only has to reach it; see :func:`_place_arms`).
+    frame0_learning_rate : float
+        Adam rate of frame 0's pose in the fit that follows the facing and the arm
+        placement; half of it while the shape is fitted after that (the shape keeps
+        ``learning_rate``). Adam moves every parameter by about its rate per step whatever
+        its gradient, so at the full rate a placed forearm and hand, whose terms weigh
+        little, wander off for a small drop in loss (known truth, female_casualsuit01 under
+        131_01, frame 0: hands 40 mm from the truth after the placement, 63 mm after this
+        fit at the full rate, 25 mm at this rate; with 200 placement steps 30 -> 294 mm).
     """
 
     init_iterations: int = 120
@@ -218,6 +229,8 @@ class EstimationOptions:
     normal_check: bool = True
     arm_iterations: int = 100
     arm_sigma: float = 0.08
+    arm_back: float = 1.0
+    frame0_learning_rate: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -693,20 +706,25 @@ def _arm_sides(dominant: list[str]) -> FloatArray:
 def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
                 logits: FloatArray, dominant: list[str], iterations: int, lr: float,
                 ) -> tuple[FloatArray, list[str]]:
-    """Move each arm of frame 0 onto the clothing the rest of the body does not explain.
+    """Move both arms of frame 0 onto the clothing the rest of the body does not explain.
 
     A clothing vertex is *explained* when its nearest non-arm body vertex lies within 4 cm
     of it (30 cm if it is a leg's: a skirt flares) with a normal that agrees (cosine > 0.3):
     the underside of a forearm resting on the belly, or the inner side of an arm hanging
-    beside the torso, faces the torso and is not. The
-    unexplained vertices above mid-thigh (the body's hip height less 15 % of its height) are
-    split by side of the body (the axis through the two arms' centroids); each arm's
-    clavicle, upper arm, forearm and wrist are fitted by Adam to cover its side's vertices:
-    the mean of ``d^2 / (d^2 + arm_sigma^2)`` over them, d the distance to the nearest
-    vertex of the arm, plus the joint limits of those bones and a uniform pose prior (not
-    the objective's stiffer clavicle prior, which keeps the clavicle from absorbing fitting
-    error later: here it must reach a shrug; known-truth shirt under a CMU clip 53.8 mm with
-    the stiff prior, 30.3 without). The torso, legs and root stay where they are.
+    beside the torso, faces the torso and is not. The unexplained vertices above mid-thigh
+    (the body's hip height less 15 % of its height) are the *targets*. Both arms' clavicle,
+    upper arm, forearm and wrist are fitted together by Adam: the mean over the targets of
+    ``d^2 / (d^2 + arm_sigma^2)``, d the distance to the nearest vertex of either arm (each
+    target goes to whichever arm reaches it: a forearm across the belly puts its hand past
+    the body's midline, and a split by side gave that hand to the other arm), plus
+    ``arm_back`` times the same saturating distance from each arm vertex to its nearest
+    target (hands weighted as in the objective; without it the arm covers the targets with
+    some of its vertices and leaves the rest wherever, often outside the clothing, and the
+    outside penalty of the next stage throws it into the torso), plus the joint limits of
+    those bones and a uniform pose prior (not the objective's stiffer clavicle prior, which
+    keeps the clavicle from absorbing fitting error later: here it must reach a shrug;
+    known-truth shirt under a CMU clip 53.8 mm with the stiff prior, 30.3 without). The
+    torso, legs and root stay where they are.
 
     Parameters
     ----------
@@ -746,47 +764,45 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     # near the torso the clothing is tight; over the legs it may be a skirt, explained by
     # the legs as far as it flares (a hand beside a thigh faces it: not explained)
     explained = agree & ((dist < 0.04) | (legs[rest_of_body[idx]] & (dist < 0.3)))
-    left, right = verts[side > 0].mean(0), verts[side < 0].mean(0)
-    across = (left - right) * np.array([1.0, 1.0, 0.0])
-    across /= max(float(np.linalg.norm(across)), 1e-9)
-    cloth_side = np.where((cloth - (left + right) / 2) @ across > 0, 1.0, -1.0)
     hips = np.array([n.startswith(("pelvis", "upperleg01")) for n in dominant])
     floor = float(verts[hips, 2].mean() - _ARM_FLOOR * np.ptp(verts[:, 2]))
-    out = np.array(pose, dtype=np.float64)
-    log = []
+    target = cloth[~explained & (cloth[:, 2] > floor)]
+    if len(target) < 10:
+        return np.array(pose, dtype=np.float64), [
+            f"arms: {len(target)} unexplained clothing vertices, left as fitted"]
+    arm_np = np.flatnonzero(side != 0)
+    arm = torch.from_numpy(arm_np)
+    arm_w = objective.vertex_weight[arm]
+    cols = torch.tensor([names.index(f"{b}.{letter}") for letter in "LR" for b in _ARM_FITTED])
+    base = torch.from_numpy(np.array(pose, dtype=np.float64))
+    q = base[0, cols].clone().requires_grad_(True)
+    opt = torch.optim.Adam([q], lr=lr)
+    goal = torch.from_numpy(target)
+    goal_tree = cKDTree(target)
+    t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
+    low, high = objective.low[cols], objective.high[cols]
     w = o.weights
-    for sign, letter in ((1.0, "L"), (-1.0, "R")):
-        target = cloth[~explained & (cloth[:, 2] > floor) & (cloth_side == sign)]
-        if len(target) < 10:
-            log.append(f"arms: {letter}: {len(target)} unexplained clothing vertices, "
-                       "left as fitted")
-            continue
-        arm = torch.from_numpy(np.flatnonzero(side == sign))
-        cols = [names.index(f"{b}.{letter}") for b in _ARM_FITTED]
-        q = torch.tensor(out[0, cols], dtype=torch.float64, requires_grad=True)
-        opt = torch.optim.Adam([q], lr=lr)
-        goal = torch.from_numpy(target)
-        base = torch.from_numpy(out)
-        t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
-        low, high = objective.low[cols], objective.high[cols]
-        first = last = float("nan")
-        for _ in range(iterations):  # Adam steps: inherent
-            opt.zero_grad()
-            full = base.index_copy(1, torch.tensor(cols), q[None])
-            v = objective.vertices(full, t, rest)[0, arm]
-            near = torch.from_numpy(cKDTree(v.detach().numpy()).query(target)[1])
-            d2 = ((goal - v[near]) ** 2).sum(-1)
-            cover = (d2 / (d2 + o.arm_sigma**2)).mean()
-            loss = (cover + w["prior"] * (q**2).sum()
-                    + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
-            loss.backward()  # type: ignore[no-untyped-call]
-            opt.step()
-            last = float(cover.detach())
-            first = last if np.isnan(first) else first
-        out[0, cols] = q.detach().numpy()
-        log.append(f"arms: {letter}: {len(target)} unexplained clothing vertices, cover "
-                   f"{first:.3f} -> {last:.3f}")
-    return out, log
+    sigma2 = o.arm_sigma**2
+    first = last = float("nan")
+    for _ in range(iterations):  # Adam steps: inherent
+        opt.zero_grad()
+        full = base.index_copy(1, cols, q[None])
+        v = objective.vertices(full, t, rest)[0, arm]
+        v_np = v.detach().numpy()
+        d2 = ((goal - v[torch.from_numpy(cKDTree(v_np).query(target)[1])]) ** 2).sum(-1)
+        cover = (d2 / (d2 + sigma2)).mean()
+        e2 = ((v - goal[torch.from_numpy(goal_tree.query(v_np)[1])]) ** 2).sum(-1)
+        back = (arm_w * e2 / (e2 + sigma2)).sum() / arm_w.sum()
+        loss = (cover + o.arm_back * back + w["prior"] * (q**2).sum()
+                + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        last = float(cover.detach())
+        first = last if np.isnan(first) else first
+    out = base.numpy().copy()
+    out[0, cols.numpy()] = q.detach().numpy()
+    return out, [f"arms: {len(target)} unexplained clothing vertices, cover {first:.3f} -> "
+                 f"{last:.3f}"]
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -962,9 +978,10 @@ def estimate_body(
             say(f"arms: placed in {clock.lap('arms'):.1f} s")
         obj.outside_scale = 1.0
         p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
-                                fit_shape=False, lr=o.learning_rate)
+                                fit_shape=False, lr=o.frame0_learning_rate)
         p0, t0, logits, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
-                                     fit_shape=True, lr=o.learning_rate)
+                                     fit_shape=True, lr=o.learning_rate,
+                                     pose_lr=o.frame0_learning_rate / 2)
         snapshot("frame 0 fitted", p0, t0, logits)
         clock.lap("frame 0")
         say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")
