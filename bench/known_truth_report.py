@@ -221,12 +221,18 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
         "height_estimate": float(np.ptp(est.vertices[0, :, 2])),
         "shape": est.body.shape, "log": est.log,
         "frame0_stages_mm": {
-            name: {"all": float(e.mean()), "hands": float(e[masks["hands"]].mean()),
-                   "arms": float(e[masks["arms"]].mean())}
-            for name, v in {**est.frame0_stages, "final": est.vertices[0]}.items()
-            for e in [np.linalg.norm(v - capture.truth_vertices[0], axis=-1) * 1000]},
+            name: frame0_errors(v, capture.truth_vertices[0], masks)
+            for name, v in {**est.frame0_stages, "final": est.vertices[0]}.items()},
         "stage_seconds": est.stage_seconds,
     }
+
+
+def frame0_errors(vertices: FloatArray, truth: FloatArray,
+                  masks: dict[str, Any]) -> dict[str, float]:
+    """Mean vertex error (mm) of one frame's body, over all vertices, the hands and the arms."""
+    err = np.linalg.norm(vertices - truth, axis=-1) * 1000
+    return {"all": float(err.mean()), "hands": float(err[masks["hands"]].mean()),
+            "arms": float(err[masks["arms"]].mean())}
 
 
 def distance_from_rest(body: Any, clip: str, args: argparse.Namespace) -> dict[str, float]:
@@ -497,9 +503,9 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
             lines.append(f"| {r['garment']} | {r['clip']} | " + " | ".join(
                 f"{st[n]['all']:.1f} / {st[n]['hands']:.1f} / {st[n]['arms']:.1f}"
                 if n in st else "-" for n in stage_names) + " |")
-        if "arms placed" in stage_names and "frame 0 fitted" in stage_names:
-            both = [r["frame0_stages_mm"] for r in staged
-                    if {"arms placed", "frame 0 fitted"} <= set(r["frame0_stages_mm"])]
+        both = [r["frame0_stages_mm"] for r in staged
+                if {"arms placed", "frame 0 fitted"} <= set(r["frame0_stages_mm"])]
+        if both:
             placed = np.mean([st["arms placed"]["hands"] for st in both])
             fitted = np.mean([st["frame 0 fitted"]["hands"] for st in both])
             worse = sum(st["frame 0 fitted"]["all"] > st["arms placed"]["all"] for st in both)
@@ -508,12 +514,12 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
                       f"raises the whole body's error on {worse} of {len(both)} sequences."]
         timed = [r["stage_seconds"] for r in staged if r.get("stage_seconds")]
         if timed:
-            keys = list(dict.fromkeys(k for t in timed for k in t))
-            total = sum(sum(t.values()) for t in timed)
+            per_stage = {k: sum(t.get(k, 0.0) for t in timed)
+                         for k in dict.fromkeys(k for t in timed for k in t)}
+            total = sum(per_stage.values())
             lines += ["", "Wall time per stage, summed over the sequences (s, share): "
-                      + ", ".join(f"{k} {sum(t.get(k, 0.0) for t in timed):.0f} "
-                                  f"({100 * sum(t.get(k, 0.0) for t in timed) / total:.0f} %)"
-                                  for k in keys) + "."]
+                      + ", ".join(f"{k} {s:.0f} ({100 * s / total:.0f} %)"
+                                  for k, s in per_stage.items()) + "."]
     lines += [
         "",
         "### Joint limits against the true motion",

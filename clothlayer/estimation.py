@@ -705,7 +705,7 @@ def _arm_sides(dominant: list[str]) -> FloatArray:
 
 def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
                 logits: FloatArray, dominant: list[str], iterations: int, lr: float,
-                ) -> tuple[FloatArray, list[str]]:
+                ) -> tuple[FloatArray, str]:
     """Move both arms of frame 0 onto the clothing the rest of the body does not explain.
 
     A clothing vertex is *explained* when its nearest non-arm body vertex lies within 4 cm
@@ -741,7 +741,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     Returns
     -------
     pose : (1, J', 3) float64
-    log : list of str
+    log : str
+        One line for the job log.
     """
     import torch
     from scipy.spatial import cKDTree
@@ -768,10 +769,9 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     floor = float(verts[hips, 2].mean() - _ARM_FLOOR * np.ptp(verts[:, 2]))
     target = cloth[~explained & (cloth[:, 2] > floor)]
     if len(target) < 10:
-        return np.array(pose, dtype=np.float64), [
-            f"arms: {len(target)} unexplained clothing vertices, left as fitted"]
-    arm_np = np.flatnonzero(side != 0)
-    arm = torch.from_numpy(arm_np)
+        return (np.array(pose, dtype=np.float64),
+                f"arms: {len(target)} unexplained clothing vertices, left as fitted")
+    arm = torch.from_numpy(np.flatnonzero(side != 0))
     arm_w = objective.vertex_weight[arm]
     cols = torch.tensor([names.index(f"{b}.{letter}") for letter in "LR" for b in _ARM_FITTED])
     base = torch.from_numpy(np.array(pose, dtype=np.float64))
@@ -801,8 +801,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
         first = last if np.isnan(first) else first
     out = base.numpy().copy()
     out[0, cols.numpy()] = q.detach().numpy()
-    return out, [f"arms: {len(target)} unexplained clothing vertices, cover {first:.3f} -> "
-                 f"{last:.3f}"]
+    return out, (f"arms: {len(target)} unexplained clothing vertices, cover {first:.3f} -> "
+                 f"{last:.3f}")
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -970,10 +970,9 @@ def estimate_body(
         clock.lap("init")
         obj.vertex_weight = all_weights
         if o.arm_iterations > 0:
-            p0, lines = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
-                                    o.learning_rate)
-            for line in lines:
-                say(line)
+            p0, line = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
+                                   o.learning_rate)
+            say(line)
             snapshot("arms placed", p0, t0, logits)
             say(f"arms: placed in {clock.lap('arms'):.1f} s")
         obj.outside_scale = 1.0
