@@ -183,10 +183,12 @@ class EstimationOptions:
     arm_iterations : int
         Adam steps of the arm placement at frame 0 (0: off, and the facing candidates are
         fitted with the arms). On: the facing candidates are fitted without the arm vertices
-        in the body-side terms, then each arm is moved to cover the clothing the rest of the
-        body leaves unexplained (:func:`_place_arms`). From the rest pose's A the outside
-        penalty pushes hanging or bent arms into the torso, where nothing sees them
-        (known-truth report: the shirt under CMU clip 131_01, 82.8 -> 29.9 mm).
+        in the body-side terms, then both arms are moved together to cover the clothing the
+        rest of the body leaves unexplained (:func:`_place_arms`). From the rest pose's A the
+        outside penalty pushes hanging or bent arms into the torso, where nothing sees them
+        (known-truth report, the shirt under CMU clip 131_01: 82.8 mm before the placement
+        and the capture fix that came with it, 29.9 with one arm per side of the body, 16.5
+        with both arms together).
     arm_sigma : float
         Metres: scale of the saturating distance the arm placement minimises.
     arm_back : float
