@@ -10,7 +10,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   turned by ±20° (:func:`facing_candidates`), get a global and a first pose fit without the
   arms, and the lowest loss wins; the root starts at the clothing's horizontal centre with
   the soles on the clothing's lowest point. Then both arms are moved onto the clothing the
-  rest of the body leaves unexplained (:func:`_place_arms`).
+  rest of the body leaves unexplained, from several start poses (:func:`_place_arms`), and
+  frame 0's fit keeps them on it.
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
@@ -105,6 +106,17 @@ _ARM_BONES = ("clavicle", "shoulder", "upperarm", "lowerarm", "wrist", "finger",
 _ARM_FLOOR = 0.15
 #: The bones :func:`_place_arms` moves, per side.
 _ARM_FITTED = ("clavicle", "upperarm01", "lowerarm01", "wrist")
+#: Starts of the arm placement (``arm_starts``): the direction of the upper arm and of the
+#: forearm in the chest's frame, (outward, forward, up), both arms alike; None keeps the
+#: arms as the facing fit left them (the rest pose's A).
+_ARM_STARTS: dict[str, tuple[tuple[float, float, float], ...] | None] = {
+    "as fitted": None,
+    "hanging": ((0.2, 0.0, -1.0), (0.1, 0.1, -1.0)),
+    "forearm forward": ((0.15, 0.0, -1.0), (0.0, 1.0, 0.0)),
+    "forearm across": ((0.15, 0.2, -1.0), (-1.0, 1.0, 0.0)),
+    "reaching": ((0.0, 1.0, 0.0), (0.0, 1.0, 0.0)),
+    "out": ((1.0, 0.0, 0.3), (1.0, 0.0, 0.3)),
+}
 
 #: A body vertex further than this outside the clothing counts as "outside" in the report.
 OUTSIDE_REPORT_M = 0.005
@@ -181,7 +193,8 @@ class EstimationOptions:
         nearest clothing vertex's disagree (it found the wrong surface, e.g. the inner side
         of a forearm held against the chest, and would count as outside).
     arm_iterations : int
-        Adam steps of the arm placement at frame 0 (0: off, and the facing candidates are
+        Adam steps of the arm placement at frame 0, from each start (0: off, and the facing
+        candidates are
         fitted with the arms). On: the facing candidates are fitted without the arm vertices
         in the body-side terms, then both arms are moved together to cover the clothing the
         rest of the body leaves unexplained (:func:`_place_arms`). From the rest pose's A the
@@ -194,6 +207,20 @@ class EstimationOptions:
     arm_back : float
         Weight of the arm placement's pull of every arm vertex towards the clothing it is
         placed on (0: off, the arm only has to reach it; see :func:`_place_arms`).
+    arm_starts : bool
+        Run the arm placement from several start poses (hanging, forearm forward or across
+        the belly, reaching, out to the side, and as fitted) and keep for each arm the best
+        (:func:`_place_arms`); off: from the pose the facing fit left, only. Each start costs
+        one placement.
+    arm_inside : float
+        Weight of a last placement stage (half the steps) that also pulls the arm vertices
+        inside the clothing they are placed on (0: no such stage). The placed arms reached
+        their clothing but stuck out of it, and the next stage's outside penalty pulled them
+        into the torso rather than back into their sleeves.
+    arm_keep : float
+        Weight, in frame 0's fit after the placement, of the placement's cover term (the
+        placed clothing's distance to the nearest arm vertex): the outside penalty may push
+        the arms in, but not off the clothing they were placed on (0: off).
     frame0_learning_rate : float
         Adam rate of frame 0's pose in the fit that follows the facing and the arm
         placement; half of it while the shape is fitted after that (the shape keeps
@@ -232,6 +259,9 @@ class EstimationOptions:
     arm_iterations: int = 100
     arm_sigma: float = 0.08
     arm_back: float = 1.0
+    arm_starts: bool = True
+    arm_inside: float = 1.0
+    arm_keep: float = 30.0
     frame0_learning_rate: float = 0.01
 
 
@@ -398,6 +428,9 @@ class _Objective:
         wound = self.body_normals(torch.from_numpy(rest_v))[0].numpy()
         outward = vertex_normals(rest_v, body.faces)[0]
         self.normal_sign = float(np.sign(np.einsum("vk,vk->", wound, outward)) or 1.0)
+        #: Frame 0's arm targets ``(n, 3)`` and the arm vertices ``(A,)`` while frame 0 is
+        #: fitted after the arm placement (``arm_keep``), else None.
+        self.arm_targets: tuple[Any, Any] | None = None
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
         self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any]] | None = None
 
@@ -433,12 +466,9 @@ class _Objective:
         out = m.get_rest_model(coeffs)
         return out["rest_vertices"], out["rest_bone_poses"]
 
-    def vertices(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> Any:
-        """Posed body vertices ``(B, V, 3)`` for fitted-bone rotation vectors ``(B, J', 3)``.
-
-        Linear blend skinning as one product with the dense (V, J) weights (FACTS: 75x
-        faster than a gather of per-vertex transforms).
-        """
+    def bone_transforms(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> tuple[Any, Any]:
+        """Skinning transforms and posed bone frames, ``(B, J, 4, 4)`` each, for fitted-bone
+        rotation vectors ``(B, J', 3)`` and root translations ``(B, 3)``."""
         import roma
 
         torch = self.torch
@@ -451,8 +481,17 @@ class _Objective:
         bottom = torch.zeros((b, self.n_joints, 1, 4), dtype=torch.float64)
         bottom[..., 0, 3] = 1.0
         mats = torch.cat([torch.cat([rot, col], -1), bottom], -2)
-        rest_v, rest_poses = rest
-        transforms, _ = self.model.get_bone_transforms(mats, rest_poses)
+        return self.model.get_bone_transforms(mats, rest[1])  # type: ignore[no-any-return]
+
+    def vertices(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> Any:
+        """Posed body vertices ``(B, V, 3)`` for fitted-bone rotation vectors ``(B, J', 3)``.
+
+        Linear blend skinning as one product with the dense (V, J) weights (FACTS: 75x
+        faster than a gather of per-vertex transforms).
+        """
+        b = pose.shape[0]
+        transforms, _ = self.bone_transforms(pose, trans, rest)
+        rest_v = rest[0]
         blended = (self.dense_weights @ transforms[..., :3, :].reshape(b, self.n_joints, 12))
         blended = blended.reshape(b, -1, 3, 4)
         return (blended[..., :3] @ rest_v[0][None, :, :, None])[..., 0] + blended[..., 3]
@@ -507,6 +546,16 @@ class _Objective:
             "limits": ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2
                        ).sum((1, 2)),
         }
+        if self.arm_targets is not None and o.arm_keep > 0:
+            from scipy.spatial import cKDTree
+
+            goal, arm = self.arm_targets
+            va = verts[:, arm]
+            near = torch.from_numpy(np.stack([cKDTree(x).query(goal.numpy())[1]
+                                              for x in va.detach().numpy()]))
+            d2 = ((goal[None] - torch.gather(va, 1, near[..., None].expand(-1, -1, 3))) ** 2
+                  ).sum(-1)
+            terms["arms"] = (d2 / (d2 + o.arm_sigma**2)).mean(1)
         # extent: the body reaches to within a few cm of the clothing's top (head, hair) and
         # bottom (soles); the saturating terms give no pull once the body is too short
         if o.weights.get("extent", 0.0) > 0:
@@ -538,7 +587,8 @@ class _Objective:
             acc_t = (t_all[2:] - 2 * t_all[1:-1] + t_all[:-2]) / 0.01
             e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
         total = (self.outside_scale * w["outside"] * means["outside"]
-                 + sum(w.get(k, 0.0) * v for k, v in means.items() if k != "outside")
+                 + sum((self.options.arm_keep if k == "arms" else w.get(k, 0.0)) * v
+                       for k, v in means.items() if k != "outside")
                  + w["shape"] * e_shape + w["temporal"] * e_temp)
         terms = {k: float(v.detach()) for k, v in means.items() if k != "extent"}
         terms["temporal"] = float(e_temp.detach())
@@ -651,7 +701,6 @@ def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: Fl
 
     Only the anchored vertices are skinned, and the pose prior and joint limits are kept.
     """
-    import roma
     import torch
 
     o = objective.options
@@ -671,15 +720,7 @@ def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: Fl
 
     def closure() -> Any:
         opt.zero_grad()
-        full = torch.zeros((1, n_j, 3), dtype=torch.float64).index_copy(
-            1, objective.bone_index, p)
-        rot = roma.rotvec_to_rotmat(full)
-        col = torch.zeros((1, n_j, 3, 1), dtype=torch.float64).index_copy(
-            1, objective.root_index, t[:, None, :, None])
-        bottom = torch.zeros((1, n_j, 1, 4), dtype=torch.float64)
-        bottom[..., 0, 3] = 1.0
-        mats = torch.cat([torch.cat([rot, col], -1), bottom], -2)
-        transforms, _ = objective.model.get_bone_transforms(mats, rest[1])
+        transforms, _ = objective.bone_transforms(p, t, rest)
         blended = (sub_w @ transforms[0, :, :3, :].reshape(n_j, 12)).reshape(-1, 3, 4)
         verts = (blended[..., :3] @ rest_v[:, :, None])[..., 0] + blended[..., 3]
         e_anchor = (weight * ((verts - target) ** 2).sum(-1)).sum() / weight.sum() / 0.01**2
@@ -705,9 +746,91 @@ def _arm_sides(dominant: list[str]) -> FloatArray:
                      for n in dominant])
 
 
+def _turn_bone(objective: _Objective, pose: FloatArray, trans: FloatArray,
+               rest: tuple[Any, Any], column: int, end: int, direction: FloatArray,
+               ) -> FloatArray:
+    """Turn one fitted bone in the world so that the head of joint ``end`` lies along
+    ``direction`` from the bone's head; its descendants turn with it.
+
+    Parameters
+    ----------
+    pose : (1, J', 3) float
+        Fitted-bone rotation vectors.
+    trans : (1, 3) float
+    rest : tuple
+        :meth:`_Objective.rest` of the shape.
+    column : int
+        The bone's column in ``pose``.
+    end : int
+        Joint index of the bone's end (a descendant's head).
+    direction : (3,) float
+        World direction, any length.
+
+    Returns
+    -------
+    (1, J', 3) float64
+        ``pose`` with the bone's rotation changed.
+    """
+    import torch
+    from scipy.spatial.transform import Rotation
+
+    t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
+    j = objective.bones[column]
+
+    def frames(p: FloatArray) -> FloatArray:
+        with torch.no_grad():
+            return np.asarray(objective.bone_transforms(torch.from_numpy(p), t, rest)[1][0, :, :3]
+                              .numpy())
+
+    now = frames(pose)
+    turn = Rotation.align_vectors(direction[None], (now[end, :, 3] - now[j, :, 3])[None])[0]
+    # the world turn of the bone's own rotation D is M D M^T for a rotation M fixed by the
+    # bones above it (any of Anny's local parameterisations): M's columns from three probes
+    zero = np.array(pose, dtype=np.float64)
+    zero[0, column] = 0.0
+    w0 = frames(zero)[j, :, :3]
+    columns = []
+    for axis in np.eye(3):  # three probes: inherent
+        probe = zero.copy()
+        probe[0, column] = 0.5 * axis
+        columns.append(Rotation.from_matrix(frames(probe)[j, :, :3] @ w0.T).as_rotvec() / 0.5)
+    m = np.stack(columns, 1)
+    d = Rotation.from_rotvec(pose[0, column]).as_matrix()
+    out = zero
+    out[0, column] = Rotation.from_matrix(m.T @ turn.as_matrix() @ m @ d).as_rotvec()
+    return out
+
+
+def _arm_start(objective: _Objective, pose: FloatArray, trans: FloatArray,
+               rest: tuple[Any, Any], start: tuple[tuple[float, float, float], ...],
+               ) -> FloatArray:
+    """Both arms turned to one of :data:`_ARM_STARTS` (the upper arm, then the forearm),
+    within the joint limits; ``(1, J', 3)``."""
+    import torch
+
+    names = objective.body.joint_names
+    fitted = [names[j] for j in objective.bones]
+    t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
+    with torch.no_grad():
+        skin = objective.bone_transforms(torch.from_numpy(pose), t, rest)[0]
+    # the chest's turn from the rest pose, where the body faces -y with its left arm at +x
+    chest = skin[0, names.index("spine01"), :3, :3].numpy()
+    out: FloatArray = np.array(pose, dtype=np.float64)
+    low, high = objective.low.numpy(), objective.high.numpy()
+    for letter, outward in (("L", 1.0), ("R", -1.0)):
+        for (bone, end), (o_, f_, u_) in zip((("upperarm01", "lowerarm01"),
+                                              ("lowerarm01", "wrist")), start, strict=True):
+            column = fitted.index(f"{bone}.{letter}")
+            direction = chest @ np.array([outward * o_, -f_, u_])
+            out = _turn_bone(objective, out, trans, rest, column,
+                             names.index(f"{end}.{letter}"), direction)
+            out[0, column] = np.clip(out[0, column], low[column], high[column])
+    return out
+
+
 def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
                 logits: FloatArray, dominant: list[str], iterations: int, lr: float,
-                ) -> tuple[FloatArray, str]:
+                ) -> tuple[FloatArray, str, FloatArray]:
     """Move both arms of frame 0 onto the clothing the rest of the body does not explain.
 
     A clothing vertex is *explained* when its nearest non-arm body vertex lies within 4 cm
@@ -728,6 +851,16 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     known-truth shirt under a CMU clip 53.8 mm with the stiff prior, 30.3 without). The
     torso, legs and root stay where they are.
 
+    With ``arm_starts`` the fit runs from every start of :data:`_ARM_STARTS` (both arms
+    turned alike), and each arm keeps the start whose result, combined with the other
+    arm's, scores lowest: the loss separates into each arm's terms but for the cover's
+    nearest arm, so every pairing is scored exactly without another fit. From the rest
+    pose's A alone a forearm held out in front ends hanging down across the belly, a
+    local minimum (known truth, female_elegantsuit01 under CMU clip 131_01). With
+    ``arm_inside`` the kept pose gets half as many steps again with a penalty on the arm
+    vertices outside the placed clothing (by its nearest vertex and normal, as the
+    objective's outside term, hands weighted down).
+
     Parameters
     ----------
     pose : (1, J', 3) float
@@ -738,6 +871,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     dominant : list of str
         Per body vertex, its dominant bone (:func:`_dominant_bones`).
     iterations : int
+        Adam steps from each start.
     lr : float
 
     Returns
@@ -745,6 +879,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     pose : (1, J', 3) float64
     log : str
         One line for the job log.
+    targets : (n, 3) float64
+        The clothing the arms were placed on (empty when there was too little to place them).
     """
     import torch
     from scipy.spatial import cKDTree
@@ -772,39 +908,94 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     target = cloth[~explained & (cloth[:, 2] > floor)]
     if len(target) < 10:
         return (np.array(pose, dtype=np.float64),
-                f"arms: {len(target)} unexplained clothing vertices, left as fitted")
-    arm = torch.from_numpy(np.flatnonzero(side != 0))
+                f"arms: {len(target)} unexplained clothing vertices, left as fitted",
+                np.zeros((0, 3)))
+    arm_np = np.flatnonzero(side != 0)
+    arm = torch.from_numpy(arm_np)
     arm_w = objective.vertex_weight[arm]
     cols = torch.tensor([names.index(f"{b}.{letter}") for letter in "LR" for b in _ARM_FITTED])
-    base = torch.from_numpy(np.array(pose, dtype=np.float64))
-    q = base[0, cols].clone().requires_grad_(True)
-    opt = torch.optim.Adam([q], lr=lr)
+    half = len(_ARM_FITTED)  # the first columns are the left arm's
     goal = torch.from_numpy(target)
     goal_tree = cKDTree(target)
     t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
     low, high = objective.low[cols], objective.high[cols]
     w = o.weights
     sigma2 = o.arm_sigma**2
-    first = last = float("nan")
-    for _ in range(iterations):  # Adam steps: inherent
-        opt.zero_grad()
-        full = base.index_copy(1, cols, q[None])
-        v = objective.vertices(full, t, rest)[0, arm]
-        v_np = v.detach().numpy()
-        d2 = ((goal - v[torch.from_numpy(cKDTree(v_np).query(target)[1])]) ** 2).sum(-1)
-        cover = (d2 / (d2 + sigma2)).mean()
-        e2 = ((v - goal[torch.from_numpy(goal_tree.query(v_np)[1])]) ** 2).sum(-1)
-        back = (arm_w * e2 / (e2 + sigma2)).sum() / arm_w.sum()
-        loss = (cover + o.arm_back * back + w["prior"] * (q**2).sum()
-                + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
-        loss.backward()  # type: ignore[no-untyped-call]
-        opt.step()
-        last = float(cover.detach())
-        first = last if np.isnan(first) else first
+
+    goal_n = torch.from_numpy(cloth_n[~explained & (cloth[:, 2] > floor)])
+
+    def fit(base: Any, steps: int = iterations, inside: float = 0.0) -> Any:
+        """Adam from ``base`` (1, J', 3); the arms' rotations ``(2 * len(_ARM_FITTED), 3)``."""
+        q = base[0, cols].clone().requires_grad_(True)
+        opt = torch.optim.Adam([q], lr=lr)
+        for _ in range(steps):  # Adam steps: inherent
+            opt.zero_grad()
+            v = objective.vertices(base.index_copy(1, cols, q[None]), t, rest)[0]
+            n_arm = objective.body_normals(v[None])[0, arm]
+            v = v[arm]
+            v_np = v.detach().numpy()
+            d2 = ((goal - v[torch.from_numpy(cKDTree(v_np).query(target)[1])]) ** 2).sum(-1)
+            cover = (d2 / (d2 + sigma2)).mean()
+            near = torch.from_numpy(goal_tree.query(v_np)[1])
+            e2 = ((v - goal[near]) ** 2).sum(-1)
+            back = (arm_w * e2 / (e2 + sigma2)).sum() / arm_w.sum()
+            loss = (cover + o.arm_back * back + w["prior"] * (q**2).sum()
+                    + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
+            if inside > 0:
+                signed = ((v - goal[near]) * goal_n[near]).sum(-1)
+                agree = ((n_arm * goal_n[near]).sum(-1) > 0).to(v.dtype)
+                out = torch.relu(signed + o.margin) / 0.01
+                loss = loss + inside * (agree * arm_w * out**2).sum() / arm_w.sum()
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+        return q.detach()
+
+    def terms(base: Any, q: Any) -> tuple[FloatArray, FloatArray]:
+        """Per arm (left, right): the squared distance of every target to that arm's nearest
+        vertex ``(2, n)``, and the arm's share of the rest of the loss ``(2,)``."""
+        with torch.no_grad():
+            v = objective.vertices(base.index_copy(1, cols, q[None]), t, rest)[0].numpy()
+            limit = ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum(-1).numpy()
+        prior = (q**2).sum(-1).numpy()
+        cover, rest_of_loss = np.empty((2, len(target))), np.empty(2)
+        for k, mark in enumerate((1.0, -1.0)):  # the two arms
+            mine = side[arm_np] == mark
+            va = v[arm_np[mine]]
+            cover[k] = cKDTree(va).query(target)[0] ** 2
+            e2 = goal_tree.query(va)[0] ** 2
+            wa = arm_w.numpy()[mine]
+            lo, hi = k * half, (k + 1) * half
+            rest_of_loss[k] = (o.arm_back * (wa * e2 / (e2 + sigma2)).sum() / arm_w.sum().item()
+                               + w["prior"] * prior[lo:hi].sum() + w["limits"] * limit[lo:hi].sum())
+        return cover, rest_of_loss
+
+    base = torch.from_numpy(np.array(pose, dtype=np.float64))
+    starts = _ARM_STARTS if o.arm_starts else {"as fitted": None}
+    fits = []
+    for start in starts.values():  # a few starts: inherent
+        begin = base if start is None else torch.from_numpy(
+            _arm_start(objective, pose, trans, rest, start))
+        q = fit(begin)
+        fits.append((q, *terms(begin, q)))
+    q0 = base[0, cols]
+    first = terms(base, q0)[0].min(0)
+    # every pairing of one start's left arm with one start's right arm, scored at once
+    left, right = (np.stack([f[1][k] for f in fits]) for k in (0, 1))  # (starts, n) each
+    d2 = np.minimum(left[:, None], right[None])
+    cover = (d2 / (d2 + sigma2)).mean(-1)  # (starts, starts)
+    score = (cover + np.array([f[2][0] for f in fits])[:, None]
+             + np.array([f[2][1] for f in fits])[None])
+    a, b = np.unravel_index(int(np.argmin(score)), score.shape)
+    q = torch.cat([fits[a][0][:half], fits[b][0][half:]])
+    if o.arm_inside > 0:
+        q = fit(base.index_copy(1, cols, q[None]), iterations // 2, o.arm_inside)
     out = base.numpy().copy()
-    out[0, cols.numpy()] = q.detach().numpy()
-    return out, (f"arms: {len(target)} unexplained clothing vertices, cover {first:.3f} -> "
-                 f"{last:.3f}")
+    out[0, cols.numpy()] = q.numpy()
+    labels = list(starts)
+    cover0 = float((first / (first + sigma2)).mean())
+    line = (f"arms: {len(target)} unexplained clothing vertices, cover {cover0:.3f} -> "
+            f"{float(cover[a, b]):.3f}, left arm from {labels[a]}, right from {labels[b]}")
+    return out, line, target
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -972,8 +1163,11 @@ def estimate_body(
         clock.lap("init")
         obj.vertex_weight = all_weights
         if o.arm_iterations > 0:
-            p0, line = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
-                                   o.learning_rate)
+            p0, line, targets = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
+                                            o.learning_rate)
+            if len(targets):
+                obj.arm_targets = (torch.from_numpy(targets),
+                                   torch.from_numpy(np.flatnonzero(_arm_sides(dominant))))
             say(line)
             snapshot("arms placed", p0, t0, logits)
             say(f"arms: placed in {clock.lap('arms'):.1f} s")
@@ -983,6 +1177,7 @@ def estimate_body(
         p0, t0, logits, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
                                      fit_shape=True, lr=o.learning_rate,
                                      pose_lr=o.frame0_learning_rate / 2)
+        obj.arm_targets = None
         snapshot("frame 0 fitted", p0, t0, logits)
         clock.lap("frame 0")
         say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")

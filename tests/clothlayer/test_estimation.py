@@ -134,3 +134,52 @@ def test_adam_never_ends_above_its_start(small_body) -> None:  # type: ignore[no
                          lr=0.1)
     assert end <= start
     assert np.isfinite(p).all() and np.isfinite(t).all()
+
+
+def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore[no-untyped-def]
+    """Every start of the arm placement turns each upper arm and forearm to its direction in
+    the chest's frame, whichever way the body faces, and leaves the rest of the body alone."""
+    import torch
+
+    from clothlayer.estimation import (
+        _ARM_BONES,
+        _ARM_STARTS,
+        _arm_start,
+        _hand_weight,
+        _Objective,
+    )
+
+    rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
+    options = EstimationOptions()
+    obj = _Objective(small_body, rest_v, vertex_normals(rest_v, small_body.faces), options,
+                     _hand_weight(small_body, options.hand_weight))
+    pose = np.zeros((1, len(obj.bones), 3))
+    pose[0, 0, 2] = 0.7  # facing 40 degrees off the rest pose's
+    trans = np.array([[0.2, -0.1, 0.9]])
+    rest = obj.rest(torch.zeros(len(small_body.shape_names), dtype=torch.float64))
+    names = small_body.joint_names
+    arm_bones = [j for j, n in enumerate(names) if n.startswith(_ARM_BONES)]
+    not_arm = np.asarray(small_body.skinning_weights[:, arm_bones].sum(axis=1)).ravel() == 0
+    with torch.no_grad():
+        before = obj.vertices(torch.from_numpy(pose), torch.from_numpy(trans), rest)[0].numpy()
+    checked = 0
+    for start in _ARM_STARTS.values():
+        if start is None:
+            continue
+        turned = _arm_start(obj, pose, trans, rest, start)
+        with torch.no_grad():
+            skin, frames = obj.bone_transforms(torch.from_numpy(turned), torch.from_numpy(trans),
+                                               rest)
+            after = obj.vertices(torch.from_numpy(turned), torch.from_numpy(trans), rest)[0]
+        chest = skin[0, names.index("spine01"), :3, :3].numpy()
+        heads = frames[0, :, :3, 3].numpy()
+        for letter, outward in (("L", 1.0), ("R", -1.0)):
+            for (bone, end), (o, f, u) in zip((("upperarm01", "lowerarm01"),
+                                               ("lowerarm01", "wrist")), start, strict=True):
+                got = heads[names.index(f"{end}.{letter}")] - heads[names.index(f"{bone}.{letter}")]
+                want = chest @ np.array([outward * o, -f, u])  # the rest pose faces -y
+                cos = got @ want / np.linalg.norm(got) / np.linalg.norm(want)
+                assert cos > np.cos(np.radians(1.0)), (start, letter, bone)
+                checked += 1
+        np.testing.assert_allclose(after.numpy()[not_arm], before[not_arm], atol=1e-9)
+    assert checked == 4 * (len(_ARM_STARTS) - 1)
