@@ -201,7 +201,8 @@ class EstimationOptions:
         outside penalty pushes hanging or bent arms into the torso, where nothing sees them
         (known-truth report, the shirt under CMU clip 131_01: 82.8 mm before the placement
         and the capture fix that came with it, 29.9 with one arm per side of the body, 16.5
-        with both arms together).
+        with both arms together, 9.6 from several starts with ``arm_inside`` and
+        ``arm_keep``).
     arm_sigma : float
         Metres: scale of the saturating distance the arm placement minimises.
     arm_back : float
@@ -785,7 +786,8 @@ def _turn_bone(objective: _Objective, pose: FloatArray, trans: FloatArray,
     now = frames(pose)
     turn = Rotation.align_vectors(direction[None], (now[end, :, 3] - now[j, :, 3])[None])[0]
     # the world turn of the bone's own rotation D is M D M^T for a rotation M fixed by the
-    # bones above it (any of Anny's local parameterisations): M's columns from three probes
+    # bones above it (in each of Anny's local parameterisations): M's columns from three
+    # probes
     zero = np.array(pose, dtype=np.float64)
     zero[0, column] = 0.0
     w0 = frames(zero)[j, :, :3]
@@ -905,7 +907,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     explained = agree & ((dist < 0.04) | (legs[rest_of_body[idx]] & (dist < 0.3)))
     hips = np.array([n.startswith(("pelvis", "upperleg01")) for n in dominant])
     floor = float(verts[hips, 2].mean() - _ARM_FLOOR * np.ptp(verts[:, 2]))
-    target = cloth[~explained & (cloth[:, 2] > floor)]
+    chosen = ~explained & (cloth[:, 2] > floor)
+    target = cloth[chosen]
     if len(target) < 10:
         return (np.array(pose, dtype=np.float64),
                 f"arms: {len(target)} unexplained clothing vertices, left as fitted",
@@ -921,8 +924,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     low, high = objective.low[cols], objective.high[cols]
     w = o.weights
     sigma2 = o.arm_sigma**2
-
-    goal_n = torch.from_numpy(cloth_n[~explained & (cloth[:, 2] > floor)])
+    goal_n = torch.from_numpy(cloth_n[chosen])
 
     def fit(base: Any, steps: int = iterations, inside: float = 0.0) -> Any:
         """Adam from ``base`` (1, J', 3); the arms' rotations ``(2 * len(_ARM_FITTED), 3)``."""
@@ -930,9 +932,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
         opt = torch.optim.Adam([q], lr=lr)
         for _ in range(steps):  # Adam steps: inherent
             opt.zero_grad()
-            v = objective.vertices(base.index_copy(1, cols, q[None]), t, rest)[0]
-            n_arm = objective.body_normals(v[None])[0, arm]
-            v = v[arm]
+            whole = objective.vertices(base.index_copy(1, cols, q[None]), t, rest)[0]
+            v = whole[arm]
             v_np = v.detach().numpy()
             d2 = ((goal - v[torch.from_numpy(cKDTree(v_np).query(target)[1])]) ** 2).sum(-1)
             cover = (d2 / (d2 + sigma2)).mean()
@@ -941,8 +942,9 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
             back = (arm_w * e2 / (e2 + sigma2)).sum() / arm_w.sum()
             loss = (cover + o.arm_back * back + w["prior"] * (q**2).sum()
                     + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
-            if inside > 0:
+            if inside > 0:  # as the objective's outside term, against the placed clothing
                 signed = ((v - goal[near]) * goal_n[near]).sum(-1)
+                n_arm = objective.body_normals(whole[None])[0, arm]
                 agree = ((n_arm * goal_n[near]).sum(-1) > 0).to(v.dtype)
                 out = torch.relu(signed + o.margin) / 0.01
                 loss = loss + inside * (agree * arm_w * out**2).sum() / arm_w.sum()
