@@ -1136,9 +1136,11 @@ def estimate_body(
         best: tuple[float, FloatArray, FloatArray, float] | None = None
         all_weights = obj.vertex_weight
         dominant = _dominant_bones(body)
+        arm_vertices = np.flatnonzero(_arm_sides(dominant))
         if o.arm_iterations > 0:  # the arms are placed after the facing: leave them out
-            obj.vertex_weight = all_weights * torch.from_numpy(
-                (_arm_sides(dominant) == 0).astype(np.float64))
+            not_arm = np.ones(body.n_vertices)
+            not_arm[arm_vertices] = 0.0
+            obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
         for yaw in facing_candidates(cloth[0], o.init_yaw_offsets):
             pose = np.zeros((1, n_b, 3))
             pose[0, 0, 2] = yaw
@@ -1169,7 +1171,7 @@ def estimate_body(
                                             o.learning_rate)
             if len(targets):
                 obj.arm_targets = (torch.from_numpy(targets),
-                                   torch.from_numpy(np.flatnonzero(_arm_sides(dominant))))
+                                   torch.from_numpy(arm_vertices))
             say(line)
             snapshot("arms placed", p0, t0, logits)
             say(f"arms: placed in {clock.lap('arms'):.1f} s")
