@@ -156,7 +156,8 @@ class SequencesAdd(Strict):
         default_factory=dict, description="body-estimation options, any field of clothlayer's "
         "EstimationOptions (e.g. init_iterations, track_iterations, refine_iterations, "
         "key_frames, chunk, learning_rate, margin, weights (merged into the defaults), "
-        "anchor_iterations and arm_iterations (0: off), arm_sigma (> 0), arm_back, "
+        "anchor_iterations, arm_iterations and carry_neighbours (0: off), arm_sigma, "
+        "carry_sigma and carry_rigid (> 0), arm_back, "
         "arm_inside and arm_keep (>= 0), arm_starts, init_yaw_offsets (degrees), "
         "normal_check), each checked "
         "against its default's type; unknown ones are refused")

@@ -26,9 +26,13 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   * a pose prior (stiffer for spine and neck), joint limits (bounds on rotation-vector
     components per bone), a weak pull of the phenotypes to Anny's mean, and across frames a
     penalty on the second difference of pose and translation (temporal smoothness).
+  * *carry* (after frame 0): a pseudo-Huber pull of every body vertex towards frame 0's fit
+    carried by the local rigid motion of the clothing around it (:func:`carry_targets`),
+    weighted down where the body is far from the clothing or the fabric does not move
+    rigidly.
 - **Schedule**: frame 0 (the facing candidates, then the full pose); tracking frame by
-  frame from the previous frame with constant-velocity extrapolation and an L-BFGS step on
-  anchors (body vertices embedded in the clothing at frame 0); then the shape fitted jointly on key
+  frame from the previous frame with constant-velocity extrapolation and an L-BFGS step
+  onto the carried body; then the shape fitted jointly on key
   frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
   with the temporal term, and a containment pass that refits the chunks whose worst frame
   still pokes out with a stronger outside penalty. Every Adam stage hands on the lowest-loss
@@ -143,7 +147,7 @@ class EstimationOptions:
         Metres the body keeps inside the clothing.
     weights : dict of str to float
         Weights of the terms ``outside``, ``tight``, ``cloth``, ``prior``, ``limits``,
-        ``temporal``, ``shape``.
+        ``temporal``, ``shape``, ``carry`` (see ``carry_neighbours``).
     threads : int
         torch threads (the machines are shared).
     hand_weight : float
@@ -155,13 +159,14 @@ class EstimationOptions:
         iteration). The KD-tree queries dominate an iteration at 13.7k body vertices, and
         the correspondences barely move within a few Adam steps.
     anchor_iterations : int
-        L-BFGS steps per tracked frame on *anchors* before the Adam steps (0: off). At frame
-        0 every body vertex near the clothing is embedded in it (nearest clothing vertex and
-        the offset along its normal); the capture keeps the same vertices on the same fabric,
-        so the anchors follow fast limbs that Adam alone loses (FACTS: crane's knee lift).
+        L-BFGS steps per tracked frame before the Adam steps (0: off), onto the carried body
+        (``carry_neighbours``) or, with the carry term off, onto *anchors*: at frame 0 every
+        body vertex near the clothing is embedded in it (nearest clothing vertex and the
+        offset along its normal). The capture keeps the same vertices on the same fabric, so
+        either follows fast limbs that Adam alone loses (FACTS: crane's knee lift).
     anchor_sigma : float
         Metres: body vertices within about this distance of the clothing at frame 0 carry
-        the anchors (Gaussian weight), so loose regions do not drag the body.
+        the anchors (Gaussian weight), so loose regions do not drag the body (carry off).
     track_learning_rate : float, optional
         Adam rate of the tracked frames (None: ``learning_rate``). After the anchor step a
         frame is already placed: Adam's first steps move every parameter by about the rate
@@ -222,6 +227,24 @@ class EstimationOptions:
         Weight, in frame 0's fit after the placement, of the placement's cover term (the
         placed clothing's distance to the nearest arm vertex): the outside penalty may push
         the arms in, but not off the clothing they were placed on (0: off).
+    carry_neighbours : int
+        Clothing vertices per body vertex whose rigid motion carries it (the *carry* term,
+        weight ``weights["carry"]``, 0: off): after frame 0's fit every body vertex is
+        moved, frame by frame, by the rigid motion (Kabsch) of its nearest clothing vertices
+        at frame 0, and the later stages pull it towards that target
+        (:func:`carry_targets`); the tracking's L-BFGS step fits the pose to these targets.
+        The capture keeps its vertices on the same fabric, so frame 0's fit travels with the
+        clothing instead of each frame being found again from the last: known truth,
+        female_casualsuit01 / 131_01 over 20 frames, 33.1 mm mean vertex error without (hands
+        22.3 mm of it, forearms turned over by frame 15), 22.4 with weight 1 and the anchors'
+        L-BFGS, 19.6 with the L-BFGS on the carried body, 15.8 at weight 5; male_worksuit01
+        42.5 -> 26.1.
+    carry_sigma : float
+        Metres: a body vertex's carry weight falls off as ``exp(-(d / sigma)^2)`` with its
+        distance d to the clothing at frame 0 (a leg under a skirt does not move with it).
+    carry_rigid : float
+        Metres: ... and as ``exp(-(r / carry_rigid)^2)`` with the RMS residual r of its
+        neighbours' rigid fit on that frame (fabric that folds or slides carries nothing).
     frame0_learning_rate : float
         Adam rate of frame 0's pose in the fit that follows the facing and the arm
         placement; half of it while the shape is fitted after that (the shape keeps
@@ -241,7 +264,7 @@ class EstimationOptions:
     margin: float = 0.003
     weights: dict[str, float] = field(default_factory=lambda: {
         "outside": 80.0, "tight": 1.0, "cloth": 1.0, "prior": 0.02, "limits": 50.0,
-        "temporal": 5.0, "shape": 0.01,
+        "temporal": 5.0, "shape": 0.01, "carry": 5.0,
     })
     threads: int = 2
     hand_weight: float = 0.1
@@ -263,6 +286,9 @@ class EstimationOptions:
     arm_starts: bool = True
     arm_inside: float = 1.0
     arm_keep: float = 30.0
+    carry_neighbours: int = 12
+    carry_sigma: float = 0.04
+    carry_rigid: float = 0.01
     frame0_learning_rate: float = 0.01
 
 
@@ -432,6 +458,9 @@ class _Objective:
         #: Frame 0's arm targets ``(n, 3)`` and the arm vertices ``(A,)`` while frame 0 is
         #: fitted after the arm placement (``arm_keep``), else None.
         self.arm_targets: tuple[Any, Any] | None = None
+        #: Carried targets ``(T, V, 3)`` and their weights ``(T, V)`` once frame 0 is fitted
+        #: (:func:`carry_targets`), else None.
+        self.carry: tuple[Any, Any] | None = None
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
         self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any]] | None = None
 
@@ -557,6 +586,12 @@ class _Objective:
             d2 = ((goal[None] - torch.gather(va, 1, near[..., None].expand(-1, -1, 3))) ** 2
                   ).sum(-1)
             terms["arms"] = (d2 / (d2 + o.arm_sigma**2)).mean(1)
+        if self.carry is not None and o.weights.get("carry", 0.0) > 0:
+            goal, cw = self.carry[0][frames], self.carry[1][frames]
+            d2 = ((verts - goal) ** 2).sum(-1)
+            # pseudo-Huber (1 cm): linear far away, so a limb carried far still comes back
+            terms["carry"] = ((cw * (torch.sqrt(1 + d2 / 0.01**2) - 1)).sum(1)
+                              / cw.sum(1).clamp_min(1e-9))
         # extent: the body reaches to within a few cm of the clothing's top (head, hair) and
         # bottom (soles); the saturating terms give no pull once the body is too short
         if o.weights.get("extent", 0.0) > 0:
@@ -695,24 +730,32 @@ def _embed_anchors(body_vertices: FloatArray, cloth: FloatArray, normals: FloatA
     return _Anchors(keep, idx[keep], off, weight[keep])
 
 
-def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: FloatArray,
-                  trans: FloatArray, rest: tuple[Any, Any], iterations: int,
-                  ) -> tuple[FloatArray, FloatArray]:
-    """L-BFGS of one frame's pose and translation onto its anchors (no nearest queries).
+def _anchor_targets(objective: _Objective, anchors: _Anchors, frame: int
+                    ) -> tuple[IntArray, Any, Any]:
+    """Anchored body vertices, their targets ``(A, 3)`` on frame ``frame`` and weights."""
+    import torch
 
-    Only the anchored vertices are skinned, and the pose prior and joint limits are kept.
+    cloth = objective.cloth[frame]
+    normals = objective.normals[frame]
+    target = (cloth[anchors.cloth] + normals[anchors.cloth]
+              * torch.from_numpy(anchors.normal_offset)[:, None])
+    return anchors.vertex, target, torch.from_numpy(anchors.weight)
+
+
+def _anchor_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: Any,
+                  pose: FloatArray, trans: FloatArray, rest: tuple[Any, Any], iterations: int,
+                  ) -> tuple[FloatArray, FloatArray]:
+    """L-BFGS of one frame's pose and translation onto targets of some body vertices
+    ``vertex`` (``(A, 3)`` and weights ``(A,)``; no nearest queries).
+
+    Only those vertices are skinned, and the pose prior and joint limits are kept.
     """
     import torch
 
     o = objective.options
     w = o.weights
-    cloth = objective.cloth[frame]
-    normals = objective.normals[frame]
-    target = (cloth[anchors.cloth] + normals[anchors.cloth]
-              * torch.from_numpy(anchors.normal_offset)[:, None])
-    weight = torch.from_numpy(anchors.weight)
-    sub_w = objective.dense_weights[torch.from_numpy(anchors.vertex)]
-    rest_v = rest[0][0][torch.from_numpy(anchors.vertex)]
+    sub_w = objective.dense_weights[torch.from_numpy(vertex)]
+    rest_v = rest[0][0][torch.from_numpy(vertex)]
     p = torch.tensor(pose[None], dtype=torch.float64, requires_grad=True)
     t = torch.tensor(trans[None], dtype=torch.float64, requires_grad=True)
     opt = torch.optim.LBFGS([p, t], lr=1.0, max_iter=iterations,
@@ -733,6 +776,62 @@ def _anchor_lbfgs(objective: _Objective, anchors: _Anchors, frame: int, pose: Fl
 
     opt.step(closure)  # type: ignore[no-untyped-call]
     return p.detach().numpy()[0].copy(), t.detach().numpy()[0].copy()
+
+
+def carry_targets(body0: FloatArray, cloth: FloatArray, neighbours: int, sigma: float,
+                  rigid: float, block: int = 16) -> tuple[FloatArray, FloatArray]:
+    """Body vertices carried through a tracked clothing sequence by its local rigid motion.
+
+    Each body vertex takes its ``neighbours`` nearest clothing vertices at frame 0; on frame
+    k their best rigid motion from frame 0 (Kabsch, a batched 3x3 SVD) moves it.
+
+    Parameters
+    ----------
+    body0 : (V, 3) float
+        The body fitted to frame 0.
+    cloth : (T, n, 3) float
+        The clothing, the same vertices on every frame.
+    neighbours : int
+        Clothing vertices per body vertex (at least 3).
+    sigma : float
+        Metres; weight ``exp(-(d / sigma)^2)`` by the mean distance d to those vertices at
+        frame 0.
+    rigid : float
+        Metres; weight ``exp(-(r / rigid)^2)`` by the RMS residual r of the rigid fit.
+    block : int
+        Frames per vectorised block (memory: ``block * V * neighbours * 3`` floats).
+
+    Returns
+    -------
+    targets : (T, V, 3) float
+        Frame 0's targets are ``body0`` itself.
+    weight : (T, V) float
+    """
+    from scipy.spatial import cKDTree
+
+    dist, idx = cKDTree(cloth[0]).query(body0, k=max(neighbours, 3))
+    p = cloth[0][idx]  # (V, K, 3)
+    cp = p.mean(1)
+    p_c = p - cp[:, None]
+    base = np.exp(-((dist.mean(1) / sigma) ** 2))
+    n_t = len(cloth)
+    targets = np.empty((n_t, len(body0), 3))
+    weight = np.empty((n_t, len(body0)))
+    for start in range(0, n_t, block):  # blocks of frames, for memory
+        q = cloth[start:start + block][:, idx]  # (B, V, K, 3)
+        cq = q.mean(2)
+        q_c = q - cq[:, :, None]
+        h = np.einsum("vki,bvkj->bvij", p_c, q_c)
+        u, _, vt = np.linalg.svd(h)
+        # R = V diag(1, 1, det) U^T maps frame 0's centred points onto frame k's
+        flip = np.sign(np.linalg.det(np.einsum("bvji,bvkj->bvik", vt, u)))
+        vt[..., 2, :] *= flip[..., None]
+        rot = np.einsum("bvji,bvkj->bvik", vt, u)
+        moved = np.einsum("bvij,vkj->bvki", rot, p_c)
+        resid = np.sqrt(((moved - q_c) ** 2).sum(-1).mean(-1))  # (B, V)
+        targets[start:start + block] = np.einsum("bvij,vj->bvi", rot, body0 - cp) + cq
+        weight[start:start + block] = base * np.exp(-((resid / rigid) ** 2))
+    return targets, weight
 
 
 def _dominant_bones(body: AnnyBody) -> list[str]:
@@ -1191,20 +1290,33 @@ def estimate_body(
         pose_all[0] = p0[0]
         trans[0] = t0[0]
         track_start = time.perf_counter()
+        with torch.no_grad():
+            rest_fixed = obj.rest(torch.from_numpy(logits))
+            v0 = obj.vertices(torch.from_numpy(p0), torch.from_numpy(t0), rest_fixed)[0].numpy()
         anchors = None
-        if o.anchor_iterations > 0:
-            with torch.no_grad():
-                rest_fixed = obj.rest(torch.from_numpy(logits))
-                v0 = obj.vertices(torch.from_numpy(p0), torch.from_numpy(t0), rest_fixed)
-            anchors = _embed_anchors(v0[0].numpy(), cloth[0], normals[0], obj.vertex_weight
-                                     .numpy(), o.anchor_sigma)
+        if o.weights.get("carry", 0.0) > 0 and o.carry_neighbours > 0:
+            goal, cw = carry_targets(v0, cloth, o.carry_neighbours, o.carry_sigma,
+                                     o.carry_rigid)
+            obj.carry = (torch.from_numpy(goal), torch.from_numpy(cw))
+            say(f"tracking: the body carried by the clothing's local motion, mean weight "
+                f"{cw[1:].mean() if n_t > 1 else cw.mean():.2f}")
+        elif o.anchor_iterations > 0:
+            anchors = _embed_anchors(v0, cloth[0], normals[0], obj.vertex_weight.numpy(),
+                                     o.anchor_sigma)
             say(f"tracking: {len(anchors.vertex)} body vertices anchored in the clothing")
         for k in range(1, n_t):
             guess_p = pose_all[k - 1] + (pose_all[k - 1] - pose_all[k - 2] if k >= 2 else 0.0)
             move = centre[k] - centre[k - 1]
             guess_t = trans[k - 1] + np.array([move[0], move[1], 0.0])
-            if anchors is not None:
-                guess_p, guess_t = _anchor_lbfgs(obj, anchors, k, guess_p, guess_t, rest_fixed,
+            if o.anchor_iterations > 0 and (anchors is not None or obj.carry is not None):
+                if obj.carry is not None:  # the carried body, where it is carried
+                    cw = obj.carry[1][k]
+                    sel: IntArray = np.flatnonzero(cw.numpy() > 0.05)
+                    target: tuple[IntArray, Any, Any] = (sel, obj.carry[0][k][sel], cw[sel])
+                else:
+                    assert anchors is not None
+                    target = _anchor_targets(obj, anchors, k)
+                guess_p, guess_t = _anchor_lbfgs(obj, *target, guess_p, guess_t, rest_fixed,
                                                  o.anchor_iterations)
             before = (pose_all[max(k - 2, 0):k], trans[max(k - 2, 0):k]) if k >= 2 else None
             p, t, _, _ = _adam(obj, np.array([k]), guess_p[None], guess_t[None], logits,

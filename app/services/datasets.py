@@ -137,7 +137,7 @@ def estimation_options(values: dict[str, Any]) -> Any:
 _AT_LEAST_ONE = ("init_iterations", "track_iterations", "refine_iterations", "key_frames",
                  "chunk", "threads", "nn_every")
 #: Estimation options that must be above 0 (scales that divide).
-_POSITIVE = ("arm_sigma",)
+_POSITIVE = ("arm_sigma", "carry_sigma", "carry_rigid")
 
 
 def _checked_option(name: str, value: Any, default: Any) -> Any:

@@ -13,12 +13,14 @@ from clothlayer.errors import ValidationError
 def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     o = estimation_options({"anchor_iterations": 0, "contain_iterations": 0, "arm_iterations": 0,
                             "arm_sigma": 0.05, "arm_back": 0, "arm_starts": False,
-                            "arm_inside": 0, "arm_keep": 0.5,
+                            "arm_inside": 0, "arm_keep": 0.5, "carry_neighbours": 0,
+                            "carry_sigma": 0.02,
                             "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
                             "smooth_learning_rate": None, "weights": {"outside": 40}})
     assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
     assert o.arm_iterations == 0 and o.arm_sigma == 0.05 and o.arm_back == 0.0
     assert o.arm_starts is False and o.arm_inside == 0.0 and o.arm_keep == 0.5
+    assert o.carry_neighbours == 0 and o.carry_sigma == 0.02
     assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
     assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
 
@@ -36,6 +38,9 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     ({"arm_starts": 1}, "estimation.arm_starts"),
     ({"arm_inside": -0.5}, "estimation.arm_inside"),
     ({"arm_keep": float("nan")}, "estimation.arm_keep"),
+    ({"carry_neighbours": 2.5}, "estimation.carry_neighbours"),
+    ({"carry_rigid": 0}, "estimation.carry_rigid"),
+    ({"weights": {"carry": -1}}, "estimation.weights"),
     ({"frame0_learning_rate": "slow"}, "estimation.frame0_learning_rate"),
     ({"arm_iterations": -5}, "estimation.arm_iterations"),
     ({"track_learning_rate": "fast"}, "estimation.track_learning_rate"),

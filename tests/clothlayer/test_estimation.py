@@ -10,6 +10,7 @@ from clothlayer.estimation import (
     FITTED_BONES,
     JOINT_LIMITS,
     EstimationOptions,
+    carry_targets,
     estimate_body,
     facing_candidates,
     vertex_normals,
@@ -183,3 +184,24 @@ def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore
                 checked += 1
         np.testing.assert_allclose(after.numpy()[not_arm], before[not_arm], atol=1e-9)
     assert checked == 4 * (len(_ARM_STARTS) - 1)
+
+
+def test_carry_targets_follow_rigid_motion_and_drop_folding_fabric() -> None:
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(0)
+    cloth0 = rng.normal(size=(400, 3)) * 0.2
+    body0 = cloth0[:60] * 0.9  # inside, near the clothing
+    rot = Rotation.from_rotvec([[0.0, 0.0, 0.0], [0.3, -0.2, 1.0], [2.5, 0.1, 0.4]]).as_matrix()
+    shift = np.array([[0.0, 0.0, 0.0], [0.1, 0.2, 0.3], [-1.0, 0.0, 2.0]])
+    cloth = np.einsum("tij,nj->tni", rot, cloth0) + shift[:, None]
+    # a fourth frame whose fabric is scrambled: no rigid motion explains it
+    cloth = np.concatenate([cloth, (cloth0 + rng.normal(size=cloth0.shape) * 0.05)[None]])
+    targets, weight = carry_targets(body0, cloth, neighbours=8, sigma=0.5, rigid=0.01, block=2)
+    want = np.einsum("tij,nj->tni", rot, body0) + shift[:, None]
+    assert targets.shape == (4, 60, 3) and weight.shape == (4, 60)
+    np.testing.assert_allclose(targets[:3], want, atol=1e-9)  # blocks of 2 frames agree
+    assert weight[:3].min() > 0.5 and weight[3].max() < 0.01
+    # a body vertex far from the clothing at frame 0 is not carried by it
+    far = carry_targets(body0 + 2.0, cloth[:2], neighbours=8, sigma=0.05, rigid=0.01)[1]
+    assert far.max() < 1e-6
