@@ -455,6 +455,14 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
                           for n in top[:3])
               + f" (the worst single value: {top[0]} {worst[top[0]]['regions_mm'][top[0]]:.1f} mm"
               f" on {worst[top[0]]['garment']} / {worst[top[0]]['clip']})."]
+    moving = [r for r in results if r["frames"] > 1]
+    if moving:
+        f0 = float(np.mean([r["vertex_mm_frame0"] for r in moving]))
+        later = float(np.mean([r["vertex_mm_rest"] for r in moving]))
+        held = sum(r["vertex_mm_rest"] <= r["vertex_mm_frame0"] + 2.0 for r in moving)
+        lines += ["", f"Frame 0 against the tracked frames, averaged over the sequences: "
+                  f"{f0:.1f} mm / {later:.1f} mm; the tracked frames stay within 2 mm of "
+                  f"frame 0 (or below it) on {held} of {len(moving)} sequences."]
     lines += [
         "",
         "### Optimiser or objective: frame 0",

@@ -24,7 +24,7 @@ BODY_MODEL = f"anny:{TOPOLOGY}"
 #: Few iterations: the point is the wiring, not the fit (tests/clothlayer/test_estimation.py
 #: checks the fit's accuracy).
 ESTIMATION = {"init_iterations": 20, "track_iterations": 6, "refine_iterations": 10,
-              "key_frames": 4}
+              "key_frames": 4, "arm_iterations": 10}
 CONFIG = {"n_components": 4, "max_iterations": 50}
 
 
