@@ -49,6 +49,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -586,7 +587,7 @@ class _Objective:
             d2 = ((goal[None] - torch.gather(va, 1, near[..., None].expand(-1, -1, 3))) ** 2
                   ).sum(-1)
             terms["arms"] = (d2 / (d2 + o.arm_sigma**2)).mean(1)
-        if self.carry is not None and o.weights.get("carry", 0.0) > 0:
+        if self.carry is not None:  # set only while its weight is > 0
             goal, cw = self.carry[0][frames], self.carry[1][frames]
             d2 = ((verts - goal) ** 2).sum(-1)
             # pseudo-Huber (1 cm): linear far away, so a limb carried far still comes back
@@ -742,6 +743,14 @@ def _anchor_targets(objective: _Objective, anchors: _Anchors, frame: int
     return anchors.vertex, target, torch.from_numpy(anchors.weight)
 
 
+def _carried_targets(carry: tuple[Any, Any], frame: int) -> tuple[IntArray, Any, Any]:
+    """The carried body vertices of frame ``frame`` (weight > 0.05), their targets ``(A, 3)``
+    and weights (``carry`` as :attr:`_Objective.carry`)."""
+    weight = carry[1][frame]
+    sel: IntArray = np.flatnonzero(weight.numpy() > 0.05)
+    return sel, carry[0][frame][sel], weight[sel]
+
+
 def _anchor_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: Any,
                   pose: FloatArray, trans: FloatArray, rest: tuple[Any, Any], iterations: int,
                   ) -> tuple[FloatArray, FloatArray]:
@@ -823,8 +832,8 @@ def carry_targets(body0: FloatArray, cloth: FloatArray, neighbours: int, sigma: 
         q_c = q - cq[:, :, None]
         h = np.einsum("vki,bvkj->bvij", p_c, q_c)
         u, _, vt = np.linalg.svd(h)
-        # R = V diag(1, 1, det) U^T maps frame 0's centred points onto frame k's
-        flip = np.sign(np.linalg.det(np.einsum("bvji,bvkj->bvik", vt, u)))
+        # R = V diag(1, 1, det(V U^T)) U^T maps frame 0's centred points onto frame k's
+        flip = np.sign(np.linalg.det(u) * np.linalg.det(vt))
         vt[..., 2, :] *= flip[..., None]
         rot = np.einsum("bvji,bvkj->bvik", vt, u)
         moved = np.einsum("bvij,vkj->bvki", rot, p_c)
@@ -1293,31 +1302,28 @@ def estimate_body(
         with torch.no_grad():
             rest_fixed = obj.rest(torch.from_numpy(logits))
             v0 = obj.vertices(torch.from_numpy(p0), torch.from_numpy(t0), rest_fixed)[0].numpy()
-        anchors = None
+        # the L-BFGS step's targets of a frame: the carried body, or the anchors
+        # without it
+        lbfgs_targets: Callable[[int], tuple[IntArray, Any, Any]] | None = None
         if o.weights.get("carry", 0.0) > 0 and o.carry_neighbours > 0:
             goal, cw = carry_targets(v0, cloth, o.carry_neighbours, o.carry_sigma,
                                      o.carry_rigid)
             obj.carry = (torch.from_numpy(goal), torch.from_numpy(cw))
+            lbfgs_targets = partial(_carried_targets, obj.carry)
             say(f"tracking: the body carried by the clothing's local motion, mean weight "
                 f"{cw[1:].mean() if n_t > 1 else cw.mean():.2f}")
         elif o.anchor_iterations > 0:
             anchors = _embed_anchors(v0, cloth[0], normals[0], obj.vertex_weight.numpy(),
                                      o.anchor_sigma)
+            lbfgs_targets = partial(_anchor_targets, obj, anchors)
             say(f"tracking: {len(anchors.vertex)} body vertices anchored in the clothing")
         for k in range(1, n_t):
             guess_p = pose_all[k - 1] + (pose_all[k - 1] - pose_all[k - 2] if k >= 2 else 0.0)
             move = centre[k] - centre[k - 1]
             guess_t = trans[k - 1] + np.array([move[0], move[1], 0.0])
-            if o.anchor_iterations > 0 and (anchors is not None or obj.carry is not None):
-                if obj.carry is not None:  # the carried body, where it is carried
-                    cw = obj.carry[1][k]
-                    sel: IntArray = np.flatnonzero(cw.numpy() > 0.05)
-                    target: tuple[IntArray, Any, Any] = (sel, obj.carry[0][k][sel], cw[sel])
-                else:
-                    assert anchors is not None
-                    target = _anchor_targets(obj, anchors, k)
-                guess_p, guess_t = _anchor_lbfgs(obj, *target, guess_p, guess_t, rest_fixed,
-                                                 o.anchor_iterations)
+            if lbfgs_targets is not None and o.anchor_iterations > 0:
+                guess_p, guess_t = _anchor_lbfgs(obj, *lbfgs_targets(k), guess_p, guess_t,
+                                                 rest_fixed, o.anchor_iterations)
             before = (pose_all[max(k - 2, 0):k], trans[max(k - 2, 0):k]) if k >= 2 else None
             p, t, _, _ = _adam(obj, np.array([k]), guess_p[None], guess_t[None], logits,
                                o.track_iterations, fit_shape=False,
