@@ -235,11 +235,9 @@ class EstimationOptions:
         at frame 0, and the later stages pull it towards that target
         (:func:`carry_targets`); the tracking's L-BFGS step fits the pose to these targets.
         The capture keeps its vertices on the same fabric, so frame 0's fit travels with the
-        clothing instead of each frame being found again from the last: known truth,
-        female_casualsuit01 / 131_01 over 20 frames, 33.1 mm mean vertex error without (hands
-        22.3 mm of it, forearms turned over by frame 15), 22.4 with weight 1 and the anchors'
-        L-BFGS, 19.6 with the L-BFGS on the carried body, 15.8 at weight 5; male_worksuit01
-        42.5 -> 26.1.
+        clothing instead of each frame being found again from the last (known-truth report,
+        female_casualsuit01 / 131_01: frame 0 17.4 mm, frames 1.. 33.0 with the anchors alone,
+        14.6 / 15.9 with this; the tight sequences under the CMU clips 28.1 -> 22.1 mm).
     carry_sigma : float
         Metres: a body vertex's carry weight falls off as ``exp(-(d / sigma)^2)`` with its
         distance d to the clothing at frame 0 (a leg under a skirt does not move with it).
