@@ -7,11 +7,11 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
 - **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
   see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
   (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
-  turned by ±20° (:func:`facing_candidates`), get a global and a first pose fit without the
-  arms, and the lowest loss wins; the root starts at the clothing's horizontal centre with
-  the soles on the clothing's lowest point. Then both arms are moved onto the clothing the
-  rest of the body leaves unexplained, from several start poses (:func:`_place_arms`), and
-  frame 0's fit keeps them on it.
+  turned by ±20° (:func:`facing_candidates`), each upright and tilted forward by 10°, get a
+  global and a first pose fit without the arms, and the lowest loss wins; the root starts at
+  the clothing's horizontal centre with the soles on the clothing's lowest point. Then both
+  arms are moved onto the clothing the rest of the body leaves unexplained, from several
+  start poses (:func:`_place_arms`), and frame 0's fit keeps them on it.
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
@@ -194,6 +194,13 @@ class EstimationOptions:
         The clothing's widest axis sits 10-25 degrees off the root's facing in a walk or a
         motion-capture pose (arms, spine twist), and a fit started that far off can stay
         there (known-truth report).
+    init_pitches : tuple of float
+        Degrees: every facing candidate is also started with the root tilted forward by
+        each of these (0: upright), so there are ``2 * len(init_yaw_offsets) *
+        len(init_pitches)`` candidates. The pose fit that follows frees the root, but the
+        start decides the basin the arms end in: motion-capture retargets stand with the
+        pelvis tilted forward and the spine bent back (CMU 131: root pitch 0.18 rad), and
+        from an upright start the fit bends the spine instead.
     normal_check : bool
         Drop a body vertex from the outside and tight terms while its outward normal and its
         nearest clothing vertex's disagree (it found the wrong surface, e.g. the inner side
@@ -278,6 +285,7 @@ class EstimationOptions:
     contain_scale: float = 4.0
     contain_rounds: int = 2
     init_yaw_offsets: tuple[float, ...] = (-20.0, 0.0, 20.0)
+    init_pitches: tuple[float, ...] = (0.0, 10.0)
     normal_check: bool = True
     arm_iterations: int = 100
     arm_sigma: float = 0.08
@@ -1239,7 +1247,7 @@ def estimate_body(
         #    one, but its knees and elbows bend the wrong way), then the penalty goes to full
         #    strength and the shape is freed
         f0 = np.array([0])
-        best: tuple[float, FloatArray, FloatArray, float] | None = None
+        best: tuple[float, FloatArray, FloatArray, float, float] | None = None
         all_weights = obj.vertex_weight
         dominant = _dominant_bones(body)
         arm_vertices = np.flatnonzero(_arm_sides(dominant))
@@ -1247,20 +1255,26 @@ def estimate_body(
             not_arm = np.ones(body.n_vertices)
             not_arm[arm_vertices] = 0.0
             obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
-        for yaw in facing_candidates(cloth[0], o.init_yaw_offsets):
+        from scipy.spatial.transform import Rotation
+
+        candidates = [(float(yaw), float(pitch)) for pitch in o.init_pitches
+                      for yaw in facing_candidates(cloth[0], o.init_yaw_offsets)]
+        for yaw, pitch in candidates:
             pose = np.zeros((1, n_b, 3))
-            pose[0, 0, 2] = yaw
+            # turned about Z, then tilted forward about the turned body's X (Anny faces -Y)
+            pose[0, 0] = Rotation.from_euler("ZX", [yaw, np.radians(pitch)]).as_rotvec()
             obj.outside_scale = 0.05
             p, t, _, _ = _adam(obj, f0, pose, trans[:1], logits, o.init_iterations // 2,
                                fit_shape=False, fit_pose=False, lr=o.learning_rate)
             obj.outside_scale = 0.2
             p, t, _, loss = _adam(obj, f0, p, t, logits, o.init_iterations // 2,
                                   fit_shape=False, lr=o.learning_rate)
-            say(f"init: facing {np.degrees(yaw):.1f} deg -> loss {loss:.4f}")
+            say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
+                f"-> loss {loss:.4f}")
             if best is None or loss < best[0]:
-                best = (loss, p, t, float(yaw))
+                best = (loss, p, t, yaw, pitch)
         assert best is not None
-        _, p0, t0, yaw_best = best
+        _, p0, t0, yaw_best, pitch_best = best
         stages: dict[str, FloatArray] = {}
 
         def snapshot(name: str, p: FloatArray, t: FloatArray, lg: FloatArray) -> None:
@@ -1290,7 +1304,8 @@ def estimate_body(
         obj.arm_targets = None
         snapshot("frame 0 fitted", p0, t0, logits)
         clock.lap("frame 0")
-        say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, loss {loss:.4f}")
+        say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, pitch "
+            f"{pitch_best:.1f} deg, loss {loss:.4f}")
 
         # 2. tracking, frame by frame from the previous one (constant-velocity start)
         pose_all = np.zeros((n_t, n_b, 3))

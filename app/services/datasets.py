@@ -154,11 +154,12 @@ def _checked_option(name: str, value: Any, default: Any) -> Any:
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
             raise ValidationError(f"must be an integer >= {low}", field=field, value=value)
         return value
-    if isinstance(default, tuple):  # init_yaw_offsets: degrees
+    if isinstance(default, tuple):  # init_yaw_offsets, init_pitches: degrees
+        bound = 45 if name == "init_pitches" else 180  # a start tilted further is not standing
         if not (isinstance(value, list | tuple) and 1 <= len(value) <= 12
-                and all(_number(v) and math.isfinite(v) and abs(v) <= 180 for v in value)):
-            raise ValidationError("must be a list of 1 to 12 angles in [-180, 180] degrees",
-                                  field=field, value=value)
+                and all(_number(v) and math.isfinite(v) and abs(v) <= bound for v in value)):
+            raise ValidationError(f"must be a list of 1 to 12 angles in [-{bound}, {bound}] "
+                                  "degrees", field=field, value=value)
         return tuple(float(v) for v in value)
     # floats, and the optional rates whose default is None
     if value is None and default is None:

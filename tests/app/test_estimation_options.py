@@ -16,12 +16,14 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
                             "arm_inside": 0, "arm_keep": 0.5, "carry_neighbours": 0,
                             "carry_sigma": 0.02,
                             "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
+                            "init_pitches": [0, -5, 15],
                             "smooth_learning_rate": None, "weights": {"outside": 40}})
     assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
     assert o.arm_iterations == 0 and o.arm_sigma == 0.05 and o.arm_back == 0.0
     assert o.arm_starts is False and o.arm_inside == 0.0 and o.arm_keep == 0.5
     assert o.carry_neighbours == 0 and o.carry_sigma == 0.02
     assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
+    assert o.init_pitches == (0.0, -5.0, 15.0)
     assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
 
 
@@ -32,6 +34,7 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     ({"normal_check": "yes"}, "estimation.normal_check"),
     ({"init_yaw_offsets": []}, "estimation.init_yaw_offsets"),
     ({"init_yaw_offsets": [0, float("nan")]}, "estimation.init_yaw_offsets"),
+    ({"init_pitches": [0, 60]}, "estimation.init_pitches"),
     ({"learning_rate": float("inf")}, "estimation.learning_rate"),
     ({"arm_sigma": 0}, "estimation.arm_sigma"),
     ({"arm_back": -1}, "estimation.arm_back"),
