@@ -412,6 +412,28 @@ def facing_candidates(points: FloatArray, offsets_deg: tuple[float, ...] = (0.0,
     return np.asarray(np.pi - np.mod(np.pi - yaws, 2 * np.pi))
 
 
+def root_start(yaw: float, pitch_deg: float) -> FloatArray:
+    """The root rotation of a facing candidate: turned by ``yaw`` about Z, then tilted
+    forward by ``pitch_deg`` about the turned body's X (Anny faces -Y at rest).
+
+    Parameters
+    ----------
+    yaw : float
+        Radians (:func:`facing_candidates`).
+    pitch_deg : float
+        Degrees, positive forward (``EstimationOptions.init_pitches``).
+
+    Returns
+    -------
+    (3,) float64
+        A rotation vector (``(0, 0, yaw)`` when upright).
+    """
+    from scipy.spatial.transform import Rotation
+
+    return np.asarray(Rotation.from_euler("ZX", [yaw, np.radians(pitch_deg)]).as_rotvec(),
+                      dtype=np.float64)
+
+
 class _Objective:
     """The fitting objective over a batch of frames (see the module docstring)."""
 
@@ -1255,14 +1277,11 @@ def estimate_body(
             not_arm = np.ones(body.n_vertices)
             not_arm[arm_vertices] = 0.0
             obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
-        from scipy.spatial.transform import Rotation
-
         candidates = [(float(yaw), float(pitch)) for pitch in o.init_pitches
                       for yaw in facing_candidates(cloth[0], o.init_yaw_offsets)]
         for yaw, pitch in candidates:
             pose = np.zeros((1, n_b, 3))
-            # turned about Z, then tilted forward about the turned body's X (Anny faces -Y)
-            pose[0, 0] = Rotation.from_euler("ZX", [yaw, np.radians(pitch)]).as_rotvec()
+            pose[0, 0] = root_start(yaw, pitch)
             obj.outside_scale = 0.05
             p, t, _, _ = _adam(obj, f0, pose, trans[:1], logits, o.init_iterations // 2,
                                fit_shape=False, fit_pose=False, lr=o.learning_rate)

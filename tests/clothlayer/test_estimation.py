@@ -13,6 +13,7 @@ from clothlayer.estimation import (
     carry_targets,
     estimate_body,
     facing_candidates,
+    root_start,
     vertex_normals,
 )
 from clothlayer.known_truth import dressed_capture, joint_positions
@@ -98,6 +99,25 @@ def test_facing_candidates_include_the_true_facing(small_body, yaw_deg: float) -
     off = np.degrees(np.angle(np.exp(1j * (yaws[2:4] - np.radians(yaw_deg)))))
     assert np.abs(off).min() < 2.0, (yaw_deg, np.degrees(yaws))
     assert np.abs(np.abs(off).max() - 180.0) < 2.0
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 40.0, 150.0, -100.0])
+def test_root_start_tilts_the_body_forward_along_its_facing(small_body, yaw_deg: float,  # type: ignore[no-untyped-def]
+                                                           ) -> None:
+    """A pitched facing candidate leans the body towards where it faces (Anny faces -Y at
+    yaw 0), and an upright one is the plain yaw."""
+    yaw = np.radians(yaw_deg)
+    np.testing.assert_allclose(root_start(yaw, 0.0), [0.0, 0.0, yaw], atol=1e-12)
+    pose, trans = small_body.zero_pose(2)
+    pose = pose.copy()
+    pose[0, 0] = root_start(yaw, 0.0)
+    pose[1, 0] = root_start(yaw, 10.0)
+    v = small_body.posed_vertices({}, pose, trans)
+    top = int(np.argmax(v[0, :, 2]))
+    move = v[1, top] - v[0, top]
+    facing = np.array([np.sin(yaw), -np.cos(yaw)])  # -Y turned by the yaw
+    assert move[:2] @ facing / np.linalg.norm(move[:2]) > 0.99
+    assert move[2] < 0  # the top comes down as it leans
 
 
 def test_joint_limits_admit_the_cmu_clips(small_body, shared_dir) -> None:  # type: ignore[no-untyped-def]
