@@ -7,11 +7,12 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
 - **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
   see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
   (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
-  turned by ±20° (:func:`facing_candidates`), each upright and tilted forward by 10°, get a
-  global and a first pose fit without the arms, and the lowest loss wins; the root starts at
-  the clothing's horizontal centre with the soles on the clothing's lowest point. Then both
-  arms are moved onto the clothing the rest of the body leaves unexplained, from several
-  start poses (:func:`_place_arms`), and frame 0's fit keeps them on it.
+  turned by ±20° (:func:`facing_candidates`), upright, and those on the better facing also
+  tilted forward by 10°, get a global and a first pose fit without the arms, and the lowest
+  loss wins; the root starts at the clothing's horizontal centre with the soles on the
+  clothing's lowest point. Then both arms are moved onto the clothing the rest of the body
+  leaves unexplained, from several start poses (:func:`_place_arms`), and frame 0's fit
+  keeps them on it.
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
@@ -195,9 +196,12 @@ class EstimationOptions:
         motion-capture pose (arms, spine twist), and a fit started that far off can stay
         there (known-truth report).
     init_pitches : tuple of float
-        Degrees: every facing candidate is also started with the root tilted forward by
-        each of these (0: upright), so there are ``2 * len(init_yaw_offsets) *
-        len(init_pitches)`` candidates. The pose fit that follows frees the root, but the
+        Degrees: the facing candidates are started with the root tilted forward by the
+        first of these (0: upright) on both facings, and by each further one on the facing
+        that won so far only (``2 * len(init_yaw_offsets)`` candidates, then
+        ``len(init_yaw_offsets)`` per further pitch; in the known-truth report the losing
+        facing's candidates scored 7.6-30.7 against the winning one's 0.9-11.9, separated on
+        every sequence). The pose fit that follows frees the root, but the
         start decides the basin the arms end in: motion-capture retargets stand with the
         pelvis tilted forward and the spine bent back (CMU 131: root pitch 0.18 rad), and
         from an upright start the fit bends the spine instead.
@@ -658,6 +662,22 @@ class _Objective:
         terms = {k: float(v.detach()) for k, v in means.items() if k != "extent"}
         terms["temporal"] = float(e_temp.detach())
         return total, terms
+
+
+def _facing_fit(objective: _Objective, f0: IntArray, yaw: float, pitch: float,
+                trans: FloatArray, logits: FloatArray, o: EstimationOptions,
+                ) -> tuple[float, FloatArray, FloatArray]:
+    """One facing candidate on frame 0: the root alone under a weak outside penalty, then
+    the pose; its loss, pose ``(1, J', 3)`` and translation ``(1, 3)``."""
+    pose = np.zeros((1, len(objective.bones), 3))
+    pose[0, 0] = root_start(yaw, pitch)
+    objective.outside_scale = 0.05
+    p, t, _, _ = _adam(objective, f0, pose, trans, logits, o.init_iterations // 2,
+                       fit_shape=False, fit_pose=False, lr=o.learning_rate)
+    objective.outside_scale = 0.2
+    p, t, _, loss = _adam(objective, f0, p, t, logits, o.init_iterations // 2,
+                          fit_shape=False, lr=o.learning_rate)
+    return loss, p, t
 
 
 def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: FloatArray,
@@ -1277,21 +1297,18 @@ def estimate_body(
             not_arm = np.ones(body.n_vertices)
             not_arm[arm_vertices] = 0.0
             obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
-        candidates = [(float(yaw), float(pitch)) for pitch in o.init_pitches
-                      for yaw in facing_candidates(cloth[0], o.init_yaw_offsets)]
-        for yaw, pitch in candidates:
-            pose = np.zeros((1, n_b, 3))
-            pose[0, 0] = root_start(yaw, pitch)
-            obj.outside_scale = 0.05
-            p, t, _, _ = _adam(obj, f0, pose, trans[:1], logits, o.init_iterations // 2,
-                               fit_shape=False, fit_pose=False, lr=o.learning_rate)
-            obj.outside_scale = 0.2
-            p, t, _, loss = _adam(obj, f0, p, t, logits, o.init_iterations // 2,
-                                  fit_shape=False, lr=o.learning_rate)
-            say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
-                f"-> loss {loss:.4f}")
-            if best is None or loss < best[0]:
-                best = (loss, p, t, yaw, pitch)
+        yaws = facing_candidates(cloth[0], o.init_yaw_offsets)  # the two facings alternate
+        side = 0
+        for k, pitch in enumerate(o.init_pitches):
+            for i, yaw in enumerate(yaws):  # a few candidates: inherent
+                if k > 0 and i % 2 != side:  # a further tilt: only on the facing that won
+                    continue
+                loss, p, t = _facing_fit(obj, f0, yaw, pitch, trans[:1], logits, o)
+                say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
+                    f"-> loss {loss:.4f}")
+                if best is None or loss < best[0]:
+                    best = (loss, p, t, float(yaw), float(pitch))
+                    side = i % 2
         assert best is not None
         _, p0, t0, yaw_best, pitch_best = best
         stages: dict[str, FloatArray] = {}

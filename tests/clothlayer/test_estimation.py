@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -59,6 +61,15 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     assert err.mean() < TARGET_MM[garment]
     assert est.body.pose is not None and est.body.pose.shape == (8, small_body.n_joints, 3)
     assert any(line.startswith("done") for line in lines)
+    # both facings upright, then the tilted candidates on the facing that won only
+    facing = [re.match(r"init: facing (\S+) deg, pitch (\S+) deg -> loss (\S+)", line)
+              for line in lines if line.startswith("init: facing")]
+    yaw_, pitch_, loss_ = (np.array([float(m[g]) for m in facing if m]) for g in (1, 2, 3))
+    n_off, pitches = len(EstimationOptions().init_yaw_offsets), EstimationOptions().init_pitches
+    assert len(yaw_) == 2 * n_off + n_off * (len(pitches) - 1)
+    upright = pitch_ == pitches[0]
+    won = yaw_[upright][np.argmin(loss_[upright])]
+    assert (np.abs(np.angle(np.exp(1j * np.radians(yaw_[~upright] - won)))) < np.pi / 2).all()
     # The bound: never more than 5 mm outside on more than 2 % of the body's vertices.
     assert est.outside_fraction.mean() <= 0.02, est.outside_fraction
     # ... on every frame: the containment pass pulls the frames the tracker let drift back in
