@@ -549,9 +549,10 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
         "",
         "The initialisation tries both facings along the widest horizontal axis of frame 0 "
         "(`estimation.facing_candidates`), each also turned by the offsets "
-        "`init_yaw_offsets`; every candidate gets a global and a first pose fit and the lowest "
-        "loss wins. Check of the two unturned candidates on Anny's rest pose turned by a known "
-        "yaw (degrees):",
+        "`init_yaw_offsets`, upright, and those on the facing that won also tilted forward by "
+        "the further `init_pitches` (`estimation.root_start`); every candidate gets a global "
+        "and a first pose fit and the lowest loss wins. Check of the two unturned candidates "
+        "on Anny's rest pose turned by a known yaw (degrees):",
         "",
         "| true yaw | candidate 1 | candidate 2 | a candidate within 5 deg of the truth |",
         "|---:|---:|---:|---|",
