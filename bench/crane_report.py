@@ -484,7 +484,9 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         "",
         "## Body under the clothing",
         "",
-        f"- Non-hand body vertices more than 5 mm outside the clothing: {100 * frac.mean():.2f} %"
+        f"- Non-hand body vertices more than 5 mm outside the clothing (along the nearest"
+        f" clothing vertex's normal, unless the clothing encloses them by its winding number:"
+        f" `estimation.outside_report`): {100 * frac.mean():.2f} %"
         f" on average, worst frame {int(frac.argmax())} at {100 * frac.max():.2f} %;"
         f" frames over 2 %: {int((frac > 0.02).sum())} of {n_t}.",
         f"- Knee lift (frames {knee[0]}-{knee[-1]}): outside "

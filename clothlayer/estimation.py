@@ -18,7 +18,9 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
     clothing vertex along its outward normal, with a margin (strong, quadratic); a body
     vertex whose normal disagrees with that clothing vertex's has found the wrong surface
-    and is left out of this term and the next;
+    and is left out of this term and the next, and one the clothing encloses by its
+    generalized winding number (libigl) is never outside (under a wide skirt the nearest
+    capture vertex can be the hand beside it);
   * *tight*: a saturating (Geman-McClure, σ = 1.5 cm) pull of every body vertex onto the
     nearest clothing point — it touches where the clothing is tight and saturates, so gives
     nothing, under wide clothing;
@@ -263,6 +265,15 @@ class EstimationOptions:
         little, wander off for a small drop in loss (known truth, female_casualsuit01 under
         131_01, frame 0: hands 40 mm from the truth after the placement, 63 mm after this
         fit at the full rate, 25 mm at this rate; with 200 placement steps 30 -> 294 mm).
+    winding_inside : float
+        A body vertex whose generalized winding number with respect to the clothing mesh
+        (libigl's fast winding number, at every correspondence refresh) exceeds this is
+        inside the clothing whatever its nearest clothing vertex's normal says: it never
+        counts as outside, in the objective and in the report. Under a wide skirt the
+        nearest capture vertex of a hidden thigh can be a fingertip of the hand beside the
+        skirt, 5-17 cm away, whose outward normal puts the thigh outside the hand (known
+        truth, skirt under CMU clip 131_01: every one of the true body's 19-46 vertices
+        outside by that test). 0 turns the check off.
     """
 
     init_iterations: int = 120
@@ -301,6 +312,7 @@ class EstimationOptions:
     carry_sigma: float = 0.04
     carry_rigid: float = 0.01
     frame0_learning_rate: float = 0.01
+    winding_inside: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -442,7 +454,8 @@ class _Objective:
     """The fitting objective over a batch of frames (see the module docstring)."""
 
     def __init__(self, body: AnnyBody, clothing: FloatArray, normals: FloatArray,
-                 options: EstimationOptions, vertex_weight: FloatArray) -> None:
+                 options: EstimationOptions, vertex_weight: FloatArray,
+                 faces: IntArray | None = None) -> None:
         import torch
 
         self.torch = torch
@@ -451,6 +464,9 @@ class _Objective:
         self.options = options
         from scipy.spatial import cKDTree
 
+        #: The clothing's triangles, for the winding check (``winding_inside``); None: off.
+        self.cloth_faces = (np.ascontiguousarray(faces, dtype=np.int64)
+                            if faces is not None and options.winding_inside > 0 else None)
         self.cloth_np = np.ascontiguousarray(clothing, dtype=np.float64)
         self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
         self.trees = [cKDTree(c) for c in self.cloth_np]
@@ -495,7 +511,7 @@ class _Objective:
         #: (:func:`carry_targets`), else None.
         self.carry: tuple[Any, Any] | None = None
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
-        self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any]] | None = None
+        self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any, Any]] | None = None
 
     def body_normals(self, verts: Any) -> Any:
         """Outward unit vertex normals ``(B, V, 3)`` of posed body vertices (no gradient)."""
@@ -559,17 +575,24 @@ class _Objective:
         blended = blended.reshape(b, -1, 3, 4)
         return (blended[..., :3] @ rest_v[0][None, :, :, None])[..., 0] + blended[..., 3]
 
-    def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any]:
+    def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any, Any]:
         """Nearest clothing vertex of each body vertex and nearest body vertex of each
-        clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once)."""
+        clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once),
+        and whether each body vertex may count as outside, ``(B, V)`` (False where its
+        winding number says it is inside the clothing, ``winding_inside``)."""
         from scipy.spatial import cKDTree
 
         nb = np.empty(verts.shape[:2], dtype=np.int64)
         nc = np.empty((len(frames), self.cloth.shape[1]), dtype=np.int64)
+        may_out = np.ones(verts.shape[:2])
         for i, k in enumerate(frames):  # frames of the batch: a handful of tree queries
             nb[i] = self.trees[int(k)].query(verts[i])[1]
             nc[i] = cKDTree(verts[i]).query(self.cloth_np[int(k)])[1]
-        return self.torch.from_numpy(nb), self.torch.from_numpy(nc)
+            if self.cloth_faces is not None:
+                may_out[i] = ~winding_inside(self.cloth_np[int(k)], self.cloth_faces,
+                                             verts[i], self.options.winding_inside)
+        return (self.torch.from_numpy(nb), self.torch.from_numpy(nc),
+                self.torch.from_numpy(may_out))
 
     def _frame_terms(self, frames: IntArray, pose: Any, trans: Any,
                      rest: tuple[Any, Any]) -> dict[str, Any]:
@@ -582,11 +605,11 @@ class _Objective:
         key = tuple(int(k) for k in frames)
         if (self.nn_cache is not None and self.nn_cache[0] == key
                 and self.nn_cache[1] < o.nn_every):
-            nn_body, nn_cloth = self.nn_cache[2]
+            nn_body, nn_cloth, may_out = self.nn_cache[2]
             self.nn_cache = (key, self.nn_cache[1] + 1, self.nn_cache[2])
         else:
-            nn_body, nn_cloth = self._nearest(frames, verts.detach().numpy())
-            self.nn_cache = (key, 1, (nn_body, nn_cloth))
+            nn_body, nn_cloth, may_out = self._nearest(frames, verts.detach().numpy())
+            self.nn_cache = (key, 1, (nn_body, nn_cloth, may_out))
         c_at = torch.gather(cloth, 1, nn_body[..., None].expand(-1, -1, 3))
         n_at = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
         signed = ((verts - c_at) * n_at).sum(-1)  # > 0 outside
@@ -602,7 +625,7 @@ class _Objective:
         b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
         d_c = ((cloth - b_at) ** 2).sum(-1)
         terms = {
-            "outside": (body_w * outside**2).mean(1),
+            "outside": (body_w * may_out * outside**2).mean(1),
             "tight": (body_w * d_b / (d_b + 0.015**2)).mean(1),
             "cloth": (d_c / (d_c + 0.03**2)).mean(1),
             "prior": (self.prior[None, :, None] * pose**2).sum((1, 2)),
@@ -1164,16 +1187,48 @@ def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
     return np.asarray(np.where(share > 0.5, weight, 1.0), dtype=np.float64)
 
 
+def winding_inside(clothing: FloatArray, faces: IntArray, points: FloatArray,
+                   threshold: float = 0.5) -> BoolArray:
+    """Which points the clothing mesh encloses, by its generalized winding number.
+
+    libigl's fast winding number (Barill et al. 2018) works on open and overlapping
+    surfaces: about 1 inside a closed surface, 0 outside, in between near a hole (inside a
+    skirt's bell, open at the hem, 0.4-0.8 on the known-truth capture), 2 where two closed
+    surfaces overlap.
+
+    Parameters
+    ----------
+    clothing : (n, 3) float
+        One frame of the clothing.
+    faces : (F, 3) int
+    points : (m, 3) float
+    threshold : float
+
+    Returns
+    -------
+    (m,) bool
+        Winding number above ``threshold``.
+    """
+    import igl
+
+    w = igl.fast_winding_number(np.ascontiguousarray(clothing, dtype=np.float64),
+                                np.ascontiguousarray(faces, dtype=np.int64),
+                                np.ascontiguousarray(points, dtype=np.float64))
+    return np.asarray(w > threshold)
+
+
 def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: FloatArray,
                    threshold: float = OUTSIDE_REPORT_M, mask: BoolArray | None = None,
-                   body_normals: FloatArray | None = None,
-                   ) -> tuple[FloatArray, FloatArray]:
+                   body_normals: FloatArray | None = None, faces: IntArray | None = None,
+                   winding: float = 0.5) -> tuple[FloatArray, FloatArray]:
     """How far the body pokes out of the clothing, per frame.
 
     The signed distance of a body vertex is its offset from the nearest clothing vertex
     along that vertex's outward normal (positive outside). With ``body_normals``, a body
     vertex whose normal disagrees with that clothing vertex's (the objective's normal
-    check) found another surface and is never outside.
+    check) found another surface and is never outside; with ``faces``, neither is a body
+    vertex the clothing encloses (:func:`winding_inside` above ``winding``: the
+    objective's ``winding_inside``).
 
     Parameters
     ----------
@@ -1187,6 +1242,10 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
         The body vertices counted (default all).
     body_normals : (T, V, 3) float, optional
         Outward body normals, for the normal check (default: no check).
+    faces : (F, 3) int, optional
+        The clothing's triangles, for the winding check (default: no check).
+    winding : float
+        Its threshold (0: no check).
 
     Returns
     -------
@@ -1205,6 +1264,9 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
         if body_normals is not None:
             agree = np.einsum("vk,vk->v", body_normals[k], normals[k][idx]) > 0
             s = np.where(agree, s, -np.inf)
+        if faces is not None and winding > 0:
+            s = np.where(winding_inside(clothing[k], faces, body_vertices[k], winding),
+                         -np.inf, s)
         if mask is not None:
             s = s[np.asarray(mask, dtype=bool)]
         frac[k] = float((s > threshold).mean())
@@ -1274,7 +1336,8 @@ def estimate_body(
                 f"the clothed person is {height:.3f} m tall; expected metres, Z-up",
                 file=clothing.source or None, frame=0, field="vertices", value=height)
         normals = vertex_normals(cloth, clothing.faces)
-        obj = _Objective(body, cloth, normals, o, _hand_weight(body, o.hand_weight))
+        obj = _Objective(body, cloth, normals, o, _hand_weight(body, o.hand_weight),
+                         clothing.faces)
         n_b = len(obj.bones)
         logits: FloatArray = np.zeros(len(body.shape_names))
         rest = body.posed_vertices({}, *body.zero_pose(1))[0]
@@ -1423,7 +1486,8 @@ def estimate_body(
         def report() -> tuple[FloatArray, FloatArray, FloatArray]:
             full[:, obj.bones] = pose_all
             v = body.posed_vertices(shape, full, trans)
-            return (v, *outside_report(v, cloth, normals, mask=not_hand))
+            return (v, *outside_report(v, cloth, normals, mask=not_hand, faces=clothing.faces,
+                                       winding=o.winding_inside))
 
         verts, frac, worst = report()
 

@@ -15,8 +15,10 @@ from clothlayer.estimation import (
     carry_targets,
     estimate_body,
     facing_candidates,
+    outside_report,
     root_start,
     vertex_normals,
+    winding_inside,
 )
 from clothlayer.known_truth import dressed_capture, joint_positions
 from clothlayer.sequence import MeshSequence
@@ -95,6 +97,30 @@ def test_normals_point_outward_on_open_and_closed_meshes(small_body) -> None:  #
     assert (np.einsum("vk,vk->v", rest[0] - centre, n[0]) > 0).mean() > 0.6
     flipped = vertex_normals(rest, small_body.faces[:, ::-1])
     np.testing.assert_allclose(flipped, n, atol=1e-12)
+
+
+def test_winding_keeps_a_point_inside_an_open_skirt_beside_a_hand() -> None:
+    """A point under a skirt whose nearest clothing vertex is on a hand held inside the bell
+    is outside the hand by that vertex's normal, but the skirt encloses it."""
+    import trimesh
+
+    tube = trimesh.creation.cylinder(radius=0.25, height=0.6, sections=32)
+    walls = np.abs(tube.face_normals[:, 2]) < 0.5  # open at both ends, as a skirt
+    hand = trimesh.creation.icosphere(subdivisions=2, radius=0.03)
+    hand.apply_translation([0.12, 0.0, 0.0])
+    vertices = np.concatenate([tube.vertices, hand.vertices])
+    faces = np.concatenate([tube.faces[walls], hand.faces + len(tube.vertices)])
+    normals = vertex_normals(vertices[None], faces)[0]
+    under = np.array([0.12, 0.0, -0.1])  # 7 cm below the hand, 13 cm inside the wall
+    away = np.array([0.4, 0.0, 0.0])  # outside the skirt
+    points = np.stack([under, away])
+    nearest = np.linalg.norm(vertices[:, None] - points[None], axis=-1).argmin(0)
+    assert nearest[0] >= len(tube.vertices)  # the hand is nearest ...
+    np.testing.assert_array_equal(winding_inside(vertices, faces, points), [True, False])
+    frac, _ = outside_report(points[None], vertices[None], normals[None])
+    assert frac[0] == 1.0  # ... and by its normal both points are outside
+    frac, worst = outside_report(points[None], vertices[None], normals[None], faces=faces)
+    assert frac[0] == 0.5 and worst[0] > 100  # the one outside the skirt still is
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 30.0, 60.0, 90.0, 150.0, -120.0, 180.0])
