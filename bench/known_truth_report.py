@@ -129,7 +129,7 @@ def frame0_objective(body: Any, capture: Any, est: Any, options: Any) -> dict[st
 
     cloth = capture.clothing.vertices[:1]
     obj = _Objective(body, cloth, vertex_normals(cloth, capture.clothing.faces), options,
-                     _hand_weight(body, options.hand_weight))
+                     _hand_weight(body, options.hand_weight), capture.clothing.faces)
     out = {}
     for key, seq in (("truth", capture.truth), ("estimate", est.body)):
         vec = np.asarray(body.shape_vector(seq.shape), dtype=np.float64)
@@ -173,12 +173,18 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
              args: argparse.Namespace, masks: dict[str, Any]) -> dict[str, Any]:
     """Generate, dress, estimate and score one sequence."""
     from clothlayer.estimation import estimate_body, facing_candidates
-    from clothlayer.known_truth import dressed_capture, joint_positions, truth_outside
+    from clothlayer.known_truth import (
+        dressed_capture,
+        garment_bones,
+        joint_positions,
+        truth_outside,
+    )
 
     seq, binding, gbody = build_case(garment, clip, body, full_body, args.frames, args.step,
                                      args.start)
-    capture = dressed_capture(seq, body)
-    raw_outside = truth_outside(dressed_capture(seq, body, resolve=False))
+    covers = garment_bones(binding, gbody)
+    capture = dressed_capture(seq, body, covers=covers)
+    raw_outside = truth_outside(dressed_capture(seq, body, resolve=False, covers=covers))
     resolved_outside = truth_outside(capture)
     log(f"{seq.name}: {capture.clothing.n_frames} frames, {binding.n_vertices} garment + "
         f"{capture.clothing.n_vertices - binding.n_vertices} skin vertices")
@@ -328,7 +334,11 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "folds them through it; as real cloth rests on the actor, garment vertices inside the "
         "true body are pushed out to 4 mm first (`resolve_penetration`), and only skin inside "
         "the garment is hidden (a hand hanging beside the trousers stays in the capture; before "
-        "this, any skin within 3 cm of the garment was removed, arms beside a top included). "
+        "this, any skin within 3 cm of the garment was removed, arms beside a top included), "
+        "and only skin of the bones the garment is worn on (`garment_bones`: the bones that "
+        "carry 10 % or more of the skinning weight of one of its vertices), so a hand beside "
+        "a skirt lies on it rather than inside its bell, and a thumb against a jacket is seen "
+        "(before this, the skirt under CMU clip 131_01 hid a hand on frame 0). "
         "*Truth inside the capture* below measures what is left.",
         "- **Estimation**: `estimate_body` with the crane report's options: "
         + ", ".join(f"`{k}={v}`" for k, v in est_opts.items() if k != "weights")
@@ -418,7 +428,9 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
         "",
         "Share of the true body's vertices more than 5 mm outside the capture's clothing, by the "
         "estimator's own measure (`known_truth.truth_outside`: nearest clothing vertex, its "
-        "normal, the normal check), mean and worst frame: with the garment as its skinning "
+        "normal, the normal check, and never outside where the capture encloses it by its "
+        "winding number, `estimation.winding_inside`), mean and worst frame: with the "
+        "garment as its skinning "
         "binding poses it, and after `resolve_penetration` (what the estimation sees). The "
         "estimation's outside penalty is strong; wherever the truth itself is outside, the "
         "optimum moves away from the truth.",

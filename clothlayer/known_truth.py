@@ -12,16 +12,24 @@ of the true body poke through). Real cloth rests on the actor, never inside, so
 assembled; :func:`truth_outside` measures how much of the truth still lies outside (the
 known-truth report prints it with and without the resolution: it helps on some sequences and
 not on others).
+
+A garment hides only skin of the body parts it is worn on (:func:`garment_bones`): a hand
+hanging beside a skirt lies on the skirt, never inside its bell, and a thumb against a jacket
+is seen; so that skin stays in the capture wherever the skinned garment passes through it
+(under CMU clip 131_01 the skirt's bell held a hand, fingers and palm, on frame 0: 104 of the
+small body's vertices that the estimate had to place unseen).
 """
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from clothlayer.body.anny_model import AnnyBody
+from clothlayer.garments import GarmentBinding
 from clothlayer.sequence import BodySequence, MeshSequence, Sequence
 from clothlayer.typed import FloatArray, IntArray
 
@@ -87,24 +95,54 @@ def resolve_penetration(garment: FloatArray, body_vertices: FloatArray,
     return out
 
 
+def garment_bones(binding: GarmentBinding, garment_body: AnnyBody,
+                  share: float = 0.1) -> frozenset[str]:
+    """The bones a garment is worn on: those carrying ``share`` or more of the skinning
+    weight of at least one of its vertices.
+
+    Not only the dominant bones: a shirt's shoulders are skinned mostly to the spine and the
+    upper arms, yet cover the clavicles' and shoulders' skin (14 % of their weight), while a
+    skirt's hem carries at most 3 % of a knee's weight and a short sleeve 6 % of a forearm's.
+
+    Parameters
+    ----------
+    binding : GarmentBinding
+    garment_body : AnnyBody
+        The body topology the binding refers to (Anny's joint names are shared by every
+        topology, so the names hold for the estimated body too).
+    share : float
+
+    Returns
+    -------
+    frozenset of str
+        Joint names.
+    """
+    weights = binding.skinning_weights(garment_body.skinning_weights)
+    most = np.asarray(weights.max(axis=0).todense()).ravel()
+    return frozenset(garment_body.joint_names[j] for j in np.flatnonzero(most >= share))
+
+
 def truth_outside(capture: DressedCapture, threshold: float = 0.005) -> FloatArray:
     """Per frame, the share of true-body vertices outside the capture's clothing, ``(T,)``.
 
     The estimator's own measure (:func:`clothlayer.estimation.outside_report` with its
-    normal check): a body vertex whose normal disagrees with its nearest clothing vertex's
-    found another surface and is not counted.
+    normal and winding checks): a body vertex whose normal disagrees with its nearest
+    clothing vertex's found another surface, and one the clothing encloses is inside; neither
+    is counted.
     """
     from clothlayer.estimation import outside_report, vertex_normals
 
     cloth = capture.clothing
     v = capture.truth_vertices
     frac, _ = outside_report(v, cloth.vertices, vertex_normals(cloth.vertices, cloth.faces),
-                             threshold, body_normals=vertex_normals(v, capture.body_faces))
+                             threshold, body_normals=vertex_normals(v, capture.body_faces),
+                             faces=cloth.faces)
     return frac
 
 
 def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 0.004,
-                    cover_radius: float = 0.03, resolve: bool = True) -> DressedCapture:
+                    cover_radius: float = 0.03, resolve: bool = True,
+                    covers: Collection[str] | None = None) -> DressedCapture:
     """Combine a generated garment with the uncovered part of its (known) body.
 
     Parameters
@@ -122,6 +160,9 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
         far); skin merely near a garment stays in the capture.
     resolve : bool
         Push garment vertices inside the body out first (:func:`resolve_penetration`).
+    covers : collection of str, optional
+        The bones the garment is worn on (:func:`garment_bones`): only skin whose dominant
+        skinning bone is one of them can be hidden. None lets the garment hide any skin.
     """
     from clothlayer.estimation import vertex_normals
 
@@ -144,6 +185,10 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
                        | ((dist < 0.25)
                           & (verts[0, :, 2] <= garment.vertices[0, :, 2].max())
                           & (verts[0, :, 2] >= garment.vertices[0, :, 2].min())))
+    if covers is not None:
+        dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+        worn_on = np.array([body.joint_names[j] in covers for j in range(body.n_joints)])
+        hidden &= worn_on[dominant]
     keep_faces = ~hidden[body.faces].any(axis=1)
     used = np.unique(body.faces[keep_faces])
     remap = -np.ones(body.n_vertices, dtype=np.int64)

@@ -5,8 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from clothlayer.estimation import vertex_normals
-from clothlayer.known_truth import dressed_capture, resolve_penetration, truth_outside
-from clothlayer.synthetic import generate_dataset
+from clothlayer.known_truth import (
+    dressed_capture,
+    garment_bones,
+    resolve_penetration,
+    truth_outside,
+)
+from clothlayer.synthetic import generate_dataset, generate_sequence, make_garment
 
 
 def _rest(small_body):  # type: ignore[no-untyped-def]
@@ -76,3 +81,46 @@ def test_truth_outside_sees_a_body_poking_out(small_body) -> None:  # type: igno
     shrunk = replace(capture, clothing=replace(capture.clothing,
                                                vertices=centre + 0.9 * (c - centre)))
     assert truth_outside(shrunk)[0] > before[0] + 0.2
+
+
+def test_garment_bones_are_the_bones_it_is_worn_on(small_body) -> None:  # type: ignore[no-untyped-def]
+    skirt = garment_bones(make_garment(small_body, "skirt"), small_body)
+    shirt = garment_bones(make_garment(small_body, "shirt"), small_body)
+    assert {"pelvis.L", "pelvis.R", "upperleg01.L", "upperleg01.R"} <= skirt
+    # a shirt covers the shoulders, though its vertices there follow the spine and arms most
+    assert {"spine01", "upperarm01.L", "upperarm01.R", "clavicle.L", "shoulder01.R"} <= shirt
+    # nothing of the arms under a skirt, nothing below the knee under either
+    assert not any(b.startswith(("clavicle", "upperarm", "lowerarm", "wrist", "finger"))
+                   for b in skirt)
+    assert not any(b.startswith(("lowerleg", "foot", "lowerarm", "wrist")) for b in skirt | shirt)
+
+
+def test_a_skirt_never_hides_the_hand_beside_it(shared_dir, small_body) -> None:  # type: ignore[no-untyped-def]
+    """Under CMU clip 131_01 the skinned skirt's bell holds a hand on frame 0: skin
+    the estimator would be asked to find without seeing it, where a real hand would lie on
+    the skirt. With the bones the skirt is worn on, it stays in the capture."""
+    from scipy.spatial import cKDTree
+
+    from clothlayer.bvh import read_bvh
+
+    motion = read_bvh(shared_dir / "data/motion/cmu/scaled_131_01.bvh", body=small_body)
+    binding = make_garment(small_body, "skirt")
+    seq = generate_sequence(small_body, binding, name="skirt", fps=30.0,
+                            pose=motion.pose[:1], translation=motion.translation[:1]).sequence
+    names = small_body.joint_names
+    dominant = np.asarray(small_body.skinning_weights.argmax(axis=1)).ravel()
+    hand = np.array([names[j].startswith(("lowerarm", "wrist", "finger", "metacarpal"))
+                     for j in dominant])
+
+    def seen(capture) -> np.ndarray:  # type: ignore[no-untyped-def]
+        skin = capture.clothing.vertices[0, : capture.clothing.n_vertices - binding.n_vertices]
+        return cKDTree(skin).query(capture.truth_vertices[0])[0] < 0.0045
+
+    every_bone = seen(dressed_capture(seq, small_body))
+    worn_on = seen(dressed_capture(seq, small_body,
+                                   covers=garment_bones(binding, small_body)))
+    assert (~every_bone[hand]).sum() > 20  # the case this guards: the bell hides the hand
+    assert worn_on[hand].all()
+    # ... and the skin of the bones it is worn on stays under it: the hips
+    hips = np.array([names[j].startswith(("pelvis", "upperleg01")) for j in dominant])
+    np.testing.assert_array_equal(worn_on[hips], every_bone[hips])
