@@ -128,6 +128,9 @@ _ARM_STARTS: dict[str, tuple[tuple[float, float, float], ...] | None] = {
 
 #: A body vertex further than this outside the clothing counts as "outside" in the report.
 OUTSIDE_REPORT_M = 0.005
+#: A point whose generalized winding number with respect to the clothing exceeds this is
+#: enclosed by it (:func:`winding_inside`; ``EstimationOptions.winding_inside``).
+WINDING_INSIDE = 0.5
 
 
 @dataclass(frozen=True)
@@ -312,7 +315,7 @@ class EstimationOptions:
     carry_sigma: float = 0.04
     carry_rigid: float = 0.01
     frame0_learning_rate: float = 0.01
-    winding_inside: float = 0.5
+    winding_inside: float = WINDING_INSIDE
 
 
 @dataclass(frozen=True)
@@ -1188,7 +1191,7 @@ def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
 
 
 def winding_inside(clothing: FloatArray, faces: IntArray, points: FloatArray,
-                   threshold: float = 0.5) -> BoolArray:
+                   threshold: float = WINDING_INSIDE) -> BoolArray:
     """Which points the clothing mesh encloses, by its generalized winding number.
 
     libigl's fast winding number (Barill et al. 2018) works on open and overlapping
@@ -1220,7 +1223,7 @@ def winding_inside(clothing: FloatArray, faces: IntArray, points: FloatArray,
 def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: FloatArray,
                    threshold: float = OUTSIDE_REPORT_M, mask: BoolArray | None = None,
                    body_normals: FloatArray | None = None, faces: IntArray | None = None,
-                   winding: float = 0.5) -> tuple[FloatArray, FloatArray]:
+                   winding: float = WINDING_INSIDE) -> tuple[FloatArray, FloatArray]:
     """How far the body pokes out of the clothing, per frame.
 
     The signed distance of a body vertex is its offset from the nearest clothing vertex
