@@ -244,6 +244,17 @@ class EstimationOptions:
         Weight, in frame 0's fit after the placement, of the placement's cover term (the
         placed clothing's distance to the nearest arm vertex): the outside penalty may push
         the arms in, but not off the clothing they were placed on (0: off).
+    arm_shrugs : tuple of float
+        Degrees: every start of the arm placement is also run with both clavicles turned so
+        that the shoulder joint lies this far above the clavicle's head, straight out in the
+        chest's frame, and each arm keeps the start that scores lowest (each costs one
+        placement per start; empty: the clavicles as the facing fit left them). That fit
+        leaves the arm vertices out, so the clavicles end wherever the clothing term dragged
+        them, and the placement does not lift a dropped shoulder by 7 cm (known truth,
+        male_worksuit01 under CMU clip 131_01: Anny's rest clavicle falls 8 degrees, the
+        retargeted clip's rises 25, the facing fit's fell further; the right upper arm ended
+        71 mm from the truth from every arm start, 15 mm from a shrug of 25 degrees, which
+        the placement's own score preferred, 0.276 against 0.329).
     carry_neighbours : int
         Clothing vertices per body vertex whose rigid motion carries it (the *carry* term,
         weight ``weights["carry"]``, 0: off): after frame 0's fit every body vertex is
@@ -311,6 +322,7 @@ class EstimationOptions:
     arm_starts: bool = True
     arm_inside: float = 1.0
     arm_keep: float = 30.0
+    arm_shrugs: tuple[float, ...] = (25.0,)
     carry_neighbours: int = 12
     carry_sigma: float = 0.04
     carry_rigid: float = 0.01
@@ -986,10 +998,12 @@ def _turn_bone(objective: _Objective, pose: FloatArray, trans: FloatArray,
 
 
 def _arm_start(objective: _Objective, pose: FloatArray, trans: FloatArray,
-               rest: tuple[Any, Any], start: tuple[tuple[float, float, float], ...],
-               ) -> FloatArray:
+               rest: tuple[Any, Any], start: tuple[tuple[float, float, float], ...] | None,
+               shrug: float | None = None) -> FloatArray:
     """Both arms turned to one of :data:`_ARM_STARTS` (the upper arm, then the forearm),
-    within the joint limits; ``(1, J', 3)``."""
+    within the joint limits, after turning both clavicles so that the shoulder joint lies
+    ``shrug`` degrees above the clavicle's head, straight out in the chest's frame (None:
+    the clavicles as they are; a start of None: the arms as they are); ``(1, J', 3)``."""
     import torch
 
     names = objective.body.joint_names
@@ -1001,9 +1015,15 @@ def _arm_start(objective: _Objective, pose: FloatArray, trans: FloatArray,
     chest = skin[0, names.index("spine01"), :3, :3].numpy()
     out: FloatArray = np.array(pose, dtype=np.float64)
     low, high = objective.low.numpy(), objective.high.numpy()
+    turns: list[tuple[str, str, tuple[float, float, float]]] = []
+    if shrug is not None:
+        up = np.radians(shrug)
+        turns.append(("clavicle", "upperarm01", (float(np.cos(up)), 0.0, float(np.sin(up)))))
+    if start is not None:
+        turns += [(bone, end, d) for (bone, end), d in zip(
+            (("upperarm01", "lowerarm01"), ("lowerarm01", "wrist")), start, strict=True)]
     for letter, outward in (("L", 1.0), ("R", -1.0)):
-        for (bone, end), (o_, f_, u_) in zip((("upperarm01", "lowerarm01"),
-                                              ("lowerarm01", "wrist")), start, strict=True):
+        for bone, end, (o_, f_, u_) in turns:
             column = fitted.index(f"{bone}.{letter}")
             direction = chest @ np.array([outward * o_, -f_, u_])
             out = _turn_bone(objective, out, trans, rest, column,
@@ -1036,7 +1056,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     torso, legs and root stay where they are.
 
     With ``arm_starts`` the fit runs from every start of :data:`_ARM_STARTS` (both arms
-    turned alike), and each arm keeps the start whose result, combined with the other
+    turned alike), each also with the clavicles lifted to every angle of ``arm_shrugs``, and
+    each arm keeps the start whose result, combined with the other
     arm's, scores lowest: the loss separates into each arm's terms but for the cover's
     nearest arm, so every pairing is scored exactly without another fit. From the rest
     pose's A alone a forearm held out in front ends hanging down across the belly, a
@@ -1154,11 +1175,13 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
         return cover, rest_of_loss
 
     base = torch.from_numpy(np.array(pose, dtype=np.float64))
-    starts = _ARM_STARTS if o.arm_starts else {"as fitted": None}
+    arm_starts = _ARM_STARTS if o.arm_starts else {"as fitted": None}
+    starts = {(name if shrug is None else f"{name}, shrug {shrug:g} deg"): (start, shrug)
+              for shrug in (None, *o.arm_shrugs) for name, start in arm_starts.items()}
     fits = []
-    for start in starts.values():  # a few starts: inherent
-        begin = base if start is None else torch.from_numpy(
-            _arm_start(objective, pose, trans, rest, start))
+    for start, shrug in starts.values():  # a few starts: inherent
+        begin = base if start is None and shrug is None else torch.from_numpy(
+            _arm_start(objective, pose, trans, rest, start, shrug))
         q = fit(begin)
         fits.append((q, *terms(begin, q)))
     q0 = base[0, cols]

@@ -138,6 +138,8 @@ _AT_LEAST_ONE = ("init_iterations", "track_iterations", "refine_iterations", "ke
                  "chunk", "threads", "nn_every")
 #: Estimation options that must be above 0 (scales that divide).
 _POSITIVE = ("arm_sigma", "carry_sigma", "carry_rigid")
+#: Lists of extra starts, which may be empty (no extra start).
+_MAY_BE_EMPTY = ("arm_shrugs",)
 
 
 def _checked_option(name: str, value: Any, default: Any) -> Any:
@@ -154,12 +156,14 @@ def _checked_option(name: str, value: Any, default: Any) -> Any:
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
             raise ValidationError(f"must be an integer >= {low}", field=field, value=value)
         return value
-    if isinstance(default, tuple):  # init_yaw_offsets, init_pitches: degrees
-        bound = 45 if name == "init_pitches" else 180  # a start tilted further is not standing
-        if not (isinstance(value, list | tuple) and 1 <= len(value) <= 12
+    if isinstance(default, tuple):  # init_yaw_offsets, init_pitches, arm_shrugs: degrees
+        # a start tilted further is not standing; a shoulder turned further is not a shrug
+        bound = {"init_pitches": 45, "arm_shrugs": 90}.get(name, 180)
+        least = 0 if name in _MAY_BE_EMPTY else 1
+        if not (isinstance(value, list | tuple) and least <= len(value) <= 12
                 and all(_number(v) and math.isfinite(v) and abs(v) <= bound for v in value)):
-            raise ValidationError(f"must be a list of 1 to 12 angles in [-{bound}, {bound}] "
-                                  "degrees", field=field, value=value)
+            raise ValidationError(f"must be a list of {least} to 12 angles in [-{bound}, "
+                                  f"{bound}] degrees", field=field, value=value)
         return tuple(float(v) for v in value)
     # floats, and the optional rates whose default is None
     if value is None and default is None:

@@ -16,7 +16,7 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
                             "arm_inside": 0, "arm_keep": 0.5, "carry_neighbours": 0,
                             "carry_sigma": 0.02,
                             "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
-                            "init_pitches": [0, -5, 15],
+                            "init_pitches": [0, -5, 15], "arm_shrugs": [],
                             "smooth_learning_rate": None, "weights": {"outside": 40}})
     assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
     assert o.arm_iterations == 0 and o.arm_sigma == 0.05 and o.arm_back == 0.0
@@ -24,6 +24,7 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     assert o.carry_neighbours == 0 and o.carry_sigma == 0.02
     assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
     assert o.init_pitches == (0.0, -5.0, 15.0)
+    assert o.arm_shrugs == ()  # no extra clavicle starts
     assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
 
 
@@ -35,6 +36,8 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     ({"init_yaw_offsets": []}, "estimation.init_yaw_offsets"),
     ({"init_yaw_offsets": [0, float("nan")]}, "estimation.init_yaw_offsets"),
     ({"init_pitches": [0, 60]}, "estimation.init_pitches"),
+    ({"arm_shrugs": [120]}, "estimation.arm_shrugs"),
+    ({"arm_shrugs": 25}, "estimation.arm_shrugs"),
     ({"learning_rate": float("inf")}, "estimation.learning_rate"),
     ({"arm_sigma": 0}, "estimation.arm_sigma"),
     ({"arm_back": -1}, "estimation.arm_back"),

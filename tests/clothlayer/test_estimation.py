@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import re
 
 import numpy as np
@@ -196,7 +197,8 @@ def test_adam_never_ends_above_its_start(small_body) -> None:  # type: ignore[no
 
 def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore[no-untyped-def]
     """Every start of the arm placement turns each upper arm and forearm to its direction in
-    the chest's frame, whichever way the body faces, and leaves the rest of the body alone."""
+    the chest's frame, whichever way the body faces, and leaves the rest of the body alone;
+    with a shrug the clavicles first lift the shoulder joints by that angle."""
     import torch
 
     from clothlayer.estimation import (
@@ -221,26 +223,32 @@ def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore
     with torch.no_grad():
         before = obj.vertices(torch.from_numpy(pose), torch.from_numpy(trans), rest)[0].numpy()
     checked = 0
-    for start in _ARM_STARTS.values():
-        if start is None:
+    for start, shrug in itertools.product(_ARM_STARTS.values(), (None, 25.0)):
+        if start is None and shrug is None:
             continue
-        turned = _arm_start(obj, pose, trans, rest, start)
+        turned = _arm_start(obj, pose, trans, rest, start, shrug)
         with torch.no_grad():
             skin, frames = obj.bone_transforms(torch.from_numpy(turned), torch.from_numpy(trans),
                                                rest)
             after = obj.vertices(torch.from_numpy(turned), torch.from_numpy(trans), rest)[0]
         chest = skin[0, names.index("spine01"), :3, :3].numpy()
         heads = frames[0, :, :3, 3].numpy()
+        up = np.radians(shrug or 0.0)
         for letter, outward in (("L", 1.0), ("R", -1.0)):
-            for (bone, end), (o, f, u) in zip((("upperarm01", "lowerarm01"),
-                                               ("lowerarm01", "wrist")), start, strict=True):
+            turns = [] if shrug is None else [(("clavicle", "upperarm01"),
+                                               (np.cos(up), 0.0, np.sin(up)))]
+            if start is not None:
+                turns += list(zip((("upperarm01", "lowerarm01"), ("lowerarm01", "wrist")), start,
+                                  strict=True))
+            for (bone, end), (o, f, u) in turns:
                 got = heads[names.index(f"{end}.{letter}")] - heads[names.index(f"{bone}.{letter}")]
                 want = chest @ np.array([outward * o, -f, u])  # the rest pose faces -y
                 cos = got @ want / np.linalg.norm(got) / np.linalg.norm(want)
                 assert cos > np.cos(np.radians(1.0)), (start, letter, bone)
                 checked += 1
         np.testing.assert_allclose(after.numpy()[not_arm], before[not_arm], atol=1e-9)
-    assert checked == 4 * (len(_ARM_STARTS) - 1)
+    n = len(_ARM_STARTS) - 1  # the starts that turn the arms
+    assert checked == 4 * n + 6 * n + 2  # without a shrug, with one, the shrug alone
 
 
 def test_carry_targets_follow_rigid_motion_and_drop_folding_fabric() -> None:
