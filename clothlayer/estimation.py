@@ -288,6 +288,13 @@ class EstimationOptions:
         skirt, 5-17 cm away, whose outward normal puts the thigh outside the hand (known
         truth, skirt under CMU clip 131_01: every one of the true body's 19-46 vertices
         outside by that test). 0 turns the check off.
+    leg_twist_prior : float
+        Multiplier of the pose prior's weight on the legs' twist (the Z component of the
+        thighs', shins' and feet's rotation vectors, about the vertical at rest). A leg's
+        silhouette looks the same however it is twisted, so the data barely see it: the fit
+        twisted a stepping leg by 1.2 rad in all and bent its knee sideways instead of
+        lifting the thigh (known truth, male_casualsuit01 under CMU clip 131_02: feet 94 mm
+        from the truth, the left one's toes 18 cm).
     """
 
     init_iterations: int = 120
@@ -328,6 +335,7 @@ class EstimationOptions:
     carry_rigid: float = 0.01
     frame0_learning_rate: float = 0.01
     winding_inside: float = WINDING_INSIDE
+    leg_twist_prior: float = 50.0
 
 
 @dataclass(frozen=True)
@@ -497,6 +505,10 @@ class _Objective:
             if name in JOINT_LIMITS:
                 low[k], high[k] = JOINT_LIMITS[name]
             prior[k] = _PRIOR_WEIGHT.get(name, 1.0)
+        prior = prior[:, None].repeat(3, 1)  # (J', 3): per rotation-vector component
+        legs = [k for k, j in enumerate(self.bones)
+                if names[j].startswith(("upperleg", "lowerleg", "foot"))]
+        prior[legs, 2] *= options.leg_twist_prior  # Z twists about the vertical
         # the root's orientation is free: no prior, and no bounds (a rotation vector past pi
         # is still a rotation, and a facing near 180 degrees must be able to cross it)
         prior[0] = 0.0
@@ -643,7 +655,7 @@ class _Objective:
             "outside": (body_w * may_out * outside**2).mean(1),
             "tight": (body_w * d_b / (d_b + 0.015**2)).mean(1),
             "cloth": (d_c / (d_c + 0.03**2)).mean(1),
-            "prior": (self.prior[None, :, None] * pose**2).sum((1, 2)),
+            "prior": (self.prior[None] * pose**2).sum((1, 2)),
             "limits": ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2
                        ).sum((1, 2)),
         }
@@ -863,7 +875,7 @@ def _anchor_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: 
         blended = (sub_w @ transforms[0, :, :3, :].reshape(n_j, 12)).reshape(-1, 3, 4)
         verts = (blended[..., :3] @ rest_v[:, :, None])[..., 0] + blended[..., 3]
         e_anchor = (weight * ((verts - target) ** 2).sum(-1)).sum() / weight.sum() / 0.01**2
-        e_prior = (objective.prior[None, :, None] * p**2).sum()
+        e_prior = (objective.prior[None] * p**2).sum()
         e_lim = ((torch.relu(p - objective.high) + torch.relu(objective.low - p)) ** 2).sum()
         loss = e_anchor + w["prior"] * e_prior + w["limits"] * e_lim
         loss.backward()  # type: ignore[no-untyped-call]

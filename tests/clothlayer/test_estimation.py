@@ -172,6 +172,34 @@ def test_joint_limits_admit_the_cmu_clips(small_body, shared_dir) -> None:  # ty
             assert excess.max() < 1e-9, (path.name, bone, p.min(0), p.max(0))
 
 
+def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore[no-untyped-def]
+    """The pose prior weighs the legs' twist ``leg_twist_prior`` times a bend of the same
+    angle (a leg's silhouette does not show its twist); an arm's twist it weighs alike."""
+    import torch
+
+    from clothlayer.estimation import _hand_weight, _Objective
+
+    rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
+    normals = vertex_normals(rest_v, small_body.faces)
+    trans = torch.zeros((1, 3), dtype=torch.float64)
+
+    def prior(obj: _Objective, bone: str, axis: int) -> float:
+        """The prior term of the rest pose with one bone turned 0.3 rad about one axis."""
+        rest = obj.rest(torch.zeros(len(small_body.shape_names), dtype=torch.float64))
+        fitted = [small_body.joint_names[j] for j in obj.bones]
+        pose = torch.zeros((1, len(obj.bones), 3), dtype=torch.float64)
+        pose[0, fitted.index(bone), axis] = 0.3
+        return float(obj._frame_terms(np.array([0]), pose, trans, rest)["prior"][0])
+
+    for factor in (1.0, 50.0):
+        options = EstimationOptions(leg_twist_prior=factor)
+        obj = _Objective(small_body, rest_v, normals, options,
+                         _hand_weight(small_body, options.hand_weight))
+        for leg in ("upperleg01.L", "lowerleg01.R", "foot.L"):
+            assert prior(obj, leg, 2) == pytest.approx(factor * prior(obj, leg, 0))
+        assert prior(obj, "upperarm01.L", 2) == pytest.approx(prior(obj, "upperarm01.L", 0))
+
+
 def test_adam_never_ends_above_its_start(small_body) -> None:  # type: ignore[no-untyped-def]
     """Started at the true body, a fitting stage keeps it (it used to climb out: the
     objective is piecewise in its nearest neighbours)."""
