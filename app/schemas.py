@@ -160,7 +160,7 @@ class SequencesAdd(Strict):
         "carry_sigma and carry_rigid (> 0), arm_back, "
         "arm_inside and arm_keep (>= 0), arm_starts, init_yaw_offsets (degrees), "
         "init_pitches (degrees, within 45), arm_shrugs (degrees, within 90, may be empty), "
-        "normal_check), each checked "
+        "normal_check, leg_starts, lowpass_frames (frames, 0: off)), each checked "
         "against its default's type; unknown ones are refused")
 
 

@@ -9,6 +9,7 @@ import statistics
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 os.environ.setdefault("ANNY_CACHE_DIR", str(Path.home() / ".cache/clothlayer/anny"))
 os.environ.setdefault("WARP_CACHE_PATH", str(Path.home() / ".cache/clothlayer/warp"))
@@ -57,3 +58,15 @@ def dense_skirt(body, n_rings: int = 100, n_around: int = 100):  # type: ignore[
     from clothlayer.synthetic import make_garment
 
     return make_garment(body, "skirt", resolution=(n_rings, n_around))
+
+
+def option_setting(defaults: Any, text: str) -> tuple[str, Any]:
+    """``name=value`` (``--set``) typed by the option's default: a bool takes 1 or true, a
+    tuple comma-separated numbers (empty for none)."""
+    name, _, value = text.partition("=")
+    default = getattr(defaults, name)
+    if isinstance(default, bool):
+        return name, value in ("1", "true", "True")
+    if isinstance(default, tuple):
+        return name, tuple(float(v) for v in value.split(",") if v)
+    return name, type(default)(value)

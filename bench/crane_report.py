@@ -17,6 +17,7 @@ Run as ``.venv/bin/python bench/crane_report.py [--frames N] [--out docs/results
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -27,7 +28,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ESTIMATION_SOURCES, REPO, SHARED, source_digest
+from _common import ESTIMATION_SOURCES, REPO, SHARED, option_setting, source_digest
 
 from clothlayer.features import moving_average
 from clothlayer.typed import FloatArray, IntArray
@@ -107,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--smooth-lr", type=float, default=0.01)
     ap.add_argument("--temporal-weight", type=float, default=60.0)
     ap.add_argument("--extent-weight", type=float, default=1.0)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="any other estimation option, e.g. lowpass_frames=5 (repeatable)")
     ap.add_argument("--estimate-only", action="store_true")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
@@ -119,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
         smooth_learning_rate=args.smooth_lr,
         weights={**EstimationOptions().weights, "temporal": args.temporal_weight,
                  "extent": args.extent_weight})
+    options = dataclasses.replace(options, **dict(option_setting(options, s) for s in args.set))
     est = estimate(clothing, args.topology, options, args.cache)
     if args.estimate_only:
         return 0

@@ -19,27 +19,16 @@ import dataclasses
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import option_setting
 from known_truth_report import CRANE_OPTIONS, CRANE_WEIGHTS, build_case
 
 #: Body parts by the dominant skinning bone of a vertex: name -> bone-name prefixes.
 PARTS = {"upper arm": ("clavicle", "shoulder", "upperarm"), "forearm": ("lowerarm",),
          "hand": ("wrist", "finger", "metacarpal")}
-
-
-def _option(defaults: Any, text: str) -> tuple[str, Any]:
-    """``name=value`` typed by the option's default."""
-    name, _, value = text.partition("=")
-    default = getattr(defaults, name)
-    if isinstance(default, bool):
-        return name, value in ("1", "true", "True")
-    if isinstance(default, tuple):
-        return name, tuple(float(v) for v in value.split(",") if v)
-    return name, type(default)(value)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,13 +40,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("case", help="garment@motion, as in the known-truth report")
     ap.add_argument("--frames", type=int, default=1)
+    ap.add_argument("--every", type=int, default=1, help="rows of the per-frame table")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     args = ap.parse_args(argv)
     garment, clip = args.case.split("@")
     body = load_body_model("anny:notoes_collapse10pc")
     report = EstimationOptions(**CRANE_OPTIONS,
                                weights={**EstimationOptions().weights, **CRANE_WEIGHTS})
-    options = dataclasses.replace(report, **dict(_option(report, s) for s in args.set))
+    options = dataclasses.replace(report, **dict(option_setting(report, s) for s in args.set))
     seq, binding, gbody = build_case(garment, clip, body, load_body_model("anny:anny-full"),
                                      args.frames, 4, 0)
     capture = dressed_capture(seq, body, covers=garment_bones(binding, gbody))
@@ -81,6 +71,12 @@ def main(argv: list[str] | None = None) -> int:
         print(stage.ljust(16) + f"{err.mean():7.1f}"
               + "".join(f"{err[m].mean():12.1f}" for m in masks.values()))
     err = np.linalg.norm(est.vertices - capture.truth_vertices, axis=-1) * 1000
+    if args.frames > 1:
+        print("per frame, vertex error, mm")
+        print("frame".ljust(16) + "all".rjust(7) + "".join(k.rjust(12) for k in masks))
+        for k in range(0, args.frames, args.every):
+            print(str(k).ljust(16) + f"{err[k].mean():7.1f}"
+                  + "".join(f"{err[k, m].mean():12.1f}" for m in masks.values()))
     print(f"sequence: {err.mean():.1f} mm mean over {args.frames} frame(s)")
     return 0
 

@@ -29,6 +29,7 @@ re-run; ``--no-cache`` recomputes.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -41,7 +42,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import ESTIMATION_SOURCES, REPO, SHARED, source_digest
+from _common import ESTIMATION_SOURCES, REPO, SHARED, option_setting, source_digest
 
 from clothlayer.estimation import FITTED_BONES
 from clothlayer.typed import FloatArray
@@ -616,6 +617,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in {**CRANE_OPTIONS, **CRANE_WEIGHTS}.items():
         ap.add_argument(f"--{name.replace('_', '-')}", type=type(value), default=value,
                         help=f"estimation option or weight (crane report: {value})")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="any other estimation option, e.g. leg_starts=1 (repeatable)")
     args = ap.parse_args(argv)
     if args.frames is None:
         args.frames = 8 if args.quick else 20
@@ -626,6 +629,7 @@ def main(argv: list[str] | None = None) -> int:
     options = EstimationOptions(
         **{k: getattr(args, k) for k in CRANE_OPTIONS},
         weights={**EstimationOptions().weights, **{k: getattr(args, k) for k in CRANE_WEIGHTS}})
+    options = dataclasses.replace(options, **dict(option_setting(options, s) for s in args.set))
     body = load_body_model(f"anny:{args.topology}")
     full_body = load_body_model("anny:anny-full")
     masks = regions(body)

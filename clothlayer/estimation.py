@@ -61,6 +61,7 @@ from scipy.sparse.csgraph import connected_components
 
 from clothlayer.body.anny_model import AnnyBody
 from clothlayer.errors import ValidationError
+from clothlayer.features import moving_average
 from clothlayer.sequence import BodySequence, MeshSequence
 from clothlayer.typed import BoolArray, FloatArray, IntArray
 
@@ -124,6 +125,14 @@ _ARM_STARTS: dict[str, tuple[tuple[float, float, float], ...] | None] = {
     "forearm across": ((0.15, 0.2, -1.0), (-1.0, 1.0, 0.0)),
     "reaching": ((0.0, 1.0, 0.0), (0.0, 1.0, 0.0)),
     "out": ((1.0, 0.0, 0.3), (1.0, 0.0, 0.3)),
+}
+#: Starts of the legs (``leg_starts``): the X component (a bend about the hip's and the
+#: knee's sideways axis) of each thigh's and shin's rotation vector, (left, right); a
+#: negative thigh value swings the knee forward, a positive shin value bends the knee.
+_LEG_STARTS: dict[str, dict[str, tuple[float, float]]] = {
+    "knees bent": {"upperleg01": (-0.3, -0.3), "lowerleg01": (0.4, 0.4)},
+    "left stride": {"upperleg01": (-0.4, 0.2), "lowerleg01": (0.3, 0.2)},
+    "right stride": {"upperleg01": (0.2, -0.4), "lowerleg01": (0.2, 0.3)},
 }
 
 #: A body vertex further than this outside the clothing counts as "outside" in the report.
@@ -278,7 +287,11 @@ class EstimationOptions:
         its gradient, so at the full rate a placed forearm and hand, whose terms weigh
         little, wander off for a small drop in loss (known truth, female_casualsuit01 under
         131_01, frame 0: hands 40 mm from the truth after the placement, 63 mm after this
-        fit at the full rate, 25 mm at this rate; with 200 placement steps 30 -> 294 mm).
+        fit at the full rate, 25 mm at 0.01; with 200 placement steps 30 -> 294 mm). At 0.01
+        the right forearm and hand of male_worksuit01 under 131_01 still went from 6 and 29
+        mm after the placement to 54 and 66 (33 and 27 at 0.004), although the true pose
+        scores lower than where the fit ended (0.96 against 1.15): the sequence 20.0 -> 13.8
+        mm at 0.005, the tight known-truth sequences 12.7 -> 11.6 mm on average.
     winding_inside : float
         A body vertex whose generalized winding number with respect to the clothing mesh
         (libigl's fast winding number, at every correspondence refresh) exceeds this is
@@ -295,6 +308,22 @@ class EstimationOptions:
         twisted a stepping leg by 1.2 rad in all and bent its knee sideways instead of
         lifting the thigh (known truth, male_casualsuit01 under CMU clip 131_02: feet 94 mm
         from the truth, the left one's toes 18 cm).
+    lowpass_frames : int
+        Frames of a centred moving average of every pose and translation after the
+        smoothing pass (0 or 1: off); the containment pass then pulls back in what it
+        moved out. On a real capture the per-frame fits jitter more than the clothing does
+        (crane: 13.2 against 9.0 mm mean second difference), and the regression from motion
+        learns the jitter: with the body averaged over 5 frames crane's E_pred fell from
+        5.79 to 4.31 mm, PCA-40 from 2.90 to 2.45 (crane report, 00444d4). It blurs real
+        motion too: on the known-truth captures, which have no capture noise, the tight
+        sequences' mean body error rose from 11.6 to 12.4 mm.
+    leg_starts : bool
+        Refit the winning facing candidate from a few bent-leg starts (knees bent, a stride
+        either way, :data:`_LEG_STARTS`) and keep the lowest loss. Off by default: the bent
+        knees win on almost every known-truth sequence (CMU 131 steps with bent knees) and
+        male_worksuit01 / 131_02 went from 21.8 to 14.0 mm, but male_worksuit01 / 131_01
+        from 13.8 to 34.4 (its left arm was placed elsewhere, and the tracking did not
+        follow that hand dropping 25 cm in 10 frames): the tight mean 11.6 -> 12.6 mm.
     """
 
     init_iterations: int = 120
@@ -333,9 +362,11 @@ class EstimationOptions:
     carry_neighbours: int = 12
     carry_sigma: float = 0.04
     carry_rigid: float = 0.01
-    frame0_learning_rate: float = 0.01
+    frame0_learning_rate: float = 0.005
     winding_inside: float = WINDING_INSIDE
     leg_twist_prior: float = 50.0
+    lowpass_frames: int = 5
+    leg_starts: bool = False
 
 
 @dataclass(frozen=True)
@@ -714,13 +745,29 @@ class _Objective:
         return total, terms
 
 
+def _bend_legs(objective: _Objective, pose: FloatArray,
+               legs: dict[str, tuple[float, float]]) -> FloatArray:
+    """``pose`` ``(1, J', 3)`` with the X components of the legs' bones set as ``legs``
+    gives them (one of :data:`_LEG_STARTS`: bone -> (left, right) radians); a copy."""
+    out: FloatArray = np.array(pose, dtype=np.float64)
+    names = [objective.body.joint_names[j] for j in objective.bones]
+    for bone, sides in legs.items():
+        for letter, bend in zip("LR", sides, strict=True):
+            if f"{bone}.{letter}" in names:
+                out[0, names.index(f"{bone}.{letter}"), 0] = bend
+    return out
+
+
 def _facing_fit(objective: _Objective, f0: IntArray, yaw: float, pitch: float,
                 trans: FloatArray, logits: FloatArray, o: EstimationOptions,
+                legs: dict[str, tuple[float, float]] | None = None,
                 ) -> tuple[float, FloatArray, FloatArray]:
     """One facing candidate on frame 0: the root alone under a weak outside penalty, then
-    the pose; its loss, pose ``(1, J', 3)`` and translation ``(1, 3)``."""
-    pose = np.zeros((1, len(objective.bones), 3))
-    pose[0, 0] = root_start(yaw, pitch)
+    the pose; its loss, pose ``(1, J', 3)`` and translation ``(1, 3)``. ``legs`` (one of
+    :data:`_LEG_STARTS`) bends the legs of the start; None starts them straight."""
+    straight = np.zeros((1, len(objective.bones), 3))
+    straight[0, 0] = root_start(yaw, pitch)
+    pose = _bend_legs(objective, straight, legs or {})
     objective.outside_scale = 0.05
     p, t, _, _ = _adam(objective, f0, pose, trans, logits, o.init_iterations // 2,
                        fit_shape=False, fit_pose=False, lr=o.learning_rate)
@@ -1411,6 +1458,11 @@ def estimate_body(
                     best = (loss, p, t, float(yaw), float(pitch))
                     side = i % 2
         assert best is not None
+        for name, legs in _LEG_STARTS.items() if o.leg_starts else ():  # a few: inherent
+            loss, p, t = _facing_fit(obj, f0, best[3], best[4], trans[:1], logits, o, legs)
+            say(f"init: legs {name} -> loss {loss:.4f}")
+            if loss < best[0]:
+                best = (loss, p, t, best[3], best[4])
         _, p0, t0, yaw_best, pitch_best = best
         stages: dict[str, FloatArray] = {}
 
@@ -1516,6 +1568,12 @@ def estimate_body(
         clock.lap("smoothing")
         say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")
 
+        if o.lowpass_frames > 1 and n_t > 2:
+            # 4b. low-pass: what the per-frame fits still disagree on is jitter (crane: the
+            #     body's mean second difference 1.5 times the clothing's)
+            pose_all[:] = moving_average(pose_all, o.lowpass_frames)
+            trans[:] = moving_average(trans, o.lowpass_frames)
+            say(f"low-pass: pose and translation averaged over {o.lowpass_frames} frames")
         full = np.zeros((n_t, body.n_joints, 3))
         shape = {n: float(v) for n, v in zip(body.shape_names,
                                               1 / (1 + np.exp(-logits)), strict=True)}

@@ -17,7 +17,8 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
                             "carry_sigma": 0.02,
                             "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
                             "init_pitches": [0, -5, 15], "arm_shrugs": [],
-                            "smooth_learning_rate": None, "weights": {"outside": 40}})
+                            "smooth_learning_rate": None, "weights": {"outside": 40},
+                            "leg_starts": True, "lowpass_frames": 0})
     assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
     assert o.arm_iterations == 0 and o.arm_sigma == 0.05 and o.arm_back == 0.0
     assert o.arm_starts is False and o.arm_inside == 0.0 and o.arm_keep == 0.5
@@ -25,6 +26,7 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
     assert o.init_pitches == (0.0, -5.0, 15.0)
     assert o.arm_shrugs == ()  # no extra clavicle starts
+    assert o.leg_starts is True and o.lowpass_frames == 0
     assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
 
 
@@ -52,6 +54,9 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     ({"track_learning_rate": "fast"}, "estimation.track_learning_rate"),
     ({"smooth_learning_rate": -0.1}, "estimation.smooth_learning_rate"),
     ({"weights": {"outside": -1}}, "estimation.weights"),
+    ({"leg_starts": "yes"}, "estimation.leg_starts"),
+    ({"lowpass_frames": -3}, "estimation.lowpass_frames"),
+    ({"lowpass_frames": 4.5}, "estimation.lowpass_frames"),
     ({"bogus": 1}, "estimation.bogus"),
 ])
 def test_bad_options_are_refused_by_name(values: dict[str, Any], field: str) -> None:

@@ -279,6 +279,42 @@ def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore
     assert checked == 4 * n + 6 * n + 2  # without a shrug, with one, the shrug alone
 
 
+def test_leg_starts_swing_and_bend_the_legs_as_named(small_body) -> None:  # type: ignore[no-untyped-def]
+    """Each leg start of the facing fit puts a knee ahead of its hip where its thigh is bent
+    forward and behind where it swings back, along the body's facing, with the shin turned
+    back from the thigh (a knee bends backwards), whichever way the body faces."""
+    import torch
+
+    from clothlayer.estimation import _LEG_STARTS, _bend_legs, _hand_weight, _Objective
+
+    rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
+    options = EstimationOptions()
+    obj = _Objective(small_body, rest_v, vertex_normals(rest_v, small_body.faces), options,
+                     _hand_weight(small_body, options.hand_weight))
+    yaw = 0.7
+    pose = np.zeros((1, len(obj.bones), 3))
+    pose[0, 0, 2] = yaw
+    facing = np.array([np.sin(yaw), -np.cos(yaw), 0.0])  # the rest pose faces -y
+    trans = torch.tensor([[0.2, -0.1, 0.9]], dtype=torch.float64)
+    rest = obj.rest(torch.zeros(len(small_body.shape_names), dtype=torch.float64))
+    names = small_body.joint_names
+    for label, legs in _LEG_STARTS.items():
+        bent = _bend_legs(obj, pose, legs)
+        assert np.array_equal(bent[0, 0], pose[0, 0])  # the root is untouched
+        with torch.no_grad():
+            heads = obj.bone_transforms(torch.from_numpy(bent), trans, rest)[1][0, :, :3, 3]
+        heads = heads.numpy()
+        for k, letter in enumerate("LR"):
+            hip, knee, ankle = (heads[names.index(f"{b}.{letter}")]
+                                for b in ("upperleg01", "lowerleg01", "foot"))
+            thigh = (knee - hip) / np.linalg.norm(knee - hip)
+            shin = (ankle - knee) / np.linalg.norm(ankle - knee)
+            swing = legs["upperleg01"][k]
+            assert np.sign(thigh @ facing) == -np.sign(swing), (label, letter)
+            assert abs(thigh @ facing) > 0.5 * abs(swing), (label, letter)
+            assert shin @ facing < thigh @ facing - 0.1, (label, letter)
+
+
 def test_carry_targets_follow_rigid_motion_and_drop_folding_fabric() -> None:
     from scipy.spatial.transform import Rotation
 
