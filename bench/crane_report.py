@@ -292,15 +292,16 @@ def discussion(ours_t1: dict[str, float], raw_t1: dict[str, float], m: dict[str,
               + f" The fitted body is {body_h:.3f} m tall in a {cloth_h:.3f} m capture"
               f" (frame 0, vertical extents).", ""]
     bound = m["E_pca_test_mm"]
-    lowpass = next((mv for label, mv in variants if "low-passed" in label), None)
+    lowpass_label, lowpass = next(((label, mv) for label, mv in variants
+                                   if "low-passed" in label), ("", None))
     text = (f"**E_pred.** The subspace bound on the held-out frames is {fmt(bound)} mm, so the"
             f" regression adds {fmt(m['E_pred_mm'] - bound)} mm to reach {fmt(m['E_pred_mm'])}."
             f" Its inputs are the estimated body's joint angles and velocities; the body jitters"
             f" {'more' if jitter_body > jitter_cloth else 'less'} than the clothing"
             f" ({jitter_body:.2f} against {jitter_cloth:.2f} mm mean second difference)")
     if lowpass is not None:
-        text += (f", and with the body low-passed over 5 frames E_pred is"
-                 f" {fmt(lowpass['E_pred_mm'])} mm")
+        text += (f", and with the body's {lowpass_label.split(' (')[0].removeprefix('body ')}"
+                 f" ({lowpass_label.split(' (', 1)[1]} E_pred is {fmt(lowpass['E_pred_mm'])} mm")
     lines += [text + ".", ""]
     over = int((frac > 0.02).sum())
     lines += [f"**Body inside the clothing.** {100 * frac.mean():.2f} % of the non-hand body"
@@ -382,7 +383,9 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         ("association to the nearest body vertex only (n_f = 1)",
          TrainingConfig(n_components=40, test_fraction=0.2, n_fuzzy=1),
          est["pose"], est["translation"]),
-        ("body pose and translation low-passed over time (5-frame moving average)",
+        ("body pose and translation low-passed over time (5-frame moving average"
+         + (f", on top of the estimation's own {options.lowpass_frames}-frame one)"
+            if options.lowpass_frames > 1 else ")"),
          config, moving_average(est["pose"], 5), moving_average(est["translation"], 5)),
         ("motion features low-passed over 5 frames (feature_smoothing = 5), body unchanged",
          TrainingConfig(n_components=40, test_fraction=0.2, feature_smoothing=5),
