@@ -313,10 +313,14 @@ class EstimationOptions:
         smoothing pass (0 or 1: off); the containment pass then pulls back in what it
         moved out. On a real capture the per-frame fits jitter more than the clothing does
         (crane: 13.2 against 9.0 mm mean second difference), and the regression from motion
-        learns the jitter: with the body averaged over 5 frames crane's E_pred fell from
-        5.79 to 4.31 mm, PCA-40 from 2.90 to 2.45 (crane report, 00444d4). It blurs real
-        motion too: on the known-truth captures, which have no capture noise, the tight
-        sequences' mean body error rose from 11.6 to 12.4 mm.
+        learns the jitter: with the body averaged over 5 frames after the fact crane's
+        E_pred fell from 5.79 to 4.31 mm, PCA-40 from 2.90 to 2.45 (crane report, 00444d4).
+        Here, before the containment pass, most of it is undone on crane: the averaged body
+        poked out (worst frame 19.0 % outside), the pass refitted every chunk, and the
+        body's jitter went 13.24 -> 13.04 mm only (E_pred 5.47 with this and
+        ``frame0_learning_rate``'s change together; 28bb2e0). It blurs real motion too: on
+        the known-truth captures, which have no capture noise, the tight sequences' mean
+        body error rose from 11.6 to 12.4 mm.
     leg_starts : bool
         Refit the winning facing candidate from a few bent-leg starts (knees bent, a stride
         either way, :data:`_LEG_STARTS`) and keep the lowest loss. Off by default: the bent

@@ -64,6 +64,7 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     assert err.mean() < TARGET_MM[garment]
     assert est.body.pose is not None and est.body.pose.shape == (8, small_body.n_joints, 3)
     assert any(line.startswith("done") for line in lines)
+    assert any(line.startswith("low-pass: pose and translation averaged over 5") for line in lines)
     # both facings upright, then the tilted candidates on the facing that won only
     facing = [re.match(r"init: facing (\S+) deg, pitch (\S+) deg -> loss (\S+)", line)
               for line in lines if line.startswith("init: facing")]
