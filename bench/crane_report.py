@@ -300,8 +300,8 @@ def discussion(ours_t1: dict[str, float], raw_t1: dict[str, float], m: dict[str,
             f" {'more' if jitter_body > jitter_cloth else 'less'} than the clothing"
             f" ({jitter_body:.2f} against {jitter_cloth:.2f} mm mean second difference)")
     if lowpass is not None:
-        text += (f", and with the body's {lowpass_label.split(' (')[0].removeprefix('body ')}"
-                 f" ({lowpass_label.split(' (', 1)[1]} E_pred is {fmt(lowpass['E_pred_mm'])} mm")
+        text += (f", and with the body's {lowpass_label.removeprefix('body ')} E_pred is"
+                 f" {fmt(lowpass['E_pred_mm'])} mm")
     lines += [text + ".", ""]
     over = int((frac > 0.02).sum())
     lines += [f"**Body inside the clothing.** {100 * frac.mean():.2f} % of the non-hand body"

@@ -64,19 +64,22 @@ def main(argv: list[str] | None = None) -> int:
     for line in est.log:
         if line.startswith(("arms: ", "init: frame 0")):
             print(f"  {line}")
-    print("frame-0 vertex error, mm")
-    print("stage".ljust(16) + "all".rjust(7) + "".join(k.rjust(12) for k in masks))
-    for stage, v in {**est.frame0_stages, "final": est.vertices[0]}.items():
-        err = np.linalg.norm(v - capture.truth_vertices[0], axis=-1) * 1000
-        print(stage.ljust(16) + f"{err.mean():7.1f}"
-              + "".join(f"{err[m].mean():12.1f}" for m in masks.values()))
+
+    def table(title: str, first: str, rows: dict[str, np.ndarray]) -> None:
+        """Mean error (mm) of the whole body and of each part, one row per entry."""
+        print(title)
+        print(first.ljust(16) + "all".rjust(7) + "".join(k.rjust(12) for k in masks))
+        for label, e in rows.items():
+            print(label.ljust(16) + f"{e.mean():7.1f}"
+                  + "".join(f"{e[m].mean():12.1f}" for m in masks.values()))
+
+    table("frame-0 vertex error, mm", "stage",
+          {stage: np.linalg.norm(v - capture.truth_vertices[0], axis=-1) * 1000
+           for stage, v in {**est.frame0_stages, "final": est.vertices[0]}.items()})
     err = np.linalg.norm(est.vertices - capture.truth_vertices, axis=-1) * 1000
     if args.frames > 1:
-        print("per frame, vertex error, mm")
-        print("frame".ljust(16) + "all".rjust(7) + "".join(k.rjust(12) for k in masks))
-        for k in range(0, args.frames, args.every):
-            print(str(k).ljust(16) + f"{err[k].mean():7.1f}"
-                  + "".join(f"{err[k, m].mean():12.1f}" for m in masks.values()))
+        table("per frame, vertex error, mm", "frame",
+              {str(k): err[k] for k in range(0, args.frames, args.every)})
     print(f"sequence: {err.mean():.1f} mm mean over {args.frames} frame(s)")
     return 0
 
