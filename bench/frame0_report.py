@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     capture = dressed_capture(seq, body, covers=garment_bones(binding, gbody))
     started = time.perf_counter()
     est = estimate_body(capture.clothing, body, options)
-    names = np.asarray(body.joint_names)[np.asarray(body.skinning_weights.argmax(axis=1)).ravel()]
+    names = np.asarray(body.joint_names)[body.dominant_joints()]
     masks = {f"{side}.{part}": np.array([n.startswith(prefixes) and n.endswith(f".{side}")
                                          for n in names])
              for side in "LR" for part, prefixes in PARTS.items()}

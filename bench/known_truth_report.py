@@ -74,7 +74,7 @@ def log(line: str) -> None:
 
 def regions(body: Any) -> dict[str, Any]:
     """Vertex masks ``(V,)`` bool per region, by each vertex's dominant skinning bone."""
-    dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+    dominant = body.dominant_joints()
     names = np.asarray(body.joint_names)[dominant]
     label = np.full(len(names), "", dtype=object)
     for region, pattern in REGIONS:

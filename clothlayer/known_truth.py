@@ -186,7 +186,7 @@ def dressed_capture(sequence: Sequence, body: AnnyBody, *, skin_offset: float = 
                           & (verts[0, :, 2] <= garment.vertices[0, :, 2].max())
                           & (verts[0, :, 2] >= garment.vertices[0, :, 2].min())))
     if covers is not None:
-        dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+        dominant = body.dominant_joints()
         worn_on = np.array([body.joint_names[j] in covers for j in range(body.n_joints)])
         hidden &= worn_on[dominant]
     keep_faces = ~hidden[body.faces].any(axis=1)

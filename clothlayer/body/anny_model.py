@@ -110,6 +110,11 @@ class AnnyBody:
         """Number of joints J."""
         return len(self.joint_names)
 
+    def dominant_joints(self) -> IntArray:
+        """Per vertex, the joint with the largest skinning weight, ``(V,)`` int64 (an index
+        into :attr:`joint_names`): the body part a vertex belongs to."""
+        return np.asarray(self.skinning_weights.argmax(axis=1), dtype=np.int64).ravel()
+
     def shape_vector(self, shape: Mapping[str, float]) -> tuple[float, ...]:
         """Validate a shape mapping; missing phenotypes take Anny's neutral 0.5.
 

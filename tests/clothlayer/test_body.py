@@ -64,3 +64,18 @@ def test_bad_shape_and_pose_are_refused(small_body) -> None:  # type: ignore[no-
         small_body.rest_vertices({"bmi": 0.5})
     with pytest.raises(ValidationError, match="pose must have shape"):
         small_body.joint_transforms({}, np.zeros((2, 3, 3)), np.zeros((2, 3)))
+
+
+def test_dominant_joints_name_the_body_part_of_each_vertex(small_body) -> None:  # type: ignore[no-untyped-def]
+    dominant = small_body.dominant_joints()
+    assert dominant.shape == (small_body.n_vertices,) and dominant.dtype == np.int64
+    w = small_body.skinning_weights.toarray()
+    assert np.array_equal(w[np.arange(len(w)), dominant], w.max(axis=1))
+    # at rest the body faces -y with its left arm at +x: the outermost vertex on each side
+    # is a left and a right hand's, the lowest a foot's, the highest the head's
+    rest = small_body.posed_vertices({}, *small_body.zero_pose(1))[0]
+    names = [small_body.joint_names[j] for j in dominant]
+    assert names[int(rest[:, 0].argmax())].endswith(".L")
+    assert names[int(rest[:, 0].argmin())].endswith(".R")
+    assert names[int(rest[:, 2].argmin())].startswith(("foot", "toe"))
+    assert names[int(rest[:, 2].argmax())].startswith("head")

@@ -24,7 +24,7 @@ def test_resolve_penetration_moves_only_garment_inside_the_body(small_body) -> N
     rng = np.random.default_rng(0)
     # thick parts only: a point 2 cm inside a finger is out of its other side
     names = small_body.joint_names
-    dominant = np.asarray(small_body.skinning_weights.argmax(axis=1)).ravel()
+    dominant = small_body.dominant_joints()
     thick = np.flatnonzero([names[j].startswith(("spine", "upperleg", "pelvis"))
                             for j in dominant])
     pick = rng.choice(thick, 200, replace=False)
@@ -59,7 +59,7 @@ def test_skin_beside_a_garment_stays_in_the_capture(small_body) -> None:  # type
     assert d.max() < 0.0045
     # the head, the arms and the hands are outside a skirt: all of them are in the capture
     names = small_body.joint_names
-    dominant = np.asarray(small_body.skinning_weights.argmax(axis=1)).ravel()
+    dominant = small_body.dominant_joints()
     upper = np.array([names[j].startswith(("head", "lowerarm", "wrist", "finger"))
                       for j in dominant])
     seen, _ = cKDTree(skin[0]).query(truth[0, upper])
@@ -108,7 +108,7 @@ def test_a_skirt_never_hides_the_hand_beside_it(shared_dir, small_body) -> None:
     seq = generate_sequence(small_body, binding, name="skirt", fps=30.0,
                             pose=motion.pose[:1], translation=motion.translation[:1]).sequence
     names = small_body.joint_names
-    dominant = np.asarray(small_body.skinning_weights.argmax(axis=1)).ravel()
+    dominant = small_body.dominant_joints()
     hand = np.array([names[j].startswith(("lowerarm", "wrist", "finger", "metacarpal"))
                      for j in dominant])
 
