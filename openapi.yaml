@@ -852,8 +852,8 @@ components:
             into the defaults), anchor_iterations, arm_iterations and carry_neighbours (0: off), arm_sigma,
             carry_sigma and carry_rigid (> 0), arm_back, arm_inside and arm_keep (>= 0), arm_starts, init_yaw_offsets
             (degrees), init_pitches (degrees, within 45), arm_shrugs (degrees, within 90, may be empty),
-            normal_check, leg_starts, lowpass_frames (frames, 0: off)), each checked against its default''s
-            type; unknown ones are refused'
+            normal_check, leg_starts, lowpass_frames (frames, 0: off), contain_temporal_scale (>= 0)),
+            each checked against its default''s type; unknown ones are refused'
           title: Estimation
           type: object
         sequences:

@@ -160,7 +160,8 @@ class SequencesAdd(Strict):
         "carry_sigma and carry_rigid (> 0), arm_back, "
         "arm_inside and arm_keep (>= 0), arm_starts, init_yaw_offsets (degrees), "
         "init_pitches (degrees, within 45), arm_shrugs (degrees, within 90, may be empty), "
-        "normal_check, leg_starts, lowpass_frames (frames, 0: off)), each checked "
+        "normal_check, leg_starts, lowpass_frames (frames, 0: off), "
+        "contain_temporal_scale (>= 0)), each checked "
         "against its default's type; unknown ones are refused")
 
 

@@ -203,6 +203,12 @@ class EstimationOptions:
         Fraction of non-hand body vertices more than 5 mm outside that triggers the pass.
     contain_scale : float
     contain_rounds : int
+    contain_temporal_scale : float
+        Multiplier of the temporal term's weight during the containment pass. At 1 the pass
+        weighs the outside penalty ``contain_scale`` times as much against an unchanged
+        smoothness term, and each frame of a refitted chunk moves on its own again: on crane
+        the pass refits every chunk and undid most of ``lowpass_frames``' smoothing. At
+        ``contain_scale`` the two keep their balance.
     init_yaw_offsets : tuple of float
         Degrees: each of the two facings is tried turned by each of these
         (:func:`facing_candidates`); every candidate costs a frame-0 global and pose fit.
@@ -323,11 +329,15 @@ class EstimationOptions:
         body error rose from 11.6 to 12.4 mm.
     leg_starts : bool
         Refit the winning facing candidate from a few bent-leg starts (knees bent, a stride
-        either way, :data:`_LEG_STARTS`) and keep the lowest loss. Off by default: the bent
-        knees win on almost every known-truth sequence (CMU 131 steps with bent knees) and
-        male_worksuit01 / 131_02 went from 21.8 to 14.0 mm, but male_worksuit01 / 131_01
-        from 13.8 to 34.4 (its left arm was placed elsewhere, and the tracking did not
-        follow that hand dropping 25 cm in 10 frames): the tight mean 11.6 -> 12.6 mm.
+        either way, :data:`_LEG_STARTS`); when one scores lower, frame 0's fit also runs from
+        it (its root, torso and legs with the arms placed on the straight-legged winner) and
+        the lower loss of the two wins. CMU's walks step with bent knees, and from straight
+        legs male_worksuit01 / 131_02 kept its legs 43 mm and its feet 77 mm from the truth
+        (the sequence 22.1 mm; 12.9 with this). Placing the arms on the bent start's own
+        torso instead moved the arm placement's targets (904 clothing vertices instead of
+        952 on male_worksuit01 / 131_01) and its left hand 69 mm off, and the tracking then
+        lost that hand as it dropped 25 cm in 10 frames: 34.4 mm against 13.8 (15.8 with
+        this).
     """
 
     init_iterations: int = 120
@@ -353,6 +363,7 @@ class EstimationOptions:
     contain_target: float = 0.01
     contain_scale: float = 4.0
     contain_rounds: int = 2
+    contain_temporal_scale: float = 4.0
     init_yaw_offsets: tuple[float, ...] = (-20.0, 0.0, 20.0)
     init_pitches: tuple[float, ...] = (0.0, 10.0)
     normal_check: bool = True
@@ -370,7 +381,7 @@ class EstimationOptions:
     winding_inside: float = WINDING_INSIDE
     leg_twist_prior: float = 50.0
     lowpass_frames: int = 5
-    leg_starts: bool = False
+    leg_starts: bool = True
 
 
 @dataclass(frozen=True)
@@ -555,6 +566,8 @@ class _Objective:
         #: Scales the outside penalty: kept low while the body is still being placed, so a
         #: badly placed start does not shrink it into the clothing (FACTS, dresses).
         self.outside_scale = 1.0
+        #: Scales the temporal term (the containment pass, ``contain_temporal_scale``).
+        self.temporal_scale = 1.0
         self.bone_index = torch.tensor(self.bones)
         self.root_index = torch.tensor([0])
         self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
@@ -743,7 +756,7 @@ class _Objective:
         total = (self.outside_scale * w["outside"] * means["outside"]
                  + sum((self.options.arm_keep if k == "arms" else w.get(k, 0.0)) * v
                        for k, v in means.items() if k != "outside")
-                 + w["shape"] * e_shape + w["temporal"] * e_temp)
+                 + w["shape"] * e_shape + self.temporal_scale * w["temporal"] * e_temp)
         terms = {k: float(v.detach()) for k, v in means.items() if k != "extent"}
         terms["temporal"] = float(e_temp.detach())
         return total, terms
@@ -994,8 +1007,7 @@ def carry_targets(body0: FloatArray, cloth: FloatArray, neighbours: int, sigma: 
 
 def _dominant_bones(body: AnnyBody) -> list[str]:
     """Per body vertex, the name of the bone with the largest skinning weight."""
-    return [body.joint_names[j]
-            for j in np.asarray(body.skinning_weights.argmax(axis=1)).ravel()]
+    return [body.joint_names[j] for j in body.dominant_joints()]
 
 
 def _arm_sides(dominant: list[str]) -> FloatArray:
@@ -1462,11 +1474,15 @@ def estimate_body(
                     best = (loss, p, t, float(yaw), float(pitch))
                     side = i % 2
         assert best is not None
+        # the legs' starts refit the winner from bent legs; the arms are placed on the
+        # straight-legged winner's torso either way (a bent torso moved the placement's
+        # targets and one arm with them), and frame 0's fit runs from both
+        bent: tuple[float, FloatArray, FloatArray] | None = None
         for name, legs in _LEG_STARTS.items() if o.leg_starts else ():  # a few: inherent
             loss, p, t = _facing_fit(obj, f0, best[3], best[4], trans[:1], logits, o, legs)
             say(f"init: legs {name} -> loss {loss:.4f}")
-            if loss < best[0]:
-                best = (loss, p, t, best[3], best[4])
+            if loss < (best[0] if bent is None else bent[0]):
+                bent = (loss, p, t)
         _, p0, t0, yaw_best, pitch_best = best
         stages: dict[str, FloatArray] = {}
 
@@ -1489,11 +1505,27 @@ def estimate_body(
             snapshot("arms placed", p0, t0, logits)
             say(f"arms: placed in {clock.lap('arms'):.1f} s")
         obj.outside_scale = 1.0
-        p0, t0, _, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
-                                fit_shape=False, lr=o.frame0_learning_rate)
-        p0, t0, logits, loss = _adam(obj, f0, p0, t0, logits, o.init_iterations // 2,
-                                     fit_shape=True, lr=o.learning_rate,
-                                     pose_lr=o.frame0_learning_rate / 2)
+
+        def fit_frame0(p: FloatArray, t: FloatArray
+                       ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+            """Frame 0's pose, then with the shape freed, from ``p`` and ``t``."""
+            p, t, _, _ = _adam(obj, f0, p, t, logits, o.init_iterations // 2,
+                               fit_shape=False, lr=o.frame0_learning_rate)
+            return _adam(obj, f0, p, t, logits, o.init_iterations // 2, fit_shape=True,
+                         lr=o.learning_rate, pose_lr=o.frame0_learning_rate / 2)
+
+        fitted = fit_frame0(p0, t0)
+        if bent is not None:  # the bent legs' root, torso and legs with the placed arms
+            arms = [k for k, j in enumerate(obj.bones)
+                    if body.joint_names[j].rsplit(".", 1)[0] in _ARM_FITTED]
+            p_bent = bent[1].copy()
+            p_bent[:, arms] = p0[:, arms]
+            from_bent = fit_frame0(p_bent, bent[2])
+            say(f"init: frame 0 from the bent legs -> loss {from_bent[3]:.4f} (straight "
+                f"{fitted[3]:.4f})")
+            if from_bent[3] < fitted[3]:
+                fitted = from_bent
+        p0, t0, logits, loss = fitted
         obj.arm_targets = None
         snapshot("frame 0 fitted", p0, t0, logits)
         clock.lap("frame 0")
@@ -1598,8 +1630,9 @@ def estimate_body(
             if not starts:
                 break
             obj.outside_scale = o.contain_scale
+            obj.temporal_scale = o.contain_temporal_scale
             refit_chunks(starts, o.contain_iterations)
-            obj.outside_scale = 1.0
+            obj.outside_scale = obj.temporal_scale = 1.0
             worst_before = float(frac.max())
             verts, frac, worst = report()
             say(f"containment: round {round_ + 1}, {len(starts)} chunk(s), worst frame "

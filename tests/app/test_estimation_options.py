@@ -18,7 +18,8 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
                             "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
                             "init_pitches": [0, -5, 15], "arm_shrugs": [],
                             "smooth_learning_rate": None, "weights": {"outside": 40},
-                            "leg_starts": True, "lowpass_frames": 0})
+                            "leg_starts": False, "lowpass_frames": 0,
+                            "contain_temporal_scale": 1})
     assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
     assert o.arm_iterations == 0 and o.arm_sigma == 0.05 and o.arm_back == 0.0
     assert o.arm_starts is False and o.arm_inside == 0.0 and o.arm_keep == 0.5
@@ -26,7 +27,8 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
     assert o.init_pitches == (0.0, -5.0, 15.0)
     assert o.arm_shrugs == ()  # no extra clavicle starts
-    assert o.leg_starts is True and o.lowpass_frames == 0
+    assert o.leg_starts is False and o.lowpass_frames == 0
+    assert o.contain_temporal_scale == 1.0 and isinstance(o.contain_temporal_scale, float)
     assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
 
 
@@ -57,6 +59,7 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     ({"leg_starts": "yes"}, "estimation.leg_starts"),
     ({"lowpass_frames": -3}, "estimation.lowpass_frames"),
     ({"lowpass_frames": 4.5}, "estimation.lowpass_frames"),
+    ({"contain_temporal_scale": -1.0}, "estimation.contain_temporal_scale"),
     ({"bogus": 1}, "estimation.bogus"),
 ])
 def test_bad_options_are_refused_by_name(values: dict[str, Any], field: str) -> None:

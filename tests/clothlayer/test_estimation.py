@@ -74,6 +74,14 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     upright = pitch_ == pitches[0]
     won = yaw_[upright][np.argmin(loss_[upright])]
     assert (np.abs(np.angle(np.exp(1j * np.radians(yaw_[~upright] - won)))) < np.pi / 2).all()
+    # every leg start refits the winner; frame 0's fit runs from one that scores lower too
+    from clothlayer.estimation import _LEG_STARTS
+
+    legs = [re.match(r"init: legs (.+) -> loss (\S+)", line)
+            for line in lines if line.startswith("init: legs")]
+    assert [m[1] for m in legs if m] == list(_LEG_STARTS)
+    bent_won = min(float(m[2]) for m in legs if m) < loss_.min()
+    assert bent_won == any(line.startswith("init: frame 0 from the bent legs") for line in lines)
     # The issue's bound: never more than 5 mm outside on more than 2 % of the body's vertices.
     assert est.outside_fraction.mean() <= 0.02, est.outside_fraction
     # ... on every frame: the containment pass pulls the frames the tracker let drift back in
