@@ -10,9 +10,11 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   turned by ±20° (:func:`facing_candidates`), upright, and those on the better facing also
   tilted forward by 10°, get a global and a first pose fit without the arms, and the lowest
   loss wins; the root starts at the clothing's horizontal centre with the soles on the
-  clothing's lowest point. Then both arms are moved onto the clothing the rest of the body
-  leaves unexplained, from several start poses (:func:`_place_arms`), and frame 0's fit
-  keeps them on it.
+  clothing's lowest point. The winner is refitted from bent legs too (``leg_starts``).
+  Then both arms are moved onto the clothing the rest of the body (the straight-legged
+  winner's) leaves unexplained, from several start poses (:func:`_place_arms`), and frame
+  0's fit keeps them on it, from that winner and from a bent-legged start that scored
+  lower, the lower loss winning.
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest
@@ -38,7 +40,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   onto the carried body; then the shape fitted jointly on key
   frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
   with the temporal term, and a containment pass that refits the chunks whose worst frame
-  still pokes out with a stronger outside penalty. Every Adam stage hands on the lowest-loss
+  still pokes out with a stronger outside penalty (and the temporal term as much stronger,
+  ``contain_temporal_scale``). Every Adam stage hands on the lowest-loss
   iterate it saw, not its last one (the objective is piecewise in its correspondences, and
   Adam started at a good point can climb out of it).
 
