@@ -1019,6 +1019,13 @@ def _arm_sides(dominant: list[str]) -> FloatArray:
                      for n in dominant])
 
 
+def _arm_columns(objective: _Objective) -> list[int]:
+    """Columns of the fitted-bone pose ``(J', 3)`` that :func:`_place_arms` moves: each of
+    :data:`_ARM_FITTED` on the left, then on the right."""
+    names = [objective.body.joint_names[j] for j in objective.bones]
+    return [names.index(f"{b}.{letter}") for letter in "LR" for b in _ARM_FITTED]
+
+
 def _turn_bone(objective: _Objective, pose: FloatArray, trans: FloatArray,
                rest: tuple[Any, Any], column: int, end: int, direction: FloatArray,
                ) -> FloatArray:
@@ -1169,8 +1176,6 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     from scipy.spatial import cKDTree
 
     o = objective.options
-    body = objective.body
-    names = [body.joint_names[j] for j in objective.bones]
     side = _arm_sides(dominant)
     with torch.no_grad():
         rest = objective.rest(torch.from_numpy(logits))
@@ -1197,7 +1202,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     arm_np = np.flatnonzero(side != 0)
     arm = torch.from_numpy(arm_np)
     arm_w = objective.vertex_weight[arm]
-    cols = torch.tensor([names.index(f"{b}.{letter}") for letter in "LR" for b in _ARM_FITTED])
+    cols = torch.tensor(_arm_columns(objective))
     half = len(_ARM_FITTED)  # the first columns are the left arm's
     goal = torch.from_numpy(target)
     goal_tree = cKDTree(target)
@@ -1519,8 +1524,7 @@ def estimate_body(
 
         fitted = fit_frame0(p0, t0)
         if bent is not None:  # the bent legs' root, torso and legs with the placed arms
-            arms = [k for k, j in enumerate(obj.bones)
-                    if body.joint_names[j].rsplit(".", 1)[0] in _ARM_FITTED]
+            arms = _arm_columns(obj)
             p_bent = bent[1].copy()
             p_bent[:, arms] = p0[:, arms]
             from_bent = fit_frame0(p_bent, bent[2])
