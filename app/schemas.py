@@ -3,11 +3,32 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"
+
+# --- the ranges of the API's numbers (issue 19: every integer and float has one) ------
+
+#: A per-sequence or synthesis semantic parameter (material, fit...): any real value a studio
+#: would encode, far from float overflow.
+ParameterValue = Annotated[float, Field(ge=-1e6, le=1e6)]
+#: Semantic parameters: a number or a vector of at most 64 numbers.
+Parameters = dict[str, ParameterValue | Annotated[list[ParameterValue], Field(max_length=64)]]
+#: A body-shape value (Anny phenotypes are in [0, 1]).
+ShapeValue = Annotated[float, Field(ge=0.0, le=1.0)]
+#: Frames of inline motion arrays (an hour at 30 fps).
+MAX_MOTION_FRAMES = 108_000
+#: Joints per frame of inline motion arrays (Anny has 163).
+MAX_MOTION_JOINTS = 512
+#: A rotation-vector component, radians: any rotation needs at most pi; unwrapped sequences go
+#: a few turns further.
+MAX_ROTATION = 100.0
+#: A root translation component, metres.
+MAX_TRANSLATION_M = 10_000.0
+#: Model version numbers.
+MAX_VERSION = 10**9
 
 
 class Strict(BaseModel):
@@ -142,8 +163,9 @@ class SequenceCreate(Strict):
         default="m", description="'auto': detected from the person's size (logged)")
     up_axis: Literal["auto", "y", "z"] = Field(
         default="z", description="'auto': the person's longest extent (logged)")
-    parameters: dict[str, float | list[float]] = Field(
-        default_factory=dict, description="per-sequence semantic parameters (material, fit...)"
+    parameters: Parameters = Field(
+        default_factory=dict, description="per-sequence semantic parameters (material, fit...): "
+        "numbers in [-1e6, 1e6] or lists of at most 64 of them"
     )
 
 
@@ -232,7 +254,8 @@ class WalkMotion(Strict):
         default=None, description="a completed upload of a BVH clip, retargeted onto the body "
         "instead of the walk")
     start_frame: int | None = Field(
-        default=None, ge=0, description="BVH only: first frame of the window, at fps (default 0)")
+        default=None, ge=0, le=10**6,
+        description="BVH only: first frame of the window, at fps (default 0)")
     units: Literal["m", "cm", "mm"] | None = Field(
         default=None, description="BVH only: length unit of the file (default cm)")
 
@@ -243,8 +266,9 @@ class SimulatedDatasetCreate(Strict):
     name: str = Field(pattern=NAME_PATTERN)
     description: str = Field(default="", max_length=5000)
     body_model: str = Field(default="anny:anny", description="the collider ('anny:<topology>')")
-    shape: dict[str, float] = Field(default_factory=dict,
-                                    description="Anny phenotypes in [0, 1] (checked by the job)")
+    shape: dict[str, ShapeValue] = Field(
+        default_factory=dict, description="Anny phenotypes, each in [0, 1] (names checked by "
+        "the job)")
     materials: list[str | dict[str, Any]] = Field(
         default_factory=lambda: list[str | dict[str, Any]](["cotton"]), min_length=1, max_length=32,
         description="preset names (clothlayer MATERIAL_PRESETS) or parameter maps such as "
@@ -275,10 +299,55 @@ class IngestAccepted(BaseModel):
 
 # --- models ------
 
+class TrainingConfigIn(Strict):
+    """Training options (clothlayer ``TrainingConfig``); a missing one keeps its default."""
+
+    n_components: int | None = Field(
+        default=None, ge=1, le=10_000, description="PCA components (1-10000; null: all; "
+        "default 40)")
+    target_error_mm: float | None = Field(
+        default=None, gt=0, le=1000, description="instead of n_components: the fewest "
+        "components under this training error, mm (0-1000)")
+    n_fuzzy: int | None = Field(default=None, ge=1, le=32,
+                                description="body vertices per clothing vertex (1-32)")
+    hidden_units: list[Annotated[int, Field(ge=1, le=4096)]] | None = Field(
+        default=None, min_length=1, max_length=8,
+        description="hidden layer sizes (1-8 layers of 1-4096 units)")
+    max_iterations: int | None = Field(default=None, ge=1, le=100_000,
+                                       description="L-BFGS iteration cap (1-100000)")
+    validation_fraction: float | None = Field(
+        default=None, ge=0, lt=1, description="share of training frames for early stopping "
+        "([0, 1))")
+    test_fraction: float | None = Field(
+        default=None, ge=0, lt=1, description="share of each sequence's frames held out "
+        "([0, 1))")
+    parameter_noise: float | None = Field(
+        default=None, ge=0, le=10, description="noise on per-sequence parameters, in units "
+        "of their spread (0-10)")
+    noise_copies: int | None = Field(default=None, ge=0, le=64,
+                                     description="noisy replicas of each frame (0-64)")
+    reduce_parameters: dict[str, Annotated[int, Field(ge=1, le=64)]] | None = Field(
+        default=None, description="vector parameters reduced by PCA first: name -> "
+        "components (1-64)")
+    reference_sequence: str | None = Field(
+        default=None, max_length=128, description="sequence used for the association")
+    reference_frame: int | None = Field(default=None, ge=0, le=10**6,
+                                        description="its frame (0-1000000)")
+    seed: int | None = Field(default=None, ge=0, le=2**32 - 1,
+                             description="random seed (0-4294967295)")
+    feature_smoothing: int | None = Field(
+        default=None, ge=1, le=31, description="frames of the motion features' moving "
+        "average (1-31, 1: off)")
+
+    def options(self) -> dict[str, Any]:
+        """The options the request set, for ``TrainingConfig.from_dict``."""
+        return self.model_dump(exclude_unset=True)
+
+
 class VersionCreate(Strict):
     dataset_id: str
-    config: dict[str, Any] = Field(default_factory=dict,
-                                   description="training options (clothlayer TrainingConfig)")
+    config: TrainingConfigIn = Field(default_factory=TrainingConfigIn,
+                                     description="training options (clothlayer TrainingConfig)")
 
 
 class VersionRead(BaseModel):
@@ -304,7 +373,7 @@ class ModelList(BaseModel):
 
 
 class AliasSet(Strict):
-    version: int = Field(ge=1)
+    version: int = Field(ge=1, le=MAX_VERSION)
 
 
 class AliasRead(BaseModel):
@@ -315,10 +384,34 @@ class AliasRead(BaseModel):
 
 # --- synthesis ------
 
+RotationVector = Annotated[
+    list[Annotated[float, Field(ge=-MAX_ROTATION, le=MAX_ROTATION)]],
+    Field(min_length=3, max_length=3)]
+Translation = Annotated[
+    list[Annotated[float, Field(ge=-MAX_TRANSLATION_M, le=MAX_TRANSLATION_M)]],
+    Field(min_length=3, max_length=3)]
+
+
 class MotionArrays(Strict):
-    pose: list[list[list[float]]] = Field(description="(T, J, 3) joint rotation vectors")
-    translation: list[list[float]] = Field(description="(T, 3) root translation, metres")
+    pose: list[Annotated[list[RotationVector], Field(min_length=1, max_length=MAX_MOTION_JOINTS)]
+               ] = Field(
+        min_length=1, max_length=MAX_MOTION_FRAMES,
+        description=f"(T, J, 3) joint rotation vectors, radians, each component within "
+        f"+-{MAX_ROTATION:g}; the same J on every frame; T at most {MAX_MOTION_FRAMES}")
+    translation: list[Translation] = Field(
+        min_length=1, max_length=MAX_MOTION_FRAMES,
+        description=f"(T, 3) root translation, metres, each within +-{MAX_TRANSLATION_M:g}")
     fps: float = Field(default=30.0, gt=0, le=1000)
+
+    @field_validator("pose")
+    @classmethod
+    def _same_joints(cls, pose: list[list[list[float]]]) -> list[list[list[float]]]:
+        joints = len(pose[0])
+        for t, frame in enumerate(pose):
+            if len(frame) != joints:
+                raise ValueError(f"frame {t} has {len(frame)} joints, frame 0 has {joints}: "
+                                 "pose must be (T, J, 3)")
+        return pose
 
 
 class MotionInput(Strict):
@@ -334,10 +427,12 @@ class MotionInput(Strict):
 
 
 class SynthesisCreate(Strict):
-    shape: dict[str, float] = Field(default_factory=dict, description="body shape (phenotypes)")
+    shape: dict[str, ShapeValue] = Field(default_factory=dict,
+                                         description="body shape (phenotypes, each in [0, 1])")
     motion: MotionInput
-    parameters: dict[str, float | list[float]] = Field(
-        default_factory=dict, description="semantic parameters by the names used in training"
+    parameters: Parameters = Field(
+        default_factory=dict, description="semantic parameters by the names used in training "
+        "(numbers in [-1e6, 1e6] or lists of at most 64)"
     )
     include_body: bool = False
 
@@ -369,9 +464,10 @@ class AliasPromote(Strict):
     """Move an alias after confirmation: ``expected_current`` is the version the admin saw."""
 
     alias: str = Field(default="production", pattern=NAME_PATTERN)
-    version: int = Field(ge=1)
+    version: int = Field(ge=1, le=MAX_VERSION)
     expected_current: int | None = Field(
-        default=None, description="the version the alias points at now (null: unset); 409 if not"
+        default=None, ge=1, le=MAX_VERSION,
+        description="the version the alias points at now (null: unset); 409 if not"
     )
 
 

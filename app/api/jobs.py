@@ -9,12 +9,16 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import CurrentPrincipal, QueueDep, RuntimeDep, SessionDep
+from app.jsonbody import JSONRoute
 from app.repositories.scope import SYSTEM as _SYSTEM
 from app.runtime import Runtime
 from app.schemas import DiagnosticJobCreate, JobDetail, JobList, JobLogLineRead, JobRead
 from app.services import jobs
 
-router = APIRouter(tags=["jobs"])
+router = APIRouter(tags=["jobs"], route_class=JSONRoute)
+
+#: Largest paging offset: far beyond any studio's job count, well inside a 64-bit integer.
+MAX_OFFSET = 10**9
 
 
 @router.post("/v1/jobs", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)
@@ -28,7 +32,10 @@ def create_diagnostic_job(body: DiagnosticJobCreate, session: SessionDep, queue:
 @router.get("/v1/jobs", response_model=JobList)
 def list_jobs(session: SessionDep, principal: CurrentPrincipal,
               state: str | None = None, kind: str | None = None,
-              limit: int = Query(100, ge=1, le=1000), offset: int = Query(0, ge=0)) -> JobList:
+              limit: int = Query(100, ge=1, le=1000,
+                                 description="jobs per page (1-1000)"),
+              offset: int = Query(0, ge=0, le=MAX_OFFSET,
+                                  description=f"jobs skipped (0-{MAX_OFFSET})")) -> JobList:
     items = jobs.list_jobs(session, principal.scope, state=state, kind=kind, limit=limit,
                            offset=offset)
     return JobList(items=[JobRead.model_validate(j) for j in items])

@@ -7,10 +7,11 @@ from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from app.api.deps import RuntimeDep
+from app.jsonbody import JSONRoute
 from app.schemas import HealthRead
 from app.services import health
 
-router = APIRouter(tags=["operations"])
+router = APIRouter(tags=["operations"], route_class=JSONRoute)
 
 
 @router.get("/healthz", response_model=HealthRead)

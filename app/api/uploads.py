@@ -11,10 +11,11 @@ from starlette.requests import ClientDisconnect
 
 from app.api.deps import CurrentPrincipal, SessionDep, SettingsDep
 from app.errors import InvalidUpload, PreconditionFailed
+from app.jsonbody import JSONRoute
 from app.schemas import UploadRead
 from app.services import uploads
 
-router = APIRouter(tags=["uploads"])
+router = APIRouter(tags=["uploads"], route_class=JSONRoute)
 _WRITE_SIZE = 1024 * 1024
 
 

@@ -61,7 +61,7 @@ def request_version(
     # failing the job later; clothlayer.training imports no torch at module level
     from clothlayer.training import TrainingConfig
 
-    TrainingConfig.from_dict(data.config or {})
+    TrainingConfig.from_dict(data.config.options())
     dataset = datasets.get_dataset(session, scope, data.dataset_id)
     sequences = datasets_repo.sequences(session, dataset.id)
     if not any(s.state == "valid" for s in sequences):
@@ -73,7 +73,7 @@ def request_version(
         "model_id": record.id, "model": name, "dataset_id": dataset.id,
         "dataset_hash": datasets.content_hash(sequences),
         "sequence_ids": [s.id for s in sequences if s.state == "valid"],
-        "config": data.config, "requested_by": requested_by,
+        "config": data.config.options(), "requested_by": requested_by,
     })
 
 

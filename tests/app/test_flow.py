@@ -310,7 +310,7 @@ def test_bad_inputs_get_a_clear_4xx_and_store_nothing(fenv: ServiceEnv,
         r = a.post("/v1/models/skirt/versions", json={"dataset_id": s["dataset"],
                                                       "config": {"n_componentz": 3}})
         assert r.status_code == 422, r.text  # refused before any job is queued
-        assert r.json()["detail"]["field"] == "config.n_componentz"
+        assert r.json()["detail"][0]["loc"] == ["body", "config", "n_componentz"]
         assert a.get("/v1/models/skirt").json()["versions"] == [1]
 
 

@@ -1,0 +1,99 @@
+"""The one rule for JSON request bodies, applied where the body is parsed.
+
+Python's ``json`` accepts ``NaN``, ``Infinity`` and ``-Infinity`` (and turns ``1e400`` into
+infinity); none of them is a number any field of this API takes, PostgreSQL's JSON refuses them
+and an error body holding one cannot be rendered. Every JSON body is therefore checked once,
+before FastAPI validates it: a body that is not UTF-8, a non-finite number or an integer beyond
+64 bits is a ``422 validation_error`` whose ``loc`` names the field (``["body", "shape",
+"height"]``). Each router is built with ``route_class=JSONRoute``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Coroutine
+from typing import Any
+
+from fastapi import Request, Response
+from fastapi.exceptions import RequestValidationError
+from fastapi.routing import APIRoute
+
+#: Integers a JSON body may hold: 64-bit signed (every integer field has a smaller range).
+MAX_JSON_INT = 2**63 - 1
+
+
+def _is_json(request: Request) -> bool:
+    """Whether FastAPI will parse this body as JSON (no content type, or ``*/json``, ``+json``)."""
+    content_type = request.headers.get("content-type")
+    if not content_type:
+        return True
+    main = content_type.split(";")[0].strip().lower()
+    subtype = main.partition("/")[2]
+    return subtype == "json" or subtype.endswith("+json")
+
+
+def _error(loc: list[str | int], msg: str, kind: str) -> RequestValidationError:
+    return RequestValidationError([{"loc": ("body", *loc), "msg": msg, "type": kind}])
+
+
+def _first_bad_number(value: Any) -> tuple[list[str | int], str] | None:
+    """The path of the first non-finite float or out-of-range integer in ``value`` and why."""
+    stack: list[tuple[list[str | int], Any]] = [([], value)]
+    while stack:
+        path, item = stack.pop()
+        if isinstance(item, dict):
+            stack.extend((path + [k], v) for k, v in reversed(list(item.items())))
+        elif isinstance(item, list):
+            stack.extend((path + [i], v) for i, v in reversed(list(enumerate(item))))
+        elif isinstance(item, float) and not math.isfinite(item):
+            return path, "must be a finite number (NaN, Infinity and values beyond 1e308 are " \
+                "refused)"
+        elif isinstance(item, int) and not isinstance(item, bool) and abs(item) > MAX_JSON_INT:
+            return path, f"integer out of range (at most {MAX_JSON_INT} in magnitude)"
+    return None
+
+
+def check_json_body(body: bytes) -> None:
+    """Refuse a JSON body that is not UTF-8 or holds a number no field accepts (422, by field).
+
+    Malformed JSON is left to FastAPI (its ``json_invalid`` error names the position).
+    """
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise _error([], f"the body is not UTF-8 (byte {exc.start}); JSON bodies must be UTF-8",
+                     "utf8_invalid") from None
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise _error([], "the JSON body is nested too deeply", "json_invalid") from None
+    except ValueError:  # JSONDecodeError (FastAPI names the position), or an over-long integer
+        try:
+            json.loads(text, parse_int=float)
+        except ValueError:
+            return
+        raise _error([], "an integer in the body has too many digits",
+                     "int_out_of_range") from None
+    bad = _first_bad_number(value)
+    if bad is not None:
+        path, msg = bad
+        raise _error(path, msg, "finite_number")
+
+
+class JSONRoute(APIRoute):
+    """An API route whose JSON body passes :func:`check_json_body` before validation."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        if self.body_field is None:
+            return handler
+
+        async def checked(request: Request) -> Response:
+            if _is_json(request):
+                body = await request.body()  # cached on the request: FastAPI reads it again
+                if body:
+                    check_json_body(body)
+            return await handler(request)
+
+        return checked
