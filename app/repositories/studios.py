@@ -1,9 +1,11 @@
 from __future__ import annotations
 
-from sqlalchemy import select, update
+from datetime import datetime, timedelta
+
+from sqlalchemy import or_, select, update
 from sqlalchemy.orm import Session
 
-from app.db import utcnow
+from app.db import READ_ONLY, on_commit
 from app.models import ApiKey, Studio
 from app.repositories.scope import Scope
 
@@ -52,5 +54,25 @@ def list_keys(session: Session, scope: Scope) -> list[ApiKey]:
     return list(session.scalars(stmt))
 
 
-def touch_key(session: Session, key_id: str) -> None:
-    session.execute(update(ApiKey).where(ApiKey.id == key_id).values(last_used_at=utcnow()))
+def record_key_use(session: Session, key: ApiKey, now: datetime, every: timedelta) -> None:
+    """Set ``key.last_used_at`` to ``now`` unless it was set less than ``every`` ago.
+
+    The write waits until the caller's transaction has committed and then runs in a short
+    transaction of its own: the request's transaction (perhaps a read-only one) never writes or
+    locks the key's row, so requests with the same key never queue behind each other. The
+    ``WHERE`` repeats the interval, so concurrent requests (other processes too) write at most
+    once per interval. Dropped if the caller rolls back.
+    """
+    cutoff = now - every
+    if key.last_used_at is not None and key.last_used_at > cutoff:
+        return
+    engine = session.get_bind().engine.execution_options(**{READ_ONLY: False})
+    stmt = (update(ApiKey).where(ApiKey.id == key.id)
+            .where(or_(ApiKey.last_used_at.is_(None), ApiKey.last_used_at <= cutoff))
+            .values(last_used_at=now))
+
+    def write() -> None:
+        with engine.begin() as conn:
+            conn.execute(stmt)
+
+    on_commit(session, write)

@@ -11,6 +11,7 @@ import hashlib
 import hmac
 import secrets
 from dataclasses import dataclass
+from datetime import timedelta
 
 from sqlalchemy.orm import Session
 
@@ -21,6 +22,8 @@ from app.repositories import studios as repo
 from app.repositories.scope import Scope
 
 ROLES = ("member", "admin")
+#: A key's ``last_used_at`` is written at most this often (not on every request).
+KEY_USE_RESOLUTION = timedelta(minutes=1)
 
 
 @dataclass(frozen=True)
@@ -79,6 +82,7 @@ def authenticate(session: Session, token: str | None, *, pepper: str) -> Princip
         raise Unauthorized("unknown API key")
     if key.revoked_at is not None:
         raise Unauthorized("this API key has been revoked")
+    repo.record_key_use(session, key, utcnow(), KEY_USE_RESOLUTION)
     return Principal(key_id=key.id, studio_id=key.studio_id, role=key.role)
 
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import httpx
 import pytest
+from browser_session import admin_session, login
 from service_env import ServiceEnv, wait_until
 
 pytestmark = pytest.mark.slow
@@ -32,26 +33,6 @@ COUNT_DRAWN = """() => {
   return {drawn, red, blue, total: d.length / 4};
 }""".replace("BG_R", str(BACKGROUND[0])).replace(
     "BG_G", str(BACKGROUND[1])).replace("BG_B", str(BACKGROUND[2]))
-
-
-def login(browser: Any, env: ServiceEnv, key: str) -> tuple[Any, Any, list[str]]:
-    """A fresh browser context logged in with ``key``; also every URL the page requested."""
-    context = browser.new_context(viewport={"width": 1280, "height": 900})
-    page = context.new_page()
-    urls: list[str] = []
-    page.on("request", lambda r: urls.append(r.url))
-    page.goto(f"{env.url}/dashboard/jobs")
-    assert page.url.endswith("/dashboard/login")
-    page.fill("#key", key)
-    page.click("#login")
-    page.wait_for_load_state()
-    return context, page, urls
-
-
-def admin_session(browser: Any, env: ServiceEnv) -> tuple[Any, Any, list[str]]:
-    context, page, urls = login(browser, env, env.admin_key)
-    assert page.url.endswith("/dashboard/jobs"), page.url
-    return context, page, urls
 
 
 def test_member_key_is_refused(browser: Any, denv: ServiceEnv, world: dict[str, Any],
