@@ -69,6 +69,10 @@ class Settings(BaseSettings):
     #: Pepper mixed into API-key hashes. Must be set (and secret) in production.
     secret_key: str = Field(default="development-only-secret", repr=False)
 
+    #: Bearer token Prometheus presents to scrape ``/metrics`` (``authorization:
+    #: credentials_file`` in its scrape config); unset, only admin API keys may read it.
+    metrics_token: str | None = Field(default=None, repr=False)
+
     log_level: str = "INFO"
     log_json: bool = True
 

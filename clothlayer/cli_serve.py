@@ -89,6 +89,10 @@ def serve_command(args: argparse.Namespace) -> int:
     print(f"database: {settings.resolved_database_url}", flush=True)
     print(f"broker:   {settings.resolved_broker_url}", flush=True)
     print(f"admin key (shown once): {issued.secret}", flush=True)
+    # uvicorn shuts down on SIGTERM and then re-raises it with the handler that was there
+    # before: the default one would kill this process before the ``finally`` below stops the
+    # workers, leaving them running. This one unwinds (SystemExit) so that it does.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         uvicorn.run(create_app(runtime), host=args.host, port=args.port, log_level="warning")
     finally:
@@ -102,6 +106,10 @@ def serve_command(args: argparse.Namespace) -> int:
             except subprocess.TimeoutExpired:
                 child.kill()
     return 0
+
+
+def _exit_on_sigterm(signum: int, _frame: Any) -> None:
+    raise SystemExit(128 + signum)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -56,7 +56,7 @@ QueueDep = Annotated[JobQueue, Depends(get_queue)]
 StoreDep = Annotated[ModelStore, Depends(get_store)]
 
 
-def _token(request: Request) -> str | None:
+def request_token(request: Request) -> str | None:
     header = request.headers.get("authorization")
     if header and header.lower().startswith("bearer "):
         return header[7:].strip()
@@ -64,7 +64,7 @@ def _token(request: Request) -> str | None:
 
 
 def current_principal(request: Request, session: SessionDep, settings: SettingsDep) -> Principal:
-    principal = auth.authenticate(session, _token(request), pepper=settings.secret_key)
+    principal = auth.authenticate(session, request_token(request), pepper=settings.secret_key)
     request.state.studio_id = principal.studio_id
     return principal
 

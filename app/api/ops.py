@@ -1,15 +1,19 @@
-"""Liveness, readiness and metrics (no authentication: for load balancers and Prometheus)."""
+"""Liveness and readiness (no authentication: for load balancers) and metrics (behind a bearer
+token: see docs/operations.md)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+import hmac
+
+from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
-from app.api.deps import RuntimeDep
+from app.api.deps import RuntimeDep, request_token
+from app.errors import Forbidden
 from app.jsonbody import JSONRoute
 from app.schemas import HealthRead
-from app.services import health
+from app.services import auth, health
 
 router = APIRouter(tags=["operations"], route_class=JSONRoute)
 
@@ -28,7 +32,18 @@ def readyz(runtime: RuntimeDep) -> Response:
 
 
 @router.get("/metrics", response_class=Response,
-            responses={200: {"content": {"text/plain": {}}}})
-def metrics(runtime: RuntimeDep) -> Response:
+            responses={200: {"content": {"text/plain": {}}},
+                       401: {"description": "no metrics token or admin key"},
+                       403: {"description": "a member key (metrics span every studio)"}})
+def metrics(request: Request, runtime: RuntimeDep) -> Response:
+    """Prometheus metrics, behind a bearer token: ``CLOTHLAYER_METRICS_TOKEN`` or an admin key
+    (they count every studio's jobs, so a member key is refused)."""
+    token = request_token(request)
+    expected = runtime.settings.metrics_token
+    if not (expected and token and hmac.compare_digest(token.encode(), expected.encode())):
+        with runtime.read_session_factory() as session:
+            principal = auth.authenticate(session, token, pepper=runtime.settings.secret_key)
+        if not principal.is_admin:
+            raise Forbidden("/metrics is for the metrics token or an admin key")
     health.refresh_gauges(runtime)
     return Response(generate_latest(), media_type=CONTENT_TYPE_LATEST)

@@ -16,7 +16,7 @@ def test_serve_runs_everything_on_one_machine(tmp_path: Path) -> None:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("CLOTHLAYER_")}
     env.update({"PYTHONPATH": str(ROOT), "CLOTHLAYER_REAPER_INTERVAL_SECONDS": "1",
-                "CLOTHLAYER_LOG_LEVEL": "WARNING"})
+                "CLOTHLAYER_LOG_LEVEL": "WARNING", "CLOTHLAYER_METRICS_TOKEN": "scrape-me"})
     out = open(tmp_path / "serve.log", "w+")
     proc = subprocess.Popen(
         [sys.executable, "-m", "clothlayer.cli_serve", "serve", "--port", str(port),
@@ -40,15 +40,35 @@ def test_serve_runs_everything_on_one_machine(tmp_path: Path) -> None:
             job = c.post("/v1/jobs", json={"kind": "noop"}).json()
             wait_until(lambda: c.get(f"/v1/jobs/{job['id']}").json()["state"] == "succeeded",
                        60, 0.1, message="the embedded worker to run a job")
-            metrics = c.get("/metrics").text
+            metrics = c.get("/metrics").text  # an admin key may read them
             assert "clothlayer_http_requests_total" in metrics
             assert "clothlayer_queue_depth" in metrics
+        url = f"http://127.0.0.1:{port}/metrics"
+        assert httpx.get(url).status_code == 401  # every studio's counts: not for anyone
+        assert httpx.get(url, headers={"Authorization": "Bearer wrong"}).status_code == 401
+        scraped = httpx.get(url, headers={"Authorization": "Bearer scrape-me"})
+        assert scraped.status_code == 200 and "clothlayer_jobs_created_total" in scraped.text
         assert (tmp_path / "var" / "clothlayer.sqlite").is_file()
         assert (tmp_path / "var" / "broker.sqlite").is_file()
+        # SIGTERM to the parent alone (as systemd or a shell's kill does): it stops its worker
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(30)
+        wait_until(lambda: not _group_alive(proc.pid), 30, 0.1,
+                   message="the worker started by serve to stop with it")
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
+        if _group_alive(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)
         out.close()
+
+
+def _group_alive(pgid: int) -> bool:
+    """Whether any process of the process group (serve and the workers it started) lives."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def _ok(c: httpx.Client, path: str) -> bool:
