@@ -3,7 +3,8 @@
 Every route needs a dashboard session opened with an admin key (see
 :mod:`app.services.dashboard`); every state-changing request must carry the session's CSRF
 token in ``X-CSRF-Token`` (or, for the plain forms, a ``csrf_token`` field) and come from this
-origin. Endpoints stay thin: they parse, call one service function and render.
+origin (:func:`_same_origin`). Endpoints stay thin: they parse, call one service function and
+render.
 """
 
 from __future__ import annotations
@@ -80,9 +81,24 @@ UserDep = Annotated[DashboardUser, Depends(dashboard_user)]
 
 
 def _same_origin(request: Request) -> None:
+    """Refuse a state-changing request that a browser says came from another site.
+
+    Browsers that send Fetch Metadata (Chromium, Firefox, Safari 16.4+) say where a request
+    came from in ``Sec-Fetch-Site``, which no page can forge: only ``same-origin`` passes. A
+    plain form POST there carries ``Origin: null`` under a ``no-referrer`` policy, so the
+    ``Origin`` header is only the fallback for browsers without Fetch Metadata (our pages'
+    ``Referrer-Policy: same-origin`` makes them send the real origin; ``null`` says nothing and
+    is refused). A client that sends neither is not a browser acting for a victim; the session's
+    CSRF token and the ``SameSite=Strict`` cookie are checked in every case.
+    """
+    site = request.headers.get("sec-fetch-site")
+    if site is not None:
+        if site != "same-origin":
+            raise Forbidden(f"cross-site request refused (Sec-Fetch-Site: {site})")
+        return
     origin = request.headers.get("origin")
-    if origin and origin != f"{request.url.scheme}://{request.url.netloc}":
-        raise Forbidden("cross-origin request refused")
+    if origin is not None and origin != f"{request.url.scheme}://{request.url.netloc}":
+        raise Forbidden(f"cross-origin request refused (Origin: {origin})")
 
 
 def acting_user(request: Request, user: UserDep) -> DashboardUser:
@@ -145,14 +161,29 @@ def _login_refused(request: Request, code: int, message: str) -> HTMLResponse:
     return response
 
 
-@pages.post("/logout")
-def logout(request: Request, session: SessionDep, user: UserDep,
-           csrf_token: Annotated[str, Form()]) -> Response:
-    _same_origin(request)
-    svc.check_csrf(user, csrf_token)
-    svc.logout(session, user)
+@pages.post("/logout", response_class=HTMLResponse)
+def logout(request: Request, session: SessionDep, settings: SettingsDep,
+           csrf_token: Annotated[str, Form()] = "") -> Response:
+    """Delete the session row (the old cookie opens nothing after this) and go to the login page.
+
+    A plain form: a refusal is a page, not JSON. Without a live session there is nothing to
+    end, so the answer is the login page as well, and it leaves the cookies alone (another
+    site's form, which comes without the SameSite cookie, must not clear it either).
+    """
     response = RedirectResponse("/dashboard/login", status_code=status.HTTP_303_SEE_OTHER)
-    response.delete_cookie(SESSION_COOKIE, path="/dashboard")
+    try:
+        user = dashboard_user(request, session, settings)
+    except LoginRequired:
+        return response
+    try:
+        _same_origin(request)
+        svc.check_csrf(user, csrf_token)
+    except Forbidden as exc:
+        return _page(request, "refused.html", user, status.HTTP_403_FORBIDDEN,
+                     message=f"Log out refused: {exc.detail}.")
+    svc.logout(session, user)
+    response.delete_cookie(SESSION_COOKIE, path="/dashboard", secure=_secure(request),
+                           httponly=True, samesite="strict")
     return response
 
 
@@ -396,7 +427,9 @@ def install(app: FastAPI) -> None:
             response.headers.setdefault("Content-Security-Policy", CSP)
             response.headers.setdefault("X-Frame-Options", "DENY")
             response.headers.setdefault("X-Content-Type-Options", "nosniff")
-            response.headers.setdefault("Referrer-Policy", "no-referrer")
+            # same-origin, not no-referrer: under no-referrer a browser sends "Origin: null" on our
+            # own form posts, which leaves browsers without Fetch Metadata nothing to check
+            response.headers.setdefault("Referrer-Policy", "same-origin")
             if not request.url.path.startswith("/dashboard/static"):
                 response.headers.setdefault("Cache-Control", "no-store")
         return response
