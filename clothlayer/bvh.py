@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -60,6 +60,23 @@ CMU_TO_ANNY: dict[str, str] = {
     "RightWrist": "wrist.R", "RightHand": "wrist.R",
 }
 
+#: Reallusion Character Creator (``CC_Base_*``) joint -> Anny bone. The spine is matched by
+#: height above the hips (Waist 7.7 cm, Spine01 11.7, Spine02 26.1 on the CC rig; Anny's
+#: spine04 6.8, spine03 13.6, spine02 21.1). Twist, share, finger, toe, face, eye and breast
+#: bones drive nothing: the elbow and knee are pure hinges relative to the limb bone (the
+#: forearm's twist relative to the upper arm has a 0.0 deg spread over every clip of
+#: ``cmu-cc``, the calf's relative to the thigh 0.2-0.4 deg), so the limb bone carries the whole
+#: rotation; composing a twist bone into it would add 3-20 deg of false twist at the elbow.
+CC_TO_ANNY: dict[str, str] = {
+    "CC_Base_Hip": "root", "CC_Base_Waist": "spine04", "CC_Base_Spine01": "spine03",
+    "CC_Base_Spine02": "spine02", "CC_Base_NeckTwist01": "neck01",
+    "CC_Base_NeckTwist02": "neck02", "CC_Base_Head": "head",
+    **{f"CC_Base_{s}_{cc}": f"{anny}.{s}" for s in "LR" for cc, anny in (
+        ("Thigh", "upperleg01"), ("Calf", "lowerleg01"), ("Foot", "foot"),
+        ("Clavicle", "clavicle"), ("Upperarm", "upperarm01"), ("Forearm", "lowerarm01"),
+        ("Hand", "wrist"))},
+}
+
 #: In CMU (ASF-derived) files these names mean the next joint down the chain:
 #: CMU ``Neck`` is cmu_mb ``Neck1``, CMU ``LeftShoulder`` is cmu_mb ``LeftArm``.
 _CMU_SHIFT: dict[str, str] = {
@@ -79,6 +96,22 @@ _ANNY_BONE_END: dict[str, str] = {
     "clavicle.R": "upperarm01.R", "upperarm01.R": "lowerarm01.R",
     "lowerarm01.R": "wrist.R", "wrist.R": "finger3-1.R",
 }
+
+#: T-pose direction of each direction-aligned bone in Anny's axes (Z up, facing -Y, the
+#: actor's left +X): the reference a rig is laid onto when its zero pose is no rest pose.
+_TPOSE_DIRECTION: dict[str, tuple[float, float, float]] = {
+    **{f"{b}.{s}": (0.0, 0.0, -1.0) for b in ("upperleg01", "lowerleg01") for s in "LR"},
+    **{f"foot.{s}": (0.0, -1.0, 0.0) for s in "LR"},
+    **{f"{b}.L": (1.0, 0.0, 0.0) for b in ("clavicle", "upperarm01", "lowerarm01", "wrist")},
+    **{f"{b}.R": (-1.0, 0.0, 0.0) for b in ("clavicle", "upperarm01", "lowerarm01", "wrist")},
+}
+#: A bone of the zero pose within this angle of its T-pose direction is taken as it is (the
+#: CMU rest pose, a T-pose, keeps its rest exactly); past it the bone is laid onto it.
+_REST_KEEP_DEG = 60.0
+#: Past this angle a bone is turned over about the facing axis, not by the (ill-defined)
+#: smallest rotation: a rig whose bones all point up at zero (Character Creator) brings its
+#: legs down that way, as its own T-pose does (thighs at 180 deg about the facing axis).
+_REST_FLIP_DEG = 150.0
 
 #: Without these the motion cannot drive a walking body.
 _REQUIRED_BONES = ("root", "upperleg01.L", "upperleg01.R", "lowerleg01.L", "lowerleg01.R")
@@ -432,6 +465,10 @@ class Motion:
     body_model : str
         The body the pose was made for (``"anny:<topology>"``).
     source : str
+    source_units, source_up_axis : str
+        The BVH file's units and up axis, declared or detected (empty for pose arrays).
+    dropped_frames : int
+        Leading frames of the file left out (a prepended rest pose), 0 or 1.
     """
 
     pose: FloatArray
@@ -440,6 +477,9 @@ class Motion:
     joint_map: dict[str, str] = field(default_factory=dict)
     body_model: str = "anny:anny"
     source: str = ""
+    source_units: str = ""
+    source_up_axis: str = ""
+    dropped_frames: int = 0
 
     @property
     def n_frames(self) -> int:
@@ -535,8 +575,7 @@ def resample_motion(motion: Motion, fps: float) -> Motion:
         raise ValidationError("fps must be positive", file=motion.source or None, field="fps",
                               value=fps)
     if abs(fps - motion.fps) < 1e-9 * motion.fps or motion.n_frames < 2:
-        return Motion(motion.pose, motion.translation, float(fps), dict(motion.joint_map),
-                      motion.body_model, motion.source)
+        return replace(motion, fps=float(fps), joint_map=dict(motion.joint_map))
     n_t, n_j = motion.pose.shape[:2]
     src = _source_rate(motion.fps)
     n_out = resampled_length(n_t, motion.fps, fps)
@@ -549,8 +588,8 @@ def resample_motion(motion: Motion, fps: float) -> Motion:
     rot = r0 * Rotation.from_rotvec((step * alpha[:, :, None]).reshape(-1, 3))
     pose = continuous_rotvecs(rot.as_matrix().reshape(n_out, n_j, 3, 3))
     trans = (1 - alpha) * motion.translation[lo] + alpha * motion.translation[lo + 1]
-    return Motion(pose, trans, float(fps), dict(motion.joint_map), motion.body_model,
-                  motion.source)
+    return replace(motion, pose=pose, translation=trans, fps=float(fps),
+                   joint_map=dict(motion.joint_map))
 
 
 def _resolve_joint_map(skeleton: BvhSkeleton, joint_map: Mapping[str, str] | None,
@@ -579,6 +618,8 @@ def _resolve_joint_map(skeleton: BvhSkeleton, joint_map: Mapping[str, str] | Non
                 mapping[n] = _CMU_SHIFT[n]
             elif n in CMU_TO_ANNY:
                 mapping[n] = CMU_TO_ANNY[n]
+            elif n in CC_TO_ANNY:
+                mapping[n] = CC_TO_ANNY[n]
     used: dict[str, str] = {}
     for n in names:
         bone = mapping.get(n)
@@ -588,22 +629,11 @@ def _resolve_joint_map(skeleton: BvhSkeleton, joint_map: Mapping[str, str] | Non
     if missing:
         raise FormatError(
             f"the BVH skeleton has no joint for Anny's {missing}; known joint names are the "
-            "CMU and MotionBuilder ones (Hips, LeftUpLeg/LeftHip, LeftLeg/LeftKnee, ...); pass "
+            "CMU, MotionBuilder and Character Creator ones (Hips, LeftUpLeg/LeftHip, "
+            "LeftLeg/LeftKnee, CC_Base_L_Thigh, ...); pass "
             "joint_map= for other skeletons", file=source, field="HIERARCHY",
             value=skeleton.names[:8])
     return used
-
-
-def _bone_direction(skeleton: BvhSkeleton, j: int) -> FloatArray:
-    """Rest direction of joint ``j``'s segment: first non-zero offset down its first child."""
-    k = j
-    while True:
-        kids = skeleton.children(k)
-        if not kids:
-            return skeleton.end_offsets[k]
-        k = kids[0]
-        if np.linalg.norm(skeleton.offsets[k]) > 1e-9:
-            return skeleton.offsets[k]
 
 
 def _align(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -667,9 +697,160 @@ def _reference_root_orientation(body: AnnyBody) -> FloatArray:
     return np.asarray(ref[0].detach().cpu().numpy(), dtype=np.float64)
 
 
+#: A leg (hip to ankle joint) of a child to a tall adult, metres: what tells the units apart.
+LEG_LENGTH_RANGE_M = (0.25, 1.3)
+#: Frame 0 is a prepended rest pose when its joints jump this many times further (to frame
+#: 1) than the largest step between any later pair of frames (99th percentile)...
+_REST_JUMP_RATIO = 3.0
+#: ... and its legs and arms lie within this angle of a T-pose (or all its rotations are 0).
+_TPOSE_TOLERANCE_DEG = 25.0
+
+
+def _ancestors(skeleton: BvhSkeleton, j: int) -> list[int]:
+    out = []
+    while j >= 0:
+        out.append(j)
+        j = int(skeleton.parents[j])
+    return out
+
+
+def _local_direction(skeleton: BvhSkeleton, offsets: FloatArray, j: int,
+                     end: int | None) -> FloatArray:
+    """Direction of joint ``j``'s segment in its own frame: towards the joint ``end`` when
+    it lies below ``j`` (offsets summed along the path, in-between joints at zero rotation),
+    else the first non-zero offset down its first child."""
+    if end is not None:
+        path = _ancestors(skeleton, end)
+        if j in path[1:]:
+            d = offsets[path[: path.index(j)]].sum(axis=0)
+            if np.linalg.norm(d) > 1e-9:
+                return np.asarray(d)
+    k = j
+    while True:
+        kids = skeleton.children(k)
+        if not kids:
+            return np.asarray(skeleton.end_offsets[k])
+        k = kids[0]
+        if np.linalg.norm(offsets[k]) > 1e-9:
+            return np.asarray(offsets[k])
+
+
+def _detect_up_axis(positions: FloatArray, top: int, feet: list[int], source: str) -> str:
+    """``"y"`` or ``"z"``: the axis the actor's head stands above its feet along (median
+    over frames), from joint positions ``(T, J, 3)`` in the file's axes."""
+    v = np.median(positions[:, top] - positions[:, feet].mean(axis=1), axis=0)
+    k = int(np.argmax(np.abs(v)))
+    if k == 0 or v[k] <= 0 or abs(v[k]) < 0.7 * np.linalg.norm(v):
+        raise FormatError(
+            "cannot tell the up axis from the motion (the head is not above the feet along "
+            "+Y or +Z); declare up_axis", file=source, field="up_axis",
+            value=[round(float(x), 3) for x in v])
+    return "xyz"[k]
+
+
+def _detect_units(leg: float, source: str) -> str:
+    """The unit in which a leg ``leg`` long (file units) is person-sized."""
+    for unit, scale in UNIT_SCALE.items():
+        if LEG_LENGTH_RANGE_M[0] <= leg * scale <= LEG_LENGTH_RANGE_M[1]:
+            return unit
+    raise FormatError(f"a leg {leg:g} units long is not {LEG_LENGTH_RANGE_M[0]}-"
+                      f"{LEG_LENGTH_RANGE_M[1]} m in metres, centimetres or millimetres; "
+                      "declare units", file=source, field="units", value=round(leg, 4))
+
+
+def _turn(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Rotation laying direction ``a`` onto ``b``: the smallest one, or past
+    ``_REST_FLIP_DEG`` a half turn about the facing axis (Anny's -Y) and then the smallest."""
+    cos = float(a @ b / np.linalg.norm(a) / np.linalg.norm(b))
+    if cos > np.cos(np.radians(_REST_FLIP_DEG)):
+        return _align(a[None], b[None])[0]
+    flip = np.diag([-1.0, 1.0, -1.0])  # 180 deg about Y
+    return _align((flip @ a)[None], b[None])[0] @ flip
+
+
+def _frame(up: FloatArray, left: FloatArray) -> FloatArray:
+    """Orthonormal frame ``(3, 3)`` with columns (left, up, left x up), ``left`` made
+    perpendicular to ``up``."""
+    u = up / np.linalg.norm(up)
+    lft = left - (left @ u) * u
+    lft = lft / np.linalg.norm(lft)
+    return np.stack([lft, u, np.cross(lft, u)], axis=1)
+
+
+def _reference_pose(skeleton: BvhSkeleton, offsets: FloatArray, root: int, top: int,
+                    sides: tuple[int, int],
+                    directions: Mapping[int, tuple[FloatArray, FloatArray]]
+                    ) -> tuple[FloatArray, FloatArray]:
+    """World rotations ``(J, 3, 3)`` and positions ``(J, 3)`` of the skeleton's rest pose.
+
+    The zero pose, stood upright (the mapped ``root``'s frame turned so that ``top`` is
+    above it and the left joint of ``sides`` to its left, Anny's +Z and +X, when either is
+    more than ``_REST_KEEP_DEG`` off), with every direction-aligned bone whose direction is
+    more than ``_REST_KEEP_DEG`` from its T-pose direction laid onto it (``directions``:
+    joint -> (local direction, T-pose direction), Anny's axes). A CMU file's zero pose is its
+    T-pose and stays as it is; Character Creator's points every bone along +Y (its bind pose
+    is written as channel values) and becomes the T-pose its converter writes at frame 0.
+    """
+    n = len(skeleton.names)
+    zero = np.empty((n, 3))
+    for j in range(n):
+        p = int(skeleton.parents[j])
+        zero[j] = offsets[j] if p < 0 else zero[p] + offsets[j]
+    up, left = zero[top] - zero[root], zero[sides[0]] - zero[sides[1]]
+    keep = np.cos(np.radians(_REST_KEEP_DEG))
+    upright = np.eye(3)
+    if up @ [0, 0, 1] < keep * np.linalg.norm(up) or left @ [1, 0, 0] < keep * np.linalg.norm(
+            left):
+        upright = _frame(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])) @ _frame(
+            up, left).T
+    rot = np.empty((n, 3, 3))
+    pos = np.empty((n, 3))
+    for j in range(n):
+        p = int(skeleton.parents[j])
+        parent = np.eye(3) if p < 0 else rot[p]
+        rot[j] = upright @ parent if j == root else parent
+        pos[j] = offsets[j] if p < 0 else pos[p] + parent @ offsets[j]
+        if j in directions:
+            local, target = directions[j]
+            current = parent @ local
+            cos = current @ target / np.linalg.norm(current) / np.linalg.norm(target)
+            if cos < keep:
+                rot[j] = _turn(current, target) @ parent
+    return rot, pos
+
+
+def _rest_frame_0(world: FloatArray, positions: FloatArray, frames: FloatArray,
+                  skeleton: BvhSkeleton, tpose: Mapping[int, tuple[FloatArray, FloatArray]],
+                  leg: float) -> bool:
+    """Whether frame 0 is a rest pose prepended to the motion: a T-pose (or all-zero
+    rotations) that its joints leave by a jump far larger than any later step.
+
+    ``world (T, J, 3, 3)`` and ``positions (T, J, 3)`` in Anny's axes; ``tpose`` maps the
+    legs' and arms' joints to (local direction, T-pose direction).
+    """
+    if len(frames) < 3:
+        return False
+    rel = positions - positions[:, :1]
+    steps = np.linalg.norm(np.diff(rel, axis=0), axis=-1).max(axis=1)  # (T-1,)
+    later = float(np.percentile(steps[1:], 99))
+    if not (steps[0] > _REST_JUMP_RATIO * later and steps[0] > 0.05 * leg):
+        return False
+    rot_cols = [c for c, name in enumerate(
+        ch for chans in skeleton.channels for ch in chans) if name.endswith("rotation")]
+    if np.abs(frames[0, rot_cols]).max() < 1e-6:
+        return True
+    tol = np.cos(np.radians(_TPOSE_TOLERANCE_DEG))
+    for j, (local, target) in tpose.items():
+        d = world[0, j] @ local
+        if d @ target / np.linalg.norm(d) / np.linalg.norm(target) < tol:
+            return False
+    return bool(tpose)
+
+
 def retarget(
-    clip: BvhClip, body: AnnyBody, *, units: str = "m", up_axis: str = "y",
+    clip: BvhClip, body: AnnyBody, *, units: str = "auto", up_axis: str = "auto",
     joint_map: Mapping[str, str] | None = None, shape: Mapping[str, float] | None = None,
+    drop_rest_frame: bool = True,
 ) -> Motion:
     """Retarget a parsed BVH clip onto an Anny body (see the module docstring).
 
@@ -677,53 +858,97 @@ def retarget(
     ----------
     clip : BvhClip
     body : AnnyBody
-    units : {"m", "cm", "mm"}
-        Units of the file.
-    up_axis : {"y", "z"}
-        Up axis of the file; Y-up files are turned Z-up by (x, y, z) -> (x, -z, y), which
+    units : {"auto", "m", "cm", "mm"}
+        Units of the file; ``"auto"`` tells them from the leg's length (a person's leg is
+        0.25-1.3 m in exactly one of them).
+    up_axis : {"auto", "y", "z"}
+        Up axis of the file; ``"auto"`` takes the axis the head stands above the feet along
+        (median over frames). Y-up files are turned Z-up by (x, y, z) -> (x, -z, y), which
         takes a BVH actor facing +Z to Anny's facing (−Y).
     joint_map : mapping, optional
         BVH joint -> Anny bone, for skeletons with other names.
     shape : mapping, optional
         The Anny shape the translation is scaled for (neutral by default).
+    drop_rest_frame : bool
+        Drop frame 0 when it is a rest pose prepended to the motion (a T-pose or all-zero
+        rotations its joints jump away from, as converters write it), detected from the
+        pose itself.
 
     Returns
     -------
     Motion
         Translation: the hips path scaled by Anny's leg length over the BVH skeleton's,
         starting at the horizontal origin, with Anny's feet on its rest-pose floor when the
-        BVH hips are at their rest height.
+        BVH hips are at their rest height. ``source_units``, ``source_up_axis`` and
+        ``dropped_frames`` say what was detected or declared and dropped.
     """
-    if units not in UNIT_SCALE:
+    if units != "auto" and units not in UNIT_SCALE:
         raise ValidationError("unknown length unit", field="units", value=units)
-    if up_axis not in ("y", "z"):
-        raise ValidationError("up axis must be 'y' or 'z'", field="up_axis", value=up_axis)
+    if up_axis not in ("auto", "y", "z"):
+        raise ValidationError("up axis must be 'auto', 'y' or 'z'", field="up_axis",
+                              value=up_axis)
     sk = clip.skeleton
     mapping = _resolve_joint_map(sk, joint_map, body.joint_names, clip.source)
-    conv = Y_UP_TO_Z_UP if up_axis == "y" else np.eye(3)
-    world, positions = clip.world_transforms()
-    world = conv @ world @ conv.T  # (T, Jb, 3, 3) in Anny's axes
-    positions = positions @ conv.T * UNIT_SCALE[units]
-    offsets = sk.offsets @ conv.T * UNIT_SCALE[units]
-    ends = sk.end_offsets @ conv.T * UNIT_SCALE[units]
     bvh_index = {n.split(":")[-1]: j for j, n in enumerate(sk.names)}
     anny_index = {n: j for j, n in enumerate(body.joint_names)}
+    by_bone = {bone: bvh_index[name] for name, bone in mapping.items()}
+    root_b = by_bone["root"]
+    foot_bones: list[str] = [b for b in ("foot.L", "foot.R") if b in by_bone] or \
+        ["lowerleg01.L", "lowerleg01.R"]
+    feet_b = [by_bone[b] for b in foot_bones if b in by_bone]
+    world, positions = clip.world_transforms()
+    top = next(by_bone[b] for b in ("head", "neck02", "neck01", "spine01", "spine02",
+                                    "spine03", "spine04", "spine05", "upperarm01.L", "root")
+               if b in by_bone)
+    if up_axis == "auto":
+        up_axis = _detect_up_axis(positions, top, feet_b, clip.source)
+    conv = Y_UP_TO_Z_UP if up_axis == "y" else np.eye(3)
+    world = conv @ world @ conv.T  # (T, Jb, 3, 3) in Anny's axes
+    positions = positions @ conv.T
+    offsets = sk.offsets @ conv.T
+    ends = sk.end_offsets @ conv.T
+    sk_c = BvhSkeleton(sk.names, sk.parents, offsets, sk.channels, ends)
     heads = _reference_skeleton(body, shape or {})
 
-    n_t, n_j = clip.frames.shape[0], body.n_joints
-    targets: dict[int, FloatArray] = {}
-    for bvh_name, bone in mapping.items():
-        jb, ja = bvh_index[bvh_name], anny_index[bone]
+    directions: dict[int, tuple[FloatArray, FloatArray]] = {}  # jb -> (local, T-pose)
+    local_dir: dict[str, FloatArray] = {}
+    for bone, jb in by_bone.items():
         if bone in _FRAME_ALIGNED or bone not in _ANNY_BONE_END:
-            align = np.eye(3)
-        else:
-            d_bvh = _bone_direction(
-                BvhSkeleton(sk.names, sk.parents, offsets, sk.channels, ends), jb)
+            continue
+        local_dir[bone] = _local_direction(sk_c, offsets, jb,
+                                           by_bone.get(_ANNY_BONE_END[bone]))
+        if bone in _TPOSE_DIRECTION and np.linalg.norm(local_dir[bone]) > 1e-9:
+            directions[jb] = (local_dir[bone], np.asarray(_TPOSE_DIRECTION[bone]))
+    ref_rot, ref_pos = _reference_pose(
+        sk_c, offsets, root_b, top, (by_bone["upperleg01.L"], by_bone["upperleg01.R"]),
+        directions)
+    bvh_leg = float(ref_pos[root_b, 2] - ref_pos[feet_b, 2].mean())
+    if not bvh_leg > 1e-9:
+        raise FormatError("the BVH rest pose does not stand upright (hips not above the feet);"
+                          " check up_axis", file=clip.source, field="up_axis", value=up_axis)
+    if units == "auto":
+        units = _detect_units(bvh_leg, clip.source)
+    frames = clip.frames
+    dropped = 0
+    limbs = {jb: d for jb, d in directions.items()
+             if sk.names[jb].split(":")[-1] in mapping
+             and mapping[sk.names[jb].split(":")[-1]].startswith(
+                 ("upperleg", "lowerleg", "upperarm", "lowerarm"))}
+    if drop_rest_frame and _rest_frame_0(world, positions, frames, sk, limbs, bvh_leg):
+        world, positions, frames, dropped = world[1:], positions[1:], frames[1:], 1
+    positions = positions * UNIT_SCALE[units]
+    ref_pos = ref_pos * UNIT_SCALE[units]
+
+    n_t, n_j = frames.shape[0], body.n_joints
+    targets: dict[int, FloatArray] = {}
+    for bone, jb in by_bone.items():
+        ja = anny_index[bone]
+        if bone in local_dir and np.linalg.norm(local_dir[bone]) > 1e-9:
             d_anny = heads[anny_index[_ANNY_BONE_END[bone]]] - heads[ja]
-            if np.linalg.norm(d_bvh) < 1e-9:
-                align = np.eye(3)
-            else:
-                align = _align(d_anny[None], d_bvh[None])[0]
+            # A_c = Q_ref^T S_c: S_c lays Anny's rest bone on the BVH rest bone
+            align = ref_rot[jb].T @ _align(d_anny[None], (ref_rot[jb] @ local_dir[bone])[None])[0]
+        else:
+            align = ref_rot[jb].T  # frame-aligned: Anny's rest frame is the BVH rest frame
         targets[ja] = world[:, jb] @ align  # G_c(t) = Q_b(t) A_c
     g = np.empty((n_t, n_j, 3, 3))
     local = np.empty((n_t, n_j, 3, 3))
@@ -737,36 +962,26 @@ def retarget(
     local[:, 0] = u0 @ g[:, 0]  # root: G_0 = U_0^T D_0
     pose = continuous_rotvecs(local)
 
-    # translation: the hips path scaled by Anny's leg length over the BVH skeleton's. The BVH
-    # floor is where its lowest foot joint goes (1st percentile over frames and both feet);
-    # a BVH foot joint on its floor puts Anny's foot joint at its zero-pose height.
-    root_b = bvh_index[next(k for k, v in mapping.items() if v == "root")]
-    feet = [k for k, v in mapping.items() if v in ("foot.L", "foot.R")]
-    end_bone = "foot.L" if feet else "lowerleg01.L"
-    if not feet:
-        feet = [k for k, v in mapping.items() if v in ("lowerleg01.L", "lowerleg01.R")]
-    feet_b = [bvh_index[k] for k in feet]
-    rest_world = np.zeros((len(sk.names), 3))
-    for j in range(len(sk.names)):
-        p = sk.parents[j]
-        rest_world[j] = offsets[j] + (rest_world[p] if p >= 0 else 0.0)
-    bvh_leg = float(rest_world[root_b, 2] - rest_world[feet_b, 2].mean())
+    # translation: the hips path scaled by Anny's leg length over the BVH skeleton's (both
+    # in their rest poses). The BVH floor is where its lowest foot joint goes (1st percentile
+    # over frames and both feet); a BVH foot joint on its floor puts Anny's foot joint at its
+    # zero-pose height.
+    end_bone = "foot.L" if foot_bones[0].startswith("foot") else "lowerleg01.L"
     anny_leg = float(heads[0, 2] - heads[anny_index[end_bone], 2])
-    if not bvh_leg > 1e-6:
-        raise FormatError("the BVH rest pose does not stand upright (hips not above the feet);"
-                          " check up_axis", file=clip.source, field="up_axis", value=up_axis)
-    scale = anny_leg / bvh_leg
+    scale = anny_leg / (bvh_leg * UNIT_SCALE[units])
     floor = float(np.percentile(positions[:, feet_b, 2], 1.0))
     hips = positions[:, root_b]
     translation = scale * hips
     translation[:, :2] -= translation[0, :2]
     translation[:, 2] = scale * (hips[:, 2] - floor) - anny_leg + heads[0, 2]
-    return Motion(pose, translation, clip.fps, dict(mapping), body.name, clip.source)
+    return Motion(pose, translation, clip.fps, dict(mapping), body.name, clip.source,
+                  source_units=units, source_up_axis=up_axis, dropped_frames=dropped)
 
 
 def read_bvh(
-    path_or_bytes: str | Path | bytes, *, body: AnnyBody | None = None, units: str = "m",
-    up_axis: str = "y", joint_map: Mapping[str, str] | None = None,
+    path_or_bytes: str | Path | bytes, *, body: AnnyBody | None = None, units: str = "auto",
+    up_axis: str = "auto", joint_map: Mapping[str, str] | None = None,
+    drop_rest_frame: bool = True,
 ) -> Motion:
     """Read a BVH file and retarget it onto an Anny body.
 
@@ -775,11 +990,13 @@ def read_bvh(
     path_or_bytes : str, Path or bytes
     body : AnnyBody, optional
         Default ``load_body_model("anny:anny")``.
-    units : {"m", "cm", "mm"}
-    up_axis : {"y", "z"}
+    units : {"auto", "m", "cm", "mm"}
+    up_axis : {"auto", "y", "z"}
     joint_map : mapping, optional
-        BVH joint -> Anny bone for skeletons whose names are neither CMU's nor
-        MotionBuilder's.
+        BVH joint -> Anny bone for skeletons whose names are neither CMU's, MotionBuilder's
+        nor Character Creator's.
+    drop_rest_frame : bool
+        See :func:`retarget`.
 
     Returns
     -------
@@ -789,11 +1006,13 @@ def read_bvh(
     Raises
     ------
     FormatError
-        Malformed file, missing required joints, non-finite values.
+        Malformed file, missing required joints, non-finite values, units or up axis that
+        cannot be told from the file.
     """
     clip = parse_bvh(path_or_bytes)
     if body is None:
         from clothlayer.body.anny_model import load_body_model
 
         body = load_body_model("anny:anny")
-    return retarget(clip, body, units=units, up_axis=up_axis, joint_map=joint_map)
+    return retarget(clip, body, units=units, up_axis=up_axis, joint_map=joint_map,
+                    drop_rest_frame=drop_rest_frame)
