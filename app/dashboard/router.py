@@ -16,6 +16,7 @@ import time
 from collections.abc import AsyncIterator, Awaitable, Callable
 from pathlib import Path
 from typing import Annotated, Any
+from urllib.parse import urlencode
 
 from fastapi import APIRouter, Depends, FastAPI, Form, Query, Request, Response, status
 from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, StreamingResponse
@@ -57,6 +58,8 @@ CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' 
 templates = Jinja2Templates(directory=str(HERE / "templates"))
 templates.env.filters["duration"] = charts.duration
 templates.env.globals["charts"] = charts
+#: How every page names a key: its public prefix (the secret part is never shown again).
+templates.env.filters["key_label"] = lambda key: f"cl_{key.prefix}_…"
 router = APIRouter(prefix="/dashboard", tags=["dashboard"])
 pages = APIRouter(prefix="/dashboard", include_in_schema=False)
 
@@ -194,15 +197,24 @@ def home() -> RedirectResponse:
     return RedirectResponse("/dashboard/jobs", status_code=status.HTTP_303_SEE_OTHER)
 
 
+#: The jobs table's page number (bounded, so that its offset always fits the database).
+PageQuery = Annotated[int, Query(ge=1, le=1_000_000)]
+
+
 @pages.get("/jobs", response_class=HTMLResponse)
 def jobs_page(request: Request, session: SessionDep, user: UserDep, state: str = "",
-              kind: str = "", studio: str = "") -> HTMLResponse:
-    rows = svc.job_table(session, user.principal.scope, state=state, kind=kind,
-                         studio_id=studio)
-    return _page(request, "jobs.html", user, rows=rows, states=JOB_STATES,
-                 kinds=tuple(jobs.KIND_QUEUES), studios=auth.list_studios(session,
-                                                                          user.principal),
-                 filters={"state": state, "kind": kind, "studio": studio})
+              kind: str = "", studio: str = "", page: PageQuery = 1) -> HTMLResponse:
+    table = svc.job_table(session, user.principal.scope, state=state, kind=kind,
+                          studio_id=studio, page=page)
+    filters = {"state": state, "kind": kind, "studio": studio}
+
+    def page_url(number: int) -> str:
+        query = {k: v for k, v in filters.items() if v}
+        return f"/dashboard/jobs?{urlencode({**query, 'page': number})}"
+
+    return _page(request, "jobs.html", user, table=table, rows=table["items"],
+                 page_url=page_url, states=JOB_STATES, kinds=tuple(jobs.KIND_QUEUES),
+                 studios=auth.list_studios(session, user.principal), filters=filters)
 
 
 @pages.get("/jobs/{job_id}", response_class=HTMLResponse)
@@ -288,24 +300,25 @@ def _stream(gen: AsyncIterator[str]) -> StreamingResponse:
                              headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})
 
 
-def _table(runtime: Runtime, filters: dict[str, str]) -> list[dict[str, Any]]:
+def _table(runtime: Runtime, filters: dict[str, str], page: int) -> dict[str, Any]:
     with runtime.read_session_factory() as session:
         return svc.job_table(session, SYSTEM, state=filters["state"], kind=filters["kind"],
-                             studio_id=filters["studio_id"])
+                             studio_id=filters["studio_id"], page=page)
 
 
 @pages.get("/events/jobs")
 def jobs_events(runtime: RuntimeDep, user: UserDep, state: str = "", kind: str = "",
-                studio: str = "", poll: float = Query(0.5, ge=0.1, le=10)) -> StreamingResponse:
-    """The job table as ``event: jobs`` whenever it changes."""
+                studio: str = "", page: PageQuery = 1,
+                poll: float = Query(0.5, ge=0.1, le=10)) -> StreamingResponse:
+    """One page of the job table (rows, count, pages) as ``event: jobs`` whenever it changes."""
     filters = {"state": state, "kind": kind, "studio_id": studio}
 
     async def stream() -> AsyncIterator[str]:
         yield "retry: 2000\n\n"
         last, deadline = None, time.monotonic() + STREAM_SECONDS
         while time.monotonic() < deadline:
-            rows = await run_in_threadpool(_table, runtime, filters)
-            body = _sse("jobs", rows)
+            table = await run_in_threadpool(_table, runtime, filters, page)
+            body = _sse("jobs", table)
             if body != last:
                 last = body
                 yield body

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from datetime import datetime
+from typing import Any
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import Select, delete, func, select
 from sqlalchemy.orm import Session
 
 from app.models import ApiKey, DashboardSession, Job, Studio
@@ -36,18 +38,38 @@ def delete_expired_sessions(session: Session, now: datetime) -> None:
     session.execute(delete(DashboardSession).where(DashboardSession.expires_at < now))
 
 
-def filter_jobs(
-    session: Session, scope: Scope, *, state: str | None, kind: str | None,
-    studio_id: str | None, limit: int,
-) -> list[Job]:
-    stmt = scope.apply(select(Job), Job.studio_id)
+def _job_filter(stmt: Select[Any], scope: Scope, state: str | None, kind: str | None,
+                studio_id: str | None) -> Select[Any]:
+    stmt = scope.apply(stmt, Job.studio_id)
     if state:
         stmt = stmt.where(Job.state == state)
     if kind:
         stmt = stmt.where(Job.kind == kind)
     if studio_id:
         stmt = stmt.where(Job.studio_id == studio_id)
-    return list(session.scalars(stmt.order_by(Job.created_at.desc(), Job.id).limit(limit)))
+    return stmt
+
+
+def filter_jobs(
+    session: Session, scope: Scope, *, state: str | None, kind: str | None,
+    studio_id: str | None, limit: int, offset: int = 0,
+) -> list[Job]:
+    stmt = _job_filter(select(Job), scope, state, kind, studio_id)
+    stmt = stmt.order_by(Job.created_at.desc(), Job.id).limit(limit).offset(offset)
+    return list(session.scalars(stmt))
+
+
+def count_jobs(session: Session, scope: Scope, *, state: str | None, kind: str | None,
+               studio_id: str | None) -> int:
+    stmt = _job_filter(select(func.count()).select_from(Job), scope, state, kind, studio_id)
+    return int(session.scalar(stmt) or 0)
+
+
+def keys_by_id(session: Session, key_ids: Iterable[str]) -> dict[str, ApiKey]:
+    ids = {k for k in key_ids if k}
+    if not ids:
+        return {}
+    return {k.id: k for k in session.scalars(select(ApiKey).where(ApiKey.id.in_(ids)))}
 
 
 def jobs_with_worker_since(session: Session, since: datetime, limit: int = 500) -> list[Job]:

@@ -20,6 +20,7 @@ from app.db import utcnow
 from app.errors import AppError, Conflict, Forbidden, NotFound
 from app.models import (
     AliasChange,
+    ApiKey,
     ClothingModelRecord,
     DashboardSession,
     Dataset,
@@ -40,6 +41,8 @@ from app.settings import Settings
 from models_store import ModelStore
 
 SESSION_LIFETIME = timedelta(hours=8)
+#: Rows per page of the jobs table.
+JOBS_PER_PAGE = 50
 #: Worker tokens are ``host:pid:attempt``; the process is ``host:pid``.
 _RECENT_WORKERS = timedelta(minutes=15)
 
@@ -57,6 +60,7 @@ class DashboardUser:
     session_id: str
     csrf_token: str
     key_name: str
+    key_prefix: str = ""
 
 
 # --- sessions ------
@@ -96,7 +100,7 @@ def current_user(session: Session, token: str | None, *, pepper: str) -> Dashboa
         repo.delete_session(session, row.id)
         raise LoginRequired("your session has ended; log in again")
     principal = Principal(key_id=key.id, studio_id=key.studio_id, role=key.role)
-    return DashboardUser(principal, row.id, row.csrf_token, key.name)
+    return DashboardUser(principal, row.id, row.csrf_token, key.name, key.prefix)
 
 
 def check_csrf(user: DashboardUser, presented: str | None) -> None:
@@ -129,12 +133,19 @@ def job_row(job: Job, studios: dict[str, str], now: datetime | None = None) -> d
 
 def job_table(session: Session, scope: Scope, *, state: str | None = None,
               kind: str | None = None, studio_id: str | None = None,
-              limit: int = 200) -> list[dict[str, Any]]:
-    rows = repo.filter_jobs(session, scope, state=state or None, kind=kind or None,
-                            studio_id=studio_id or None, limit=limit)
+              page: int = 1) -> dict[str, Any]:
+    """One page of the jobs table (newest first) with the number of matching jobs and pages;
+    a page past the last shows the last."""
+    filters = {"state": state or None, "kind": kind or None, "studio_id": studio_id or None}
+    total = repo.count_jobs(session, scope, **filters)
+    pages = max(1, -(-total // JOBS_PER_PAGE))
+    page = min(max(page, 1), pages)
+    offset = (page - 1) * JOBS_PER_PAGE
+    rows = repo.filter_jobs(session, scope, **filters, limit=JOBS_PER_PAGE, offset=offset)
     studios = repo.studio_names(session)
     now = utcnow()
-    return [job_row(j, studios, now) for j in rows]
+    return {"items": [job_row(j, studios, now) for j in rows], "total": total, "page": page,
+            "pages": pages, "first": offset + 1 if rows else 0, "last": offset + len(rows)}
 
 
 def job_page(session: Session, scope: Scope, job_id: str) -> dict[str, Any]:
@@ -251,6 +262,8 @@ class ModelView:
     versions: list[VersionView]
     changes: list[AliasChange]
     results: list[SynthesisResultRecord]
+    #: the keys named by the audit trail and the lineage, shown as the keys page shows them
+    keys: dict[str, ApiKey] = field(default_factory=dict)
 
 
 def _version_view(session: Session, v: ModelVersion, aliases: dict[str, int]) -> VersionView:
@@ -278,9 +291,11 @@ def model_overview(session: Session, store: ModelStore, record: ClothingModelRec
     studios = repo.studio_names(session)
     aliases = training.aliases(store, record)
     versions = [_version_view(session, v, aliases) for v in training.list_versions(session, record)]
+    changes = models_repo.alias_changes(session, record.id)
+    keys = repo.keys_by_id(session, [c.key_id or "" for c in changes]
+                           + [v.lineage.get("created_by") or "" for v in versions])
     return ModelView(record, studios.get(record.studio_id, record.studio_id), aliases,
-                     versions, models_repo.alias_changes(session, record.id),
-                     models_repo.results_for_model(session, record.id))
+                     versions, changes, models_repo.results_for_model(session, record.id), keys)
 
 
 def models_overview(session: Session, store: ModelStore, scope: Scope) -> list[ModelView]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import httpx
@@ -33,15 +35,15 @@ def session_cookie(context: Any) -> str | None:
     return next((c["value"] for c in context.cookies() if c["name"] == "cl_session"), None)
 
 
-def http_session(env: ServiceEnv, key: str | None = None) -> tuple[httpx.Client, str]:
+@contextmanager
+def http_session(env: ServiceEnv, key: str | None = None) -> Iterator[tuple[httpx.Client, str]]:
     """An HTTP client logged in to the dashboard (like a browser without Fetch Metadata) and the
     session's CSRF token."""
-    c = httpx.Client(base_url=env.url, follow_redirects=False, timeout=60)
-    c.get("/dashboard/login")
-    r = c.post("/dashboard/login", data={"key": key or env.admin_key,
-                                         "csrf_token": c.cookies["cl_login_csrf"]})
-    assert r.status_code == 303, r.text
-    page = c.get("/dashboard/jobs")
-    assert page.status_code == 200, page.text
-    csrf = page.text.split('name="csrf-token" content="', 1)[1].split('"', 1)[0]
-    return c, csrf
+    with httpx.Client(base_url=env.url, follow_redirects=False, timeout=60) as c:
+        c.get("/dashboard/login")
+        r = c.post("/dashboard/login", data={"key": key or env.admin_key,
+                                             "csrf_token": c.cookies["cl_login_csrf"]})
+        assert r.status_code == 303, r.text
+        page = c.get("/dashboard/jobs")
+        assert page.status_code == 200, page.text
+        yield c, page.text.split('name="csrf-token" content="', 1)[1].split('"', 1)[0]

@@ -150,6 +150,31 @@ def test_promote_a_version(browser: Any, denv: ServiceEnv, world: dict[str, Any]
     context.close()
 
 
+def label(key: str) -> str:
+    """How the dashboard names a key: ``cl_<prefix>_…`` (the prefix is the key's second part)."""
+    return f"cl_{key.split('_')[1]}_…"
+
+
+def test_audit_trail_names_keys_as_the_keys_page(browser: Any, denv: ServiceEnv,
+                                                 world: dict[str, Any]) -> None:
+    """The audit trail and the lineage name each key by what the keys page shows for it."""
+    context, page, _ = admin_session(browser, denv)
+    assert label(denv.admin_key) in page.inner_text("header")
+    page.goto(f"{denv.url}/dashboard/models")
+    page.click("#models a:text('skirt')")
+    page.wait_for_selector("#audit")
+    rows = page.eval_on_selector_all("#audit tbody tr", """rs => rs.map(r => ({
+        via: r.cells[5].textContent.trim(), key: r.querySelector('td.key code').textContent}))""")
+    assert {"via": "api", "key": label(world["key"])} in rows  # the API's alias change
+    lineage = page.inner_text("section.version table.lineage")
+    assert label(world["key"]) in lineage  # the key that trained the versions
+    page.goto(f"{denv.url}/dashboard/studios")
+    shown = page.eval_on_selector_all("table.keys tbody tr td:nth-child(3) code",
+                                      "cs => cs.map(c => c.textContent)")
+    assert rows and all(r["key"] in shown for r in rows), (rows, shown)
+    context.close()
+
+
 def test_preview_draws_the_mesh(browser: Any, denv: ServiceEnv, world: dict[str, Any],
                                 shots: Path) -> None:
     context, page, _ = admin_session(browser, denv)
@@ -214,6 +239,9 @@ def test_workers_studios_and_keys(browser: Any, denv: ServiceEnv, world: dict[st
         assert c.get("/v1/me").json()["role"] == "member"
     page.reload()
     assert key not in page.content()  # shown once
+    row = page.locator("section.studio", has_text="studio-new").locator("tbody tr").first
+    assert label(key) in row.inner_text()
+    assert row.locator("td").nth(4).inner_text() != "—"  # "last used": the /v1/me above
     page.on("dialog", lambda d: d.accept())
     page.locator("section.studio", has_text="studio-new").locator("button.revoke").click()
     page.wait_for_selector("section.studio:has-text('studio-new') .badge.failed")

@@ -80,20 +80,19 @@ def test_keys_page_shows_last_used(kenv: ServiceEnv) -> None:
     key = kenv.new_studio("studio-shown")
     with kenv.runtime.read_session_factory() as s:
         key_id = s.scalars(select(ApiKey.id).where(ApiKey.prefix == key.split("_")[1])).one()
-    c, _ = http_session(kenv)
+    with http_session(kenv) as (c, _):
 
-    def cell() -> str:
-        page = c.get("/dashboard/studios").text
-        row = re.search(rf'<tr data-key="{key_id}">(.*?)</tr>', page, re.S)
-        assert row, page
-        return re.findall(r"<td>(.*?)</td>", row.group(1), re.S)[4]  # "Last used"
+        def cell() -> str:
+            page = c.get("/dashboard/studios").text
+            row = re.search(rf'<tr data-key="{key_id}">(.*?)</tr>', page, re.S)
+            assert row, page
+            return re.findall(r"<td>(.*?)</td>", row.group(1), re.S)[4]  # "Last used"
 
-    assert cell() == "—"
-    with kenv.client(key) as api:
-        assert api.get("/v1/me").status_code == 200
-    used = last_used(kenv, key)
-    assert used is not None and cell() == used.strftime("%Y-%m-%d %H:%M")
-    c.close()
+        assert cell() == "—"
+        with kenv.client(key) as api:
+            assert api.get("/v1/me").status_code == 200
+        used = last_used(kenv, key)
+        assert used is not None and cell() == used.strftime("%Y-%m-%d %H:%M")
 
 
 def test_dashboard_login_counts_as_a_use(kenv: ServiceEnv) -> None:
@@ -102,6 +101,6 @@ def test_dashboard_login_counts_as_a_use(kenv: ServiceEnv) -> None:
         issued = a.post(f"/v1/studios/{studio['id']}/keys",
                         json={"name": "ops", "role": "admin"}).json()
     assert last_used(kenv, issued["key"]) is None
-    c, _ = http_session(kenv, issued["key"])
-    c.close()
+    with http_session(kenv, issued["key"]):
+        pass
     assert last_used(kenv, issued["key"]) is not None

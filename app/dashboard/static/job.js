@@ -17,11 +17,21 @@ function show(job) {
   $("job-pct").textContent = `${Math.round(job.progress * 100)}%`;
   $("job-attempts").textContent = job.attempts;
   $("job-duration").textContent = duration(job.duration_seconds);
-  $("job-error").textContent = job.error_detail ? JSON.stringify(job.error_detail, null, 2) : "—";
+  // no error, no section: a succeeded job shows no empty red box
+  $("job-error-section").hidden = !job.error_detail;
+  $("job-error").textContent = job.error_detail ? JSON.stringify(job.error_detail, null, 2) : "";
   $("job-result").textContent = job.result ? JSON.stringify(job.result, null, 2) : "—";
+  showActions(job);
+}
+
+// The buttons and the cancellation note follow the job's state, not the click: the note goes
+// once the job has ended.
+function showActions(job) {
   const active = job.state === "queued" || job.state === "running";
   $("cancel").hidden = !active || job.cancel_requested;
   $("retry").hidden = !(job.state === "failed" || job.state === "cancelled");
+  $("cancel-note").hidden = !(active && job.cancel_requested);
+  if (!active) message.textContent = "";
 }
 
 function connect() {
@@ -42,8 +52,7 @@ connect();
 $("cancel").addEventListener("click", async (event) => {
   event.target.disabled = true;
   try {
-    const job = await act("POST", event.target.dataset.url);
-    message.textContent = job.state === "cancelled" ? "Cancelled." : "Cancellation requested; the worker stops at its next check.";
+    showActions(await act("POST", event.target.dataset.url));
   } catch (error) {
     message.textContent = error.message;
   } finally {

@@ -17,13 +17,33 @@ function row(job) {
     el("td", {}, el("a", { href: `/dashboard/jobs/${job.id}` }, job.id.slice(0, 8))));
 }
 
+// The pager keeps the filters and changes only the page.
+function pageUrl(number) {
+  const query = new URLSearchParams(window.location.search);
+  query.set("page", String(number));
+  return `/dashboard/jobs?${query}`;
+}
+
+function showPager(table) {
+  document.getElementById("job-count").textContent = table.total
+    ? `Jobs ${table.first}–${table.last} of ${table.total} · page ${table.page} of ${table.pages}`
+    : "0 jobs";
+  const newer = document.getElementById("newer");
+  const older = document.getElementById("older");
+  newer.href = pageUrl(table.page - 1);
+  newer.hidden = table.page <= 1;
+  older.href = pageUrl(table.page + 1);
+  older.hidden = table.page >= table.pages;
+}
+
 const source = new EventSource(`/dashboard/events/jobs${window.location.search}`);
 source.addEventListener("open", () => live.classList.add("on"));
 source.addEventListener("error", () => live.classList.remove("on"));
 source.addEventListener("jobs", (event) => {
-  const jobs = JSON.parse(event.data);
-  tbody.replaceChildren(...jobs.map(row));
-  empty.hidden = jobs.length > 0;
+  const table = JSON.parse(event.data);
+  tbody.replaceChildren(...table.items.map(row));
+  empty.hidden = table.items.length > 0;
+  showPager(table);
 });
 
 document.getElementById("diagnostic").addEventListener("submit", async (event) => {
