@@ -18,8 +18,9 @@ function show(job) {
   $("job-attempts").textContent = job.attempts;
   $("job-duration").textContent = duration(job.duration_seconds);
   // no error, no section: a succeeded job shows no empty red box
-  $("job-error-section").hidden = !job.error_detail;
-  $("job-error").textContent = job.error_detail ? JSON.stringify(job.error_detail, null, 2) : "";
+  const error = job.error_detail && Object.keys(job.error_detail).length ? job.error_detail : null;
+  $("job-error-section").hidden = !error;
+  $("job-error").textContent = error ? JSON.stringify(error, null, 2) : "";
   $("job-result").textContent = job.result ? JSON.stringify(job.result, null, 2) : "—";
   showActions(job);
 }
