@@ -160,9 +160,14 @@ class SequenceCreate(Strict):
     )
     fps: float | None = Field(default=None, gt=0, le=1000)
     units: Literal["auto", "m", "cm", "mm"] = Field(
-        default="m", description="'auto': detected from the person's size (logged)")
+        default="auto", description="length unit of the clothing file; 'auto' (the default) "
+        "detects it: from the person's size for a raw capture, from the clothing's size on its "
+        "body otherwise (logged). A declared unit the data contradict is refused")
     up_axis: Literal["auto", "y", "z"] = Field(
-        default="z", description="'auto': the person's longest extent (logged)")
+        default="auto", description="up axis of the clothing file; 'auto' (the default) "
+        "detects it: the person's longest extent for a raw capture, the orientation that puts "
+        "the clothing on its body otherwise (logged). A declared axis the data contradict is "
+        "refused")
     parameters: Parameters = Field(
         default_factory=dict, description="per-sequence semantic parameters (material, fit...): "
         "numbers in [-1e6, 1e6] or lists of at most 64 of them"

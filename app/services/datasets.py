@@ -6,12 +6,18 @@ canonical arrays (``write_sequence_npz``). It is all or nothing: if any sequence
 refused, the job fails listing every problem with its file and frame, and no sequence of it is
 stored — a bad sequence never reaches a model.
 
+Units and up axis follow one rule (``clothlayer.units``) on every path: ``"auto"`` (the default)
+is detected, a declared value the data contradict fails the ingest naming the file, the frame
+and the field. A garment with its body is judged against that body (``resolve_on_body``), a
+bundle's clothing (converted by its manifest's declaration) the same way. Problems name files by
+the uploaded file's name and the member inside it, never a path on the server.
+
 A sequence uploaded without a body is a raw capture of the dressed person: its units and up
-axis are resolved (declared or detected, the sentence goes to the job log), it is converted to
-metres Z-up, its height checked, and then — once every sequence of the request has been read,
-so a bad file fails the request before minutes of fitting — the body is estimated under the
-clothing (``clothlayer.estimation``) and stored as the sequence's canonical body, with how far
-it pokes out of the clothing per frame in the sequence's metadata.
+axis are resolved (declared or detected from the person's size, the sentence goes to the job
+log), it is converted to metres Z-up, its height checked, and then — once every sequence of
+the request has been read, so a bad file fails the request before minutes of fitting — the
+body is estimated under the clothing (``clothlayer.estimation``) and stored as the sequence's
+canonical body, with how far it pokes out of the clothing per frame in the sequence's metadata.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ import hashlib
 import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -283,36 +289,84 @@ class _Raw:
     metadata: dict[str, Any]
 
 
+def _display_name(filename: str, upload_id: str) -> str:
+    """How problems name an upload: its filename as uploaded (or its id when it had none)."""
+    return os.path.basename(filename) or f"upload {upload_id}"
+
+
+def _renamed(exc: Exception, names: dict[str, str]) -> Exception:
+    """A core error naming server paths (the linked temporary files) renamed after the
+    uploads: ``/…/tmpab12/clothing.zip/frame_0005.obj`` -> ``walk.zip/frame_0005.obj``."""
+    from clothlayer.errors import ClothlayerError
+
+    if not isinstance(exc, ClothlayerError):
+        return exc
+
+    def rename(text: str | None) -> str | None:
+        if text is None:
+            return None
+        for path, name in names.items():
+            text = text.replace(path, name)
+        return text
+
+    renamed = type(exc).__new__(type(exc))
+    renamed.__dict__.update(exc.__dict__)
+    renamed.file, renamed.message = rename(exc.file), rename(exc.message) or ""
+    renamed.args = (renamed.message,)
+    return renamed
+
+
 def _read_spec(session: Session, ctx: JobContext, spec: dict[str, Any]) -> Any:
     """The sequence of one request item: a core ``Sequence``, or a :class:`_Raw` capture."""
-    from clothlayer import formats
-    from clothlayer.sequence import Sequence
+    names: dict[str, str] = {}
+    try:
+        return _read_spec_files(session, ctx, spec, names)
+    except Exception as exc:
+        renamed = _renamed(exc, names)
+        if renamed is exc:
+            raise
+        raise renamed from None
 
-    clothing_path, clothing_filename = _upload_path(session, ctx, spec["clothing_upload_id"])
-    if spec.get("body_upload_id") is None:
-        with _named(clothing_path, _clothing_name(spec, clothing_filename)) as cloth_file:
+
+def _read_spec_files(session: Session, ctx: JobContext, spec: dict[str, Any],
+                     names: dict[str, str]) -> Any:
+    from clothlayer import formats
+    from clothlayer.sequence import Sequence, to_canonical_frame
+    from clothlayer.units import resolve_on_body
+
+    def named(stack: contextlib.ExitStack, upload_id: str,
+              as_name: str | Callable[[str], str]) -> tuple[Path, str]:
+        path, filename = _upload_path(session, ctx, upload_id)
+        shown = _display_name(filename, upload_id)
+        linked = stack.enter_context(_named(path, as_name(filename) if callable(as_name)
+                                            else as_name))
+        names[str(linked)] = shown
+        names[str(path)] = shown
+        return linked, shown
+
+    units, up_axis = spec.get("units") or "auto", spec.get("up_axis") or "auto"
+    with contextlib.ExitStack() as stack:
+        cloth_file, cloth_name = named(stack, spec["clothing_upload_id"],
+                                       lambda f: _clothing_name(spec, f))
+        if spec.get("body_upload_id") is None:
             # as stored: the units and axis are resolved on the raw positions below
             raw = formats.read_mesh_sequence(cloth_file, fps=spec.get("fps"), units="m",
                                              up_axis="z")
-        return _canonical_capture(ctx, spec, raw)
-    if spec.get("units") == "auto" or spec.get("up_axis") == "auto":
-        raise InvalidRequest("units and up_axis 'auto' are for raw captures (no body upload):"
-                             " declare them for a garment with its body")
-    body_path, _ = _upload_path(session, ctx, spec["body_upload_id"])
-    with contextlib.ExitStack() as stack:
+            return _canonical_capture(ctx, spec, dataclasses.replace(raw, source=cloth_name))
         rest = None
         if spec.get("rest_mesh_upload_id"):
-            rest_path, rest_name = _upload_path(session, ctx, spec["rest_mesh_upload_id"])
-            suffix = Path(rest_name).suffix or ".obj"
-            rest = str(stack.enter_context(_named(rest_path, f"rest{suffix}")))
-        cloth_file = stack.enter_context(
-            _named(clothing_path, _clothing_name(spec, clothing_filename))
-        )
-        clothing = formats.read_mesh_sequence(
-            cloth_file, fps=spec.get("fps"), units=spec.get("units", "m"),
-            up_axis=spec.get("up_axis", "z"), rest_mesh=rest,
-        )
-        body = formats.read_body(stack.enter_context(_named(body_path, "body.npz")))
+            rest_file, _ = named(stack, spec["rest_mesh_upload_id"],
+                                 lambda f: f"rest{Path(f).suffix or '.obj'}")
+            rest = str(rest_file)
+        raw = formats.read_mesh_sequence(cloth_file, fps=spec.get("fps"), units="m",
+                                         up_axis="z", rest_mesh=rest)
+        body_file, body_name = named(stack, spec["body_upload_id"], "body.npz")
+        body = dataclasses.replace(formats.read_body(body_file), source=body_name)
+    units, up_axis, message = resolve_on_body(
+        raw.vertices, body.vertices, body.translation, units, up_axis, source=cloth_name)
+    ctx.log(f"{spec['name']}: {message}")
+    clothing = dataclasses.replace(
+        raw.with_vertices(to_canonical_frame(raw.vertices, units, up_axis)), source=cloth_name)
     return Sequence(name=spec["name"], clothing=clothing, body=body,
                     parameters=dict(spec.get("parameters") or {}))
 
@@ -322,13 +376,42 @@ def _canonical_capture(ctx: JobContext, spec: dict[str, Any], raw: Any) -> _Raw:
     from clothlayer.units import resolve_units_and_axis
 
     units, up_axis, message = resolve_units_and_axis(
-        raw.vertices, spec.get("units", "m"), spec.get("up_axis", "z"))
-    ctx.log(f"{spec['name']}: {message}", "warning" if "warning" in message else "info")
+        raw.vertices, spec.get("units") or "auto", spec.get("up_axis") or "auto",
+        source=raw.source or None)
+    ctx.log(f"{spec['name']}: {message}")
     clothing = raw.with_vertices(to_canonical_frame(raw.vertices, units, up_axis))
     height = check_person_height(clothing.vertices, source=clothing.source or None)
     return _Raw(spec["name"], clothing, dict(spec.get("parameters") or {}), {
         "units": units, "up_axis": up_axis, "height_m": round(height, 4),
     })
+
+
+def _read_bundle(session: Session, ctx: JobContext, upload_id: str) -> list[Any]:
+    """The bundle's sequences, each clothing judged on its body like a garment upload."""
+    from clothlayer import formats
+    from clothlayer.errors import ClothlayerError
+    from clothlayer.units import resolve_on_body
+
+    path, filename = _upload_path(session, ctx, upload_id)
+    shown = _display_name(filename, upload_id)
+    with _named(path, "bundle.zip") as named:
+        names = {str(named): shown, str(path): shown}
+        try:
+            sequences = list(formats.read_bundle(named).sequences)
+            for i, seq in enumerate(sequences):
+                try:
+                    # converted by the manifest's declaration: does it put it on the body?
+                    resolve_on_body(seq.clothing.vertices, seq.body.vertices,
+                                    seq.body.translation, "m", "z",
+                                    source=seq.clothing.source or None)
+                except ClothlayerError as exc:
+                    raise type(exc)(
+                        f"{exc.message} (after converting by the manifest's units and up_axis)",
+                        file=exc.file, frame=exc.frame, field=f"sequences[{i}].{exc.field}",
+                        value=exc.value) from None
+        except ClothlayerError as exc:
+            raise _renamed(exc, names) from None
+    return sequences
 
 
 def _estimate(ctx: JobContext, raw: _Raw, body_model: Any, options: Any, index: int,
@@ -374,7 +457,6 @@ def _problem(name: str, exc: Exception) -> dict[str, Any]:
 
 @handler("ingest")
 def ingest(ctx: JobContext) -> Recorder:
-    from clothlayer import formats
     from clothlayer.errors import ClothlayerError
 
     with ctx.reading() as session:
@@ -388,9 +470,7 @@ def ingest(ctx: JobContext) -> Recorder:
     if "bundle_upload_id" in ctx.params:
         try:
             with ctx.reading() as session:
-                path, _ = _upload_path(session, ctx, ctx.params["bundle_upload_id"])
-            with _named(path, "bundle.zip") as named:
-                loaded = list(formats.read_bundle(named).sequences)
+                loaded = _read_bundle(session, ctx, ctx.params["bundle_upload_id"])
         except (ClothlayerError, AppError) as exc:
             problems.append(_problem("<bundle>", exc))
     else:

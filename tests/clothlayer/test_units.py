@@ -48,8 +48,12 @@ def test_resolve_fills_auto_and_flags_contradictions() -> None:
     raw = _from_canonical(_person(), "cm", "y")
     units, axis, message = resolve_units_and_axis(raw, "auto", "auto")
     assert (units, axis) == ("cm", "y") and "detected units 'cm'" in message
-    units, axis, message = resolve_units_and_axis(raw, "mm", "y")
-    assert units == "mm" and "warning: declared units 'mm'" in message
+    with pytest.raises(ValidationError, match="declared units 'mm'") as info:
+        resolve_units_and_axis(raw, "mm", "y", source="take.zip")
+    assert (info.value.field, info.value.file, info.value.frame) == ("units", "take.zip", 0)
+    with pytest.raises(ValidationError, match="declared up axis 'z'") as info:
+        resolve_units_and_axis(raw, "cm", "z")
+    assert info.value.field == "up_axis"
     assert resolve_units_and_axis(raw, "cm", "y")[2].endswith("(confirmed)")
     with pytest.raises(ValidationError):
         resolve_units_and_axis(raw, "inch", "y")
@@ -68,3 +72,55 @@ def test_crane_capture(shared_dir) -> None:  # type: ignore[no-untyped-def]
 
     seq = read_mesh_sequence(shared_dir / "data" / "capture" / "crane_obj.zip")
     assert detect_units_and_axis(seq.vertices[:20])[:2] == ("m", "y")
+
+
+def _skirt_on(person: np.ndarray, width: float = 1.6) -> np.ndarray:
+    """A skirt band around the box person's hips (0.55-1.0 m), its hem ``width`` x the hips."""
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    z = np.linspace(1.0, 0.55, 8)
+    grow = 1 + (width - 1) * (1.0 - z) / 0.45
+    ring = np.stack([np.cos(t) * 0.23, np.sin(t) * 0.16, np.zeros_like(t)], 1)
+    band = (ring[None] * np.stack([grow, grow, np.zeros_like(grow)], 1)[:, None]
+            + np.stack([np.zeros_like(z), np.zeros_like(z), z], 1)[:, None]).reshape(-1, 3)
+    centre = person.mean(axis=1, keepdims=True) * [1, 1, 0]
+    return band[None] + centre
+
+
+@pytest.mark.parametrize("units", ["m", "cm", "mm"])
+@pytest.mark.parametrize("up_axis", ["y", "z"])
+@pytest.mark.parametrize("width", [1.0, 3.0])
+def test_garment_units_and_axis_from_its_body(units: str, up_axis: str, width: float) -> None:
+    from clothlayer.units import resolve_on_body
+
+    body = _person()
+    raw = _from_canonical(_skirt_on(body, width), units, up_axis)
+    got = resolve_on_body(raw, body, units="auto", up_axis="auto")
+    assert got[:2] == (units, up_axis), got[2]
+    assert resolve_on_body(raw, body, units=units, up_axis=up_axis)[:2] == (units, up_axis)
+    root = body.mean(axis=1)
+    assert resolve_on_body(raw, None, root, units=units, up_axis=up_axis)[:2] == (units, up_axis)
+
+
+@pytest.mark.parametrize(("data", "declared", "field"), [
+    ("m", ("mm", "z"), "units"), ("m", ("cm", "z"), "units"), ("mm", ("m", "z"), "units"),
+    ("cm", ("m", "z"), "units"), ("m", ("m", "y"), "up_axis"), ("cm", ("mm", "z"), "units"),
+])
+def test_garment_declared_wrong_is_refused(data: str, declared: tuple[str, str],
+                                           field: str) -> None:
+    from clothlayer.units import resolve_on_body
+
+    body = _person()
+    raw = _from_canonical(_skirt_on(body), data, "z")
+    with pytest.raises(ValidationError) as info:
+        resolve_on_body(raw, body, units=declared[0], up_axis=declared[1], source="skirt.zip")
+    assert (info.value.field, info.value.file) == (field, "skirt.zip"), info.value
+    assert info.value.frame is not None
+
+
+def test_garment_elsewhere_fits_no_unit() -> None:
+    from clothlayer.units import resolve_on_body
+
+    body = _person()
+    far = _skirt_on(body) + [5.0, 0.0, 0.0]
+    with pytest.raises(ValidationError, match="no unit"):
+        resolve_on_body(far, body)
