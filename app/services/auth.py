@@ -119,9 +119,19 @@ def list_keys(session: Session, principal: Principal) -> list[ApiKey]:
 
 
 def revoke_key(session: Session, principal: Principal, key_id: str) -> ApiKey:
+    """Revoke a key of the caller's studio (any studio for an admin); never the caller's own.
+
+    A key revoking itself is refused (409): the studio's last key would lock the studio out, and
+    a script that loops over ``GET /v1/keys`` would cut its own branch. To retire a leaked key,
+    create another (``POST /v1/studios/{id}/keys``) and revoke the old one with it.
+    """
     key = repo.get_key(session, principal.scope, key_id)
     if key is None:
         raise NotFound(f"no API key {key_id!r}")
+    if key.id == principal.key_id:
+        raise Conflict({"message": "a key cannot revoke itself: create another key of the "
+                        "studio and revoke this one with it", "field": "key_id",
+                        "value": key_id})
     if key.revoked_at is None:
         key.revoked_at = utcnow()
     return key
