@@ -10,7 +10,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.requests import ClientDisconnect
 
 from app.api.deps import CurrentPrincipal, SessionDep, SettingsDep
-from app.errors import InvalidUpload, PreconditionFailed
+from app.errors import AppError, InvalidUpload, PayloadTooLarge, PreconditionFailed
 from app.jsonbody import JSONRoute
 from app.schemas import UploadRead
 from app.services import uploads
@@ -58,10 +58,15 @@ def tus_options(settings: SettingsDep, upload_id: str | None = None) -> Response
 async def tus_create(request: Request, session: SessionDep, settings: SettingsDep,
                      principal: CurrentPrincipal) -> Response:
     _require_tus(request)
+    length = _int_header(request, "Upload-Length")
+    with_body = request.headers.get("content-type", "").startswith(
+        "application/offset+octet-stream")
+    sent = _int_header(request, "Content-Length")
+    if with_body and length is not None and sent is not None and sent > length:
+        raise PayloadTooLarge(f"the body ({sent} bytes) is longer than Upload-Length {length}")
     upload = await run_in_threadpool(
         uploads.create_upload, session, principal.own_scope, settings,
-        length=_int_header(request, "upload-length"),
-        metadata_header=request.headers.get("upload-metadata"),
+        length=length, metadata_header=request.headers.get("upload-metadata"),
     )
     headers = {
         "Location": str(request.url_for("tus_head", upload_id=upload.id)),
@@ -70,10 +75,23 @@ async def tus_create(request: Request, session: SessionDep, settings: SettingsDe
         **tus_headers(),
     }
     # creation-with-upload: a body in the POST is the first chunk.
-    if request.headers.get("content-type", "").startswith("application/offset+octet-stream"):
-        outcome = await _receive(request, session, settings, principal, upload.id, offset=0)
+    if with_body:
+        try:
+            outcome = await _receive(request, session, settings, principal, upload.id, offset=0)
+        except AppError:
+            # the creation fails as a whole: no upload row, no .part file (the row was
+            # committed before the bytes arrived)
+            await run_in_threadpool(_discard, session, principal, settings, upload.id)
+            raise
         headers["Upload-Offset"] = str(outcome.offset)
     return Response(status_code=201, headers=headers)
+
+
+def _discard(session: SessionDep, principal: CurrentPrincipal, settings: SettingsDep,
+             upload_id: str) -> None:
+    session.rollback()
+    uploads.terminate(session, principal.own_scope, settings, upload_id)
+    session.commit()
 
 
 @router.head("/v1/uploads/{upload_id}", response_class=Response, name="tus_head")
@@ -137,7 +155,7 @@ async def tus_patch(upload_id: str, request: Request, session: SessionDep,
                     settings: SettingsDep, principal: CurrentPrincipal) -> Response:
     _require_tus(request)
     outcome = await _receive(request, session, settings, principal, upload_id,
-                             offset=_int_header(request, "upload-offset"))
+                             offset=_int_header(request, "Upload-Offset"))
     headers = {"Upload-Offset": str(outcome.offset), **tus_headers()}
     if not outcome.complete:
         headers["Upload-Expires"] = format_datetime(outcome.expires_at, usegmt=True)
