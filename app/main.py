@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import time
 import uuid
 from collections.abc import Awaitable, Callable
@@ -48,7 +49,12 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
         start = time.perf_counter()
         status = 500
         try:
-            response = await call_next(request)
+            if request.method == "OPTIONS" and not request.url.path.startswith("/v1/uploads") \
+                    and (methods := allowed_methods(request)):
+                # every API path answers OPTIONS with what it allows (tus has its own OPTIONS)
+                response = Response(status_code=204, headers={"Allow": ", ".join(methods)})
+            else:
+                response = await call_next(request)
             status = response.status_code
         finally:
             elapsed = time.perf_counter() - start
@@ -70,6 +76,28 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
     return app
 
 
+def allowed_methods(request: Request) -> list[str]:
+    """The methods the request's path answers (``Allow``), from the API's OpenAPI paths; empty
+    for a path the API does not have."""
+    table: list[tuple[re.Pattern[str], set[str]]] | None = getattr(
+        request.app.state, "allowed_methods", None)
+    if table is None:
+        table = []
+        for template, item in request.app.openapi()["paths"].items():
+            pattern = re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template))
+            methods = {m.upper() for m in item if m in _HTTP_METHODS}
+            table.append((re.compile(f"^{pattern}$"), methods | {"OPTIONS"}))
+        request.app.state.allowed_methods = table
+    allowed: set[str] = set()
+    for pattern, methods in table:
+        if pattern.match(request.url.path):
+            allowed |= methods
+    return sorted(allowed)
+
+
+_HTTP_METHODS = ("get", "put", "post", "delete", "options", "head", "patch")
+
+
 def _install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(AppError)
     async def app_error(_request: Request, exc: AppError) -> JSONResponse:
@@ -88,8 +116,11 @@ def _install_error_handlers(app: FastAPI) -> None:
     async def http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:
         codes = {404: "not_found", 405: "method_not_allowed", 401: "unauthorized"}
         code = codes.get(exc.status_code, "http_error")
+        headers = dict(getattr(exc, "headers", None) or {})
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(allowed_methods(_request))
         return JSONResponse(error_body(code, exc.detail), status_code=exc.status_code,
-                            headers=getattr(exc, "headers", None))
+                            headers=headers)
 
     @app.exception_handler(ValueError)
     async def core_error(_request: Request, exc: ValueError) -> JSONResponse:

@@ -12,7 +12,14 @@ from app.api.deps import CurrentPrincipal, QueueDep, RuntimeDep, SessionDep
 from app.jsonbody import JSONRoute
 from app.repositories.scope import SYSTEM as _SYSTEM
 from app.runtime import Runtime
-from app.schemas import DiagnosticJobCreate, JobDetail, JobList, JobLogLineRead, JobRead
+from app.schemas import (
+    DiagnosticJobCreate,
+    JobDetail,
+    JobList,
+    JobLogLineRead,
+    JobRead,
+    JobState,
+)
 from app.services import jobs
 
 router = APIRouter(tags=["jobs"], route_class=JSONRoute)
@@ -31,7 +38,7 @@ def create_diagnostic_job(body: DiagnosticJobCreate, session: SessionDep, queue:
 
 @router.get("/v1/jobs", response_model=JobList)
 def list_jobs(session: SessionDep, principal: CurrentPrincipal,
-              state: str | None = None, kind: str | None = None,
+              state: JobState | None = None, kind: str | None = Query(None, max_length=64),
               limit: int = Query(100, ge=1, le=1000,
                                  description="jobs per page (1-1000)"),
               offset: int = Query(0, ge=0, le=MAX_OFFSET,
