@@ -23,7 +23,7 @@ small body's vertices that the estimate had to place unseen).
 from __future__ import annotations
 
 from collections.abc import Collection
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -52,6 +52,9 @@ class DressedCapture:
     truth: BodySequence
     truth_vertices: FloatArray
     body_faces: IntArray
+    #: How a capture-like surface was made (:func:`capture_like`; empty otherwise): the
+    #: hull's :class:`~clothlayer.capture_surface.HullReport` fields and seconds.
+    made: dict[str, float] = field(default_factory=dict)
 
 
 def resolve_penetration(garment: FloatArray, body_vertices: FloatArray,
@@ -210,3 +213,62 @@ def joint_positions(body: AnnyBody, shape: dict[str, float], pose: FloatArray,
                 phenotype_kwargs=dict(zip(body.shape_names, body.shape_vector(shape),
                                           strict=True)))
     return np.asarray(out["bone_poses"][:, :, :3, 3].numpy(), dtype=np.float64)
+
+
+def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
+                 clearance: float = 0.004, n_vertices: int | None = None) -> DressedCapture:
+    """The surface a multi-view capture stage would record of a generated sequence.
+
+    One watertight surface with one topology over all frames, as a real capture's template:
+    the visual hull of frame 0's body and garment (:func:`clothlayer.capture_surface.
+    visual_hull`), closed at a skirt's hem and fused wherever no camera separates two parts,
+    carried to every frame on the body and the garment (:func:`clothlayer.capture_surface.
+    bind_template`). Works for any garment whose vertices are known on every frame (skinned
+    or simulated).
+
+    Parameters
+    ----------
+    sequence : Sequence
+        A generated sequence with pose and translation; its clothing is the garment alone.
+    body : AnnyBody
+        The body model of ``sequence.body``.
+    resolve : bool
+        Push garment vertices inside the body out first (:func:`resolve_penetration`), so a
+        template vertex over the garment does not ride on a part of it inside the body.
+    clearance : float
+        Metres, for ``resolve``.
+    n_vertices : int, optional
+        Template vertex count (default :data:`clothlayer.capture_surface.TEMPLATE_VERTICES`).
+
+    Returns
+    -------
+    DressedCapture
+        ``clothing`` the capture-like surface; ``made`` its hull report and the seconds the
+        hull and the binding took.
+    """
+    import time
+
+    from clothlayer.capture_surface import TEMPLATE_VERTICES, bind_template, visual_hull
+    from clothlayer.estimation import vertex_normals
+
+    truth = sequence.body
+    assert truth.pose is not None and truth.translation is not None
+    verts = body.posed_vertices(truth.shape, truth.pose, truth.translation)
+    garment = sequence.clothing
+    if resolve:
+        garment = replace(garment, vertices=resolve_penetration(
+            garment.vertices, verts, vertex_normals(verts, body.faces), clearance=clearance))
+    source = np.concatenate([verts, garment.vertices], axis=1)
+    source_faces = np.concatenate([np.asarray(body.faces), garment.faces + body.n_vertices])
+    start = time.perf_counter()
+    template, faces, report = visual_hull(source[0], source_faces,
+                                          n_vertices=n_vertices or TEMPLATE_VERTICES)
+    hull_s = time.perf_counter() - start
+    start = time.perf_counter()
+    surface = bind_template(template, faces, source[0], source_faces).pose(source)
+    made = {"cameras": float(report.cameras), "marching_cubes_vertices":
+            float(report.marching_cubes_vertices), "dropped_share": report.dropped_share,
+            "filled_share": report.filled_share, "hull_seconds": hull_s,
+            "carry_seconds": time.perf_counter() - start}
+    clothing = MeshSequence(surface, faces, fps=garment.fps, source=f"{sequence.name}+hull")
+    return DressedCapture(clothing, truth, verts, np.asarray(body.faces), made)
