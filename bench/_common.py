@@ -19,12 +19,14 @@ SHARED = Path(os.environ.get("CLOTHLAYER_SHARED_DIR", REPO.parent / "shared"))
 
 
 #: The modules whose code decides a body estimate (part of the estimation caches' keys).
-ESTIMATION_SOURCES = ("clothlayer/estimation.py", "clothlayer/body/anny_model.py")
+ESTIMATION_SOURCES = (*sorted(f"clothlayer/estimation/{p.name}"
+                             for p in (REPO / "clothlayer/estimation").glob("*.py")),
+                      "clothlayer/body/anny_model.py")
 
 
 @functools.cache
 def source_digest(*modules: str) -> str:
-    """Short SHA-256 of library modules' source (``"clothlayer/estimation.py"``, ...): part of
+    """Short SHA-256 of library modules' source (paths from the repository's root): part of
     a result cache's key, so a cached result is recomputed when the code behind it changes.
     Read once per process: the digest is of the code the run imported at its start."""
     h = hashlib.sha256()

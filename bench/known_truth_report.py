@@ -126,7 +126,8 @@ def frame0_objective(body: Any, capture: Any, est: Any, options: Any) -> dict[st
     """
     import torch
 
-    from clothlayer.estimation import _hand_weight, _Objective, vertex_normals
+    from clothlayer.estimation import vertex_normals
+    from clothlayer.estimation.objective import _hand_weight, _Objective
 
     cloth = capture.clothing.vertices[:1]
     obj = _Objective(body, cloth, vertex_normals(cloth, capture.clothing.faces), options,

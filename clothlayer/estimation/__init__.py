@@ -1,13 +1,89 @@
-"""Body estimation under clothing (moved to :mod:`clothlayer.estimation.pipeline`; split next)."""
+"""Body estimation under clothing: fit Anny inside a clothed mesh sequence (no markers).
 
-from clothlayer.estimation.pipeline import *  # noqa: F403
-from clothlayer.estimation.pipeline import (  # noqa: F401
-    _ARM_BONES,
-    _ARM_STARTS,
-    _LEG_STARTS,
-    _adam,
-    _arm_start,
-    _bend_legs,
-    _hand_weight,
-    _Objective,
+A capture stage delivers tracked meshes of a dressed actor and nothing else; the paper needs a
+body B_i,k for every frame. This module fits one Anny shape per sequence and a pose and root
+translation per frame, by gradient descent through Anny's own forward pass (torch):
+
+- **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
+  see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
+  (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
+  turned by ±20° (:func:`facing_candidates`), upright, and those on the better facing also
+  tilted forward by 10°, get a global and a first pose fit without the arms, and the lowest
+  loss wins; the root starts at the clothing's horizontal centre with the soles on the
+  clothing's lowest point. The winner is refitted from bent legs too (``leg_starts``).
+  Then both arms are moved onto the clothing the rest of the body (the straight-legged
+  winner's) leaves unexplained, from several start poses (:func:`_place_arms`), and frame
+  0's fit keeps them on it, from that winner and from a bent-legged start that scored
+  lower, the lower loss winning.
+- **Objective** per frame (``_Objective``):
+
+  * *outside*: body vertices outside the clothing, by the signed distance to the nearest
+    clothing vertex along its outward normal, with a margin (strong, quadratic); a body
+    vertex whose normal disagrees with that clothing vertex's has found the wrong surface
+    and is left out of this term and the next, and one the clothing encloses by its
+    generalized winding number (libigl) is never outside (under a wide skirt the nearest
+    capture vertex can be the hand beside it);
+  * *tight*: a saturating (Geman-McClure, σ = 1.5 cm) pull of every body vertex onto the
+    nearest clothing point — it touches where the clothing is tight and saturates, so gives
+    nothing, under wide clothing;
+  * *clothing→body*: a Geman-McClure (σ = 3 cm) distance of every clothing vertex to the
+    nearest body vertex — centres limbs in loose sleeves and skirts without inflating them;
+  * a pose prior (stiffer for spine and neck), joint limits (bounds on rotation-vector
+    components per bone), a weak pull of the phenotypes to Anny's mean, and across frames a
+    penalty on the second difference of pose and translation (temporal smoothness).
+  * *carry* (after frame 0): a pseudo-Huber pull of every body vertex towards frame 0's fit
+    carried by the local rigid motion of the clothing around it (:func:`carry_targets`),
+    weighted down where the body is far from the clothing or the fabric does not move
+    rigidly.
+- **Schedule**: frame 0 (the facing candidates, then the full pose); tracking frame by
+  frame from the previous frame with constant-velocity extrapolation and an L-BFGS step
+  onto the carried body; then the shape fitted jointly on key
+  frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
+  with the temporal term, and a containment pass that refits the chunks whose worst frame
+  still pokes out with a stronger outside penalty (and the temporal term as much stronger,
+  ``contain_temporal_scale``). Every Adam stage hands on the lowest-loss
+  iterate it saw, not its last one (the objective is piecewise in its correspondences, and
+  Adam started at a good point can climb out of it).
+
+The loops here run over optimisation iterations and over tracked frames (each frame starts
+from the last): both inherent. Everything inside an iteration is batched over frames and
+vertices.
+
+The package follows those stages, one idea per module: :mod:`~clothlayer.estimation.options`
+(the options and the constants the stages share), :mod:`~clothlayer.estimation.geometry`
+(normals, winding, the outside measure), :mod:`~clothlayer.estimation.objective`,
+:mod:`~clothlayer.estimation.start`, :mod:`~clothlayer.estimation.arms`,
+:mod:`~clothlayer.estimation.tracking`, :mod:`~clothlayer.estimation.smoothing`,
+:mod:`~clothlayer.estimation.containment`, :mod:`~clothlayer.estimation.result`, and
+:mod:`~clothlayer.estimation.pipeline` running them in order. Importing it imports no torch
+(the web layer reads :class:`EstimationOptions`).
+"""
+
+from clothlayer.estimation.geometry import outside_report, vertex_normals, winding_inside
+from clothlayer.estimation.options import (
+    FITTED_BONES,
+    JOINT_LIMITS,
+    OUTSIDE_REPORT_M,
+    WINDING_INSIDE,
+    EstimationOptions,
 )
+from clothlayer.estimation.pipeline import estimate_body
+from clothlayer.estimation.result import BodyEstimate
+from clothlayer.estimation.start import facing_candidates, root_start
+from clothlayer.estimation.tracking import carry_targets
+
+__all__ = [
+    "FITTED_BONES",
+    "JOINT_LIMITS",
+    "OUTSIDE_REPORT_M",
+    "WINDING_INSIDE",
+    "BodyEstimate",
+    "EstimationOptions",
+    "carry_targets",
+    "estimate_body",
+    "facing_candidates",
+    "outside_report",
+    "root_start",
+    "vertex_normals",
+    "winding_inside",
+]

@@ -75,7 +75,7 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     won = yaw_[upright][np.argmin(loss_[upright])]
     assert (np.abs(np.angle(np.exp(1j * np.radians(yaw_[~upright] - won)))) < np.pi / 2).all()
     # every leg start refits the winner; frame 0's fit runs from one that scores lower too
-    from clothlayer.estimation import _LEG_STARTS
+    from clothlayer.estimation.options import _LEG_STARTS
 
     legs = [re.match(r"init: legs (.+) -> loss (\S+)", line)
             for line in lines if line.startswith("init: legs")]
@@ -186,7 +186,7 @@ def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore
     angle (a leg's silhouette does not show its twist); an arm's twist it weighs alike."""
     import torch
 
-    from clothlayer.estimation import _hand_weight, _Objective
+    from clothlayer.estimation.objective import _hand_weight, _Objective
 
     rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
     normals = vertex_normals(rest_v, small_body.faces)
@@ -212,7 +212,7 @@ def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore
 def test_adam_never_ends_above_its_start(small_body) -> None:  # type: ignore[no-untyped-def]
     """Started at the true body, a fitting stage keeps it (it used to climb out: the
     objective is piecewise in its nearest neighbours)."""
-    from clothlayer.estimation import _adam, _hand_weight, _Objective
+    from clothlayer.estimation.objective import _adam, _hand_weight, _Objective
 
     ds = generate_dataset(n_sequences=1, n_frames=1, topology="notoes_collapse10pc",
                           garment="shirt")
@@ -238,13 +238,9 @@ def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore
     with a shrug the clavicles first lift the shoulder joints by that angle."""
     import torch
 
-    from clothlayer.estimation import (
-        _ARM_BONES,
-        _ARM_STARTS,
-        _arm_start,
-        _hand_weight,
-        _Objective,
-    )
+    from clothlayer.estimation.arms import _ARM_BONES, _arm_start
+    from clothlayer.estimation.objective import _hand_weight, _Objective
+    from clothlayer.estimation.options import _ARM_STARTS
 
     rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
     options = EstimationOptions()
@@ -294,7 +290,9 @@ def test_leg_starts_swing_and_bend_the_legs_as_named(small_body) -> None:  # typ
     back from the thigh (a knee bends backwards), whichever way the body faces."""
     import torch
 
-    from clothlayer.estimation import _LEG_STARTS, _bend_legs, _hand_weight, _Objective
+    from clothlayer.estimation.objective import _hand_weight, _Objective
+    from clothlayer.estimation.options import _LEG_STARTS
+    from clothlayer.estimation.start import _bend_legs
 
     rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
     options = EstimationOptions()

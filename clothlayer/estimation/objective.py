@@ -1,0 +1,335 @@
+"""The fitting objective over a batch of frames (:class:`_Objective`, see the package docstring)
+and the Adam loop every stage but the tracking's L-BFGS step runs on it (:func:`_adam`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from clothlayer.body.anny_model import AnnyBody
+from clothlayer.estimation.geometry import vertex_normals, winding_inside
+from clothlayer.estimation.options import FITTED_BONES, JOINT_LIMITS, EstimationOptions
+from clothlayer.typed import FloatArray, IntArray
+
+#: Pose-prior weight per bone (spine and neck stiffer: they otherwise absorb fitting error).
+_PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, "neck02": 3.0,
+                 "head": 3.0,
+                 "clavicle.L": 4.0, "clavicle.R": 4.0, "wrist.L": 1.0, "wrist.R": 1.0}
+
+
+def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
+    """Per-vertex weight of the body-side terms: ``weight`` on hands, 1 elsewhere."""
+    cols = [i for i, n in enumerate(body.joint_names)
+            if n.startswith(("finger", "metacarpal", "wrist"))]
+    share = np.asarray(body.skinning_weights[:, cols].sum(axis=1)).ravel()
+    return np.asarray(np.where(share > 0.5, weight, 1.0), dtype=np.float64)
+
+
+class _Objective:
+    """The fitting objective over a batch of frames (see the module docstring)."""
+
+    def __init__(self, body: AnnyBody, clothing: FloatArray, normals: FloatArray,
+                 options: EstimationOptions, vertex_weight: FloatArray,
+                 faces: IntArray | None = None) -> None:
+        import torch
+
+        self.torch = torch
+        self.body = body
+        self.model = body.torch_model()
+        self.options = options
+        from scipy.spatial import cKDTree
+
+        #: The clothing's triangles, for the winding check (``winding_inside``); None: off.
+        self.cloth_faces = (np.ascontiguousarray(faces, dtype=np.int64)
+                            if faces is not None and options.winding_inside > 0 else None)
+        self.cloth_np = np.ascontiguousarray(clothing, dtype=np.float64)
+        self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
+        self.trees = [cKDTree(c) for c in self.cloth_np]
+        self.normals = torch.from_numpy(np.ascontiguousarray(normals))
+        self.vertex_weight = torch.from_numpy(vertex_weight)
+        names = body.joint_names
+        self.bones = [names.index(b) for b in FITTED_BONES if b in names]
+        low = np.full((len(self.bones), 3), -np.pi)
+        high = np.full((len(self.bones), 3), np.pi)
+        prior = np.ones(len(self.bones))
+        for k, j in enumerate(self.bones):
+            name = names[j]
+            if name in JOINT_LIMITS:
+                low[k], high[k] = JOINT_LIMITS[name]
+            prior[k] = _PRIOR_WEIGHT.get(name, 1.0)
+        prior = prior[:, None].repeat(3, 1)  # (J', 3): per rotation-vector component
+        legs = [k for k, j in enumerate(self.bones)
+                if names[j].startswith(("upperleg", "lowerleg", "foot"))]
+        prior[legs, 2] *= options.leg_twist_prior  # Z twists about the vertical
+        # the root's orientation is free: no prior, and no bounds (a rotation vector past pi
+        # is still a rotation, and a facing near 180 degrees must be able to cross it)
+        prior[0] = 0.0
+        low[0], high[0] = -1e6, 1e6
+        self.low = torch.from_numpy(low)
+        self.high = torch.from_numpy(high)
+        self.prior = torch.from_numpy(prior)
+        self.n_joints = body.n_joints
+        #: Scales the outside penalty: kept low while the body is still being placed, so a
+        #: badly placed start does not shrink it into the clothing (FACTS, dresses).
+        self.outside_scale = 1.0
+        #: Scales the temporal term (the containment pass, ``contain_temporal_scale``).
+        self.temporal_scale = 1.0
+        self.bone_index = torch.tensor(self.bones)
+        self.root_index = torch.tensor([0])
+        self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
+        self.faces = torch.from_numpy(np.asarray(body.faces, dtype=np.int64))
+        #: +1 or -1: makes the body's face winding give outward normals (as
+        #: :func:`vertex_normals` orients them on the rest pose)
+        self.normal_sign = 1.0
+        rest_v = body.posed_vertices({}, *body.zero_pose(1))
+        wound = self.body_normals(torch.from_numpy(rest_v))[0].numpy()
+        outward = vertex_normals(rest_v, body.faces)[0]
+        self.normal_sign = float(np.sign(np.einsum("vk,vk->", wound, outward)) or 1.0)
+        #: Frame 0's arm targets ``(n, 3)`` and the arm vertices ``(A,)`` while frame 0 is
+        #: fitted after the arm placement (``arm_keep``), else None.
+        self.arm_targets: tuple[Any, Any] | None = None
+        #: Carried targets ``(T, V, 3)`` and their weights ``(T, V)`` once frame 0 is fitted
+        #: (:func:`carry_targets`), else None.
+        self.carry: tuple[Any, Any] | None = None
+        #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
+        self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any, Any]] | None = None
+
+    def body_normals(self, verts: Any) -> Any:
+        """Outward unit vertex normals ``(B, V, 3)`` of posed body vertices (no gradient)."""
+        torch = self.torch
+        with torch.no_grad():
+            f = self.faces
+            tri = verts[:, f]  # (B, F, 3, 3)
+            fn = torch.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0], dim=-1)
+            vn = torch.zeros_like(verts).index_add_(1, f.reshape(-1),
+                                                    fn.repeat_interleave(3, dim=1))
+            vn = vn * self.normal_sign
+            return vn / vn.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
+    def shape_dict(self, logits: Any) -> dict[str, Any]:
+        """Phenotypes in (0, 1) from unconstrained logits (one shape for every frame)."""
+        values = self.torch.sigmoid(logits)
+        return {n: values[i : i + 1] for i, n in enumerate(self.body.shape_names)}
+
+    def rest(self, logits: Any) -> tuple[Any, Any]:
+        """Rest vertices ``(1, V, 3)`` and rest bone poses ``(1, J, 4, 4)`` of a shape.
+
+        Anny's rest model (blend shapes and a Procrustes fit of the bone frames) costs more
+        than posing a batch of frames, so stages with a fixed shape compute it once.
+        """
+        torch = self.torch
+        m = self.model
+        identity = torch.eye(4, dtype=torch.float64).repeat(1, self.n_joints, 1, 1)
+        _, pheno, local, facial = m.get_tensor_inputs(identity, self.shape_dict(logits),
+                                                      None, None)
+        coeffs = m._get_phenotype_blendshape_coefficients(pheno, local, facial)
+        out = m.get_rest_model(coeffs)
+        return out["rest_vertices"], out["rest_bone_poses"]
+
+    def bone_transforms(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> tuple[Any, Any]:
+        """Skinning transforms and posed bone frames, ``(B, J, 4, 4)`` each, for fitted-bone
+        rotation vectors ``(B, J', 3)`` and root translations ``(B, 3)``."""
+        import roma
+
+        torch = self.torch
+        b = pose.shape[0]
+        full = torch.zeros((b, self.n_joints, 3), dtype=torch.float64)
+        full = full.index_copy(1, self.bone_index, pose)
+        rot = roma.rotvec_to_rotmat(full)
+        col = torch.zeros((b, self.n_joints, 3, 1), dtype=torch.float64)
+        col = col.index_copy(1, self.root_index, trans[:, None, :, None])
+        bottom = torch.zeros((b, self.n_joints, 1, 4), dtype=torch.float64)
+        bottom[..., 0, 3] = 1.0
+        mats = torch.cat([torch.cat([rot, col], -1), bottom], -2)
+        return self.model.get_bone_transforms(mats, rest[1])  # type: ignore[no-any-return]
+
+    def vertices(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> Any:
+        """Posed body vertices ``(B, V, 3)`` for fitted-bone rotation vectors ``(B, J', 3)``.
+
+        Linear blend skinning as one product with the dense (V, J) weights (FACTS: 75x
+        faster than a gather of per-vertex transforms).
+        """
+        b = pose.shape[0]
+        transforms, _ = self.bone_transforms(pose, trans, rest)
+        rest_v = rest[0]
+        blended = (self.dense_weights @ transforms[..., :3, :].reshape(b, self.n_joints, 12))
+        blended = blended.reshape(b, -1, 3, 4)
+        return (blended[..., :3] @ rest_v[0][None, :, :, None])[..., 0] + blended[..., 3]
+
+    def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any, Any]:
+        """Nearest clothing vertex of each body vertex and nearest body vertex of each
+        clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once),
+        and whether each body vertex may count as outside, ``(B, V)`` (False where its
+        winding number says it is inside the clothing, ``winding_inside``)."""
+        from scipy.spatial import cKDTree
+
+        nb = np.empty(verts.shape[:2], dtype=np.int64)
+        nc = np.empty((len(frames), self.cloth.shape[1]), dtype=np.int64)
+        may_out = np.ones(verts.shape[:2])
+        for i, k in enumerate(frames):  # frames of the batch: a handful of tree queries
+            nb[i] = self.trees[int(k)].query(verts[i])[1]
+            nc[i] = cKDTree(verts[i]).query(self.cloth_np[int(k)])[1]
+            if self.cloth_faces is not None:
+                may_out[i] = ~winding_inside(self.cloth_np[int(k)], self.cloth_faces,
+                                             verts[i], self.options.winding_inside)
+        return (self.torch.from_numpy(nb), self.torch.from_numpy(nc),
+                self.torch.from_numpy(may_out))
+
+    def _frame_terms(self, frames: IntArray, pose: Any, trans: Any,
+                     rest: tuple[Any, Any]) -> dict[str, Any]:
+        """The per-frame terms of the objective, each ``(B,)`` (unweighted)."""
+        torch = self.torch
+        o = self.options
+        verts = self.vertices(pose, trans, rest)  # (B, V, 3)
+        cloth = self.cloth[frames]
+        normals = self.normals[frames]
+        key = tuple(int(k) for k in frames)
+        if (self.nn_cache is not None and self.nn_cache[0] == key
+                and self.nn_cache[1] < o.nn_every):
+            nn_body, nn_cloth, may_out = self.nn_cache[2]
+            self.nn_cache = (key, self.nn_cache[1] + 1, self.nn_cache[2])
+        else:
+            nn_body, nn_cloth, may_out = self._nearest(frames, verts.detach().numpy())
+            self.nn_cache = (key, 1, (nn_body, nn_cloth, may_out))
+        c_at = torch.gather(cloth, 1, nn_body[..., None].expand(-1, -1, 3))
+        n_at = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
+        signed = ((verts - c_at) * n_at).sum(-1)  # > 0 outside
+        outside = torch.relu(signed + o.margin) / 0.01
+        d_b = ((verts - c_at) ** 2).sum(-1)
+        body_w = self.vertex_weight
+        if o.normal_check:
+            # a body vertex whose nearest clothing point faces the other way has found the
+            # wrong surface (a chest vertex under a forearm held across it): it neither
+            # counts as outside nor pulls
+            agree = (self.body_normals(verts) * n_at).sum(-1) > 0
+            body_w = body_w * agree.to(verts.dtype)
+        b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
+        d_c = ((cloth - b_at) ** 2).sum(-1)
+        terms = {
+            "outside": (body_w * may_out * outside**2).mean(1),
+            "tight": (body_w * d_b / (d_b + 0.015**2)).mean(1),
+            "cloth": (d_c / (d_c + 0.03**2)).mean(1),
+            "prior": (self.prior[None] * pose**2).sum((1, 2)),
+            "limits": ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2
+                       ).sum((1, 2)),
+        }
+        if self.arm_targets is not None and o.arm_keep > 0:
+            from scipy.spatial import cKDTree
+
+            goal, arm = self.arm_targets
+            va = verts[:, arm]
+            near = torch.from_numpy(np.stack([cKDTree(x).query(goal.numpy())[1]
+                                              for x in va.detach().numpy()]))
+            d2 = ((goal[None] - torch.gather(va, 1, near[..., None].expand(-1, -1, 3))) ** 2
+                  ).sum(-1)
+            terms["arms"] = (d2 / (d2 + o.arm_sigma**2)).mean(1)
+        if self.carry is not None:  # set only while its weight is > 0
+            goal, cw = self.carry[0][frames], self.carry[1][frames]
+            d2 = ((verts - goal) ** 2).sum(-1)
+            # pseudo-Huber (1 cm): linear far away, so a limb carried far still comes back
+            terms["carry"] = ((cw * (torch.sqrt(1 + d2 / 0.01**2) - 1)).sum(1)
+                              / cw.sum(1).clamp_min(1e-9))
+        # extent: the body reaches to within a few cm of the clothing's top (head, hair) and
+        # bottom (soles); the saturating terms give no pull once the body is too short
+        if o.weights.get("extent", 0.0) > 0:
+            top = cloth[..., 2].amax(1) - o.extent_gap
+            bottom = cloth[..., 2].amin(1) + o.extent_gap
+            terms["extent"] = (torch.relu(top - verts[..., 2].amax(1)) ** 2
+                               + torch.relu(verts[..., 2].amin(1) - bottom) ** 2) / 0.01**2
+        return terms
+
+    def __call__(self, frames: IntArray, pose: Any, trans: Any, logits: Any,
+                 rest: tuple[Any, Any], *, fixed_before: tuple[Any, Any] | None = None,
+                 temporal: bool = True) -> tuple[Any, dict[str, float]]:
+        """Total loss of frames ``frames`` and its terms (floats, for logs).
+
+        ``temporal=False`` drops the smoothness term: for batches of frames that are not
+        consecutive (the key frames of the shape fit), whose second differences are motion.
+        """
+        torch = self.torch
+        w = self.options.weights
+        means = {k: v.mean() for k, v in self._frame_terms(frames, pose, trans, rest).items()}
+        e_shape = ((torch.sigmoid(logits) - 0.5) ** 2).sum()
+        e_temp = torch.zeros((), dtype=torch.float64)
+        p_all, t_all = pose, trans
+        if fixed_before is not None:
+            p_all = torch.cat([fixed_before[0], pose], 0)
+            t_all = torch.cat([fixed_before[1], trans], 0)
+        if temporal and len(p_all) >= 3:
+            acc_p = p_all[2:] - 2 * p_all[1:-1] + p_all[:-2]
+            acc_t = (t_all[2:] - 2 * t_all[1:-1] + t_all[:-2]) / 0.01
+            e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
+        total = (self.outside_scale * w["outside"] * means["outside"]
+                 + sum((self.options.arm_keep if k == "arms" else w.get(k, 0.0)) * v
+                       for k, v in means.items() if k != "outside")
+                 + w["shape"] * e_shape + self.temporal_scale * w["temporal"] * e_temp)
+        terms = {k: float(v.detach()) for k, v in means.items() if k != "extent"}
+        terms["temporal"] = float(e_temp.detach())
+        return total, terms
+
+
+def _adam(objective: _Objective, frames: IntArray, pose: FloatArray, trans: FloatArray,
+          logits: FloatArray, iterations: int, *, fit_shape: bool, fit_pose: bool = True,
+          lr: float, fixed_before: tuple[FloatArray, FloatArray] | None = None,
+          temporal: bool = True, pose_lr: float | None = None,
+          ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """Adam on a batch of frames; the loop runs over iterations (inherent).
+
+    ``pose_lr`` (default ``lr``) is the rate of pose and translation when the shape is
+    fitted too, so a shape stage does not shake already-tracked frames.
+    """
+    import torch
+
+    p = torch.tensor(pose, dtype=torch.float64, requires_grad=True)
+    # translation optimised in decimetres: an Adam step then moves it ~lr/10 m, not lr m
+    t_dm = torch.tensor(np.asarray(trans) * 10.0, dtype=torch.float64, requires_grad=True)
+    t = t_dm / 10.0
+    s = torch.tensor(logits, dtype=torch.float64, requires_grad=fit_shape)
+    params = [t_dm] + ([p] if fit_pose else []) + ([s] if fit_shape else [])
+    if not fit_pose:  # global stage: only the root rotation moves
+        p = torch.tensor(pose, dtype=torch.float64)
+        root = torch.tensor(pose[:, :1], dtype=torch.float64, requires_grad=True)
+        params.append(root)
+    if fit_shape and pose_lr is not None:
+        opt = torch.optim.Adam([{"params": [q for q in params if q is not s], "lr": pose_lr},
+                                {"params": [s], "lr": lr}], lr=lr)
+    else:
+        opt = torch.optim.Adam(params, lr=lr)
+    # linear decay to 10 %: Adam at a constant rate ends every stage jittering
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda i: 1.0 - 0.9 * i / max(iterations - 1, 1))
+    fixed = None
+    if fixed_before is not None:
+        fixed = (torch.from_numpy(fixed_before[0]), torch.from_numpy(fixed_before[1]))
+    loss_value = float("inf")
+    objective.nn_cache = None
+    fixed_rest = None
+    if not fit_shape:
+        with torch.no_grad():
+            fixed_rest = objective.rest(s)
+    # the lowest loss seen wins, not the last iterate: the objective is piecewise (nearest
+    # neighbours, the normal check switch vertices in and out), and Adam started at a good
+    # point can climb out of it (from the true pose of a known-truth capture at loss 1.39 to
+    # 2.4-4.0 at the default rate, 28-31 mm away)
+    best: tuple[float, Any, Any, Any] | None = None
+    for step in range(iterations + 1):
+        opt.zero_grad()
+        t = t_dm / 10.0
+        p_use = p if fit_pose else torch.cat([root, p[:, 1:]], 1)
+        rest = fixed_rest if fixed_rest is not None else objective.rest(s)
+        loss, _ = objective(frames, p_use, t, s, rest, fixed_before=fixed, temporal=temporal)
+        loss_value = float(loss.detach())
+        if np.isfinite(loss_value) and (best is None or loss_value < best[0]):
+            best = (loss_value, p_use.detach().clone(), t.detach().clone(), s.detach().clone())
+        if step == iterations:  # the last evaluation scores the final step only
+            break
+        loss.backward()  # type: ignore[no-untyped-call]
+        opt.step()
+        sched.step()
+    if best is None:  # every evaluation was not finite: hand the start back
+        return (np.array(pose, dtype=np.float64), np.array(trans, dtype=np.float64),
+                np.array(logits, dtype=np.float64), loss_value)
+    loss_value, p_out, t_out, s_out = best
+    return (p_out.numpy().copy(), t_out.numpy().copy(), s_out.numpy().copy(), loss_value)
+

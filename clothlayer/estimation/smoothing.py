@@ -1,0 +1,58 @@
+"""Smoothing: Adam refits of chunks of consecutive frames with the temporal term joining each to
+the two frames before it (:func:`refit_chunks`; the whole-sequence pass and the containment's
+refits), and the low-pass of pose and translation (:func:`lowpass`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from clothlayer.estimation.objective import _adam, _Objective
+from clothlayer.estimation.options import EstimationOptions
+from clothlayer.features import moving_average
+from clothlayer.typed import FloatArray
+
+
+def refit_chunks(objective: _Objective, pose: FloatArray, trans: FloatArray,
+                 logits: FloatArray, starts: list[int], iterations: int,
+                 o: EstimationOptions) -> float:
+    """Adam over the chunks of ``o.chunk`` frames starting at ``starts``, the temporal term
+    joining each to the two frames before it.
+
+    Parameters
+    ----------
+    pose : (T, J', 3) float
+        Fitted-bone rotation vectors, updated in place.
+    trans : (T, 3) float
+        Root translations, updated in place.
+    logits : (S,) float
+        The shape (fixed here).
+    starts : list of int
+        First frame of each chunk refitted.
+    iterations : int
+        Adam steps per chunk.
+
+    Returns
+    -------
+    float
+        The last chunk's loss (NaN when ``starts`` is empty).
+    """
+    n_t = len(pose)
+    last = float("nan")
+    for start in starts:
+        frames = np.arange(start, min(start + o.chunk, n_t))
+        before = (pose[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
+            if start >= 2 else None
+        p, t, _, last = _adam(objective, frames, pose[frames], trans[frames], logits,
+                              iterations, fit_shape=False,
+                              lr=o.smooth_learning_rate or o.learning_rate / 2,
+                              fixed_before=before)
+        pose[frames], trans[frames] = p, t
+    return last
+
+
+def lowpass(pose: FloatArray, trans: FloatArray, frames: int) -> None:
+    """Average pose ``(T, J', 3)`` and translation ``(T, 3)`` over ``frames`` frames, in place:
+    what the per-frame fits still disagree on is jitter (crane: the body's mean second
+    difference 1.5 times the clothing's)."""
+    pose[:] = moving_average(pose, frames)
+    trans[:] = moving_average(trans, frames)

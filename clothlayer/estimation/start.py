@@ -1,0 +1,183 @@
+"""The start of frame 0: the facing candidates and the root's start (:func:`facing_candidates`,
+:func:`root_start`), each candidate's fit (:func:`_facing_fit`), the winner refitted from bent
+legs (:data:`_LEG_STARTS`), and frame 0's full fit from a start (:func:`fit_frame0`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from clothlayer.estimation.objective import _adam, _Objective
+from clothlayer.estimation.options import _LEG_STARTS, EstimationOptions
+from clothlayer.typed import FloatArray, IntArray
+
+#: The winning facing candidate: loss, pose ``(1, J', 3)``, translation ``(1, 3)``, yaw
+#: (radians) and pitch (degrees).
+Facing = tuple[float, FloatArray, FloatArray, float, float]
+
+
+def facing_candidates(points: FloatArray, offsets_deg: tuple[float, ...] = (0.0,),
+                      ) -> FloatArray:
+    """Root yaws (radians, in (-pi, pi]) a body inside ``points`` may face.
+
+    The widest horizontal axis of a standing person is the shoulders (Anny's X at yaw 0): a
+    body turned by yaw ``a`` about Z has it at angle ``a`` modulo pi, so its facing is ``a``
+    or ``a + pi``. The axis can sit 10-15 degrees off the shoulders (arms, a skirt's hem),
+    so each facing is also tried turned by ``offsets_deg``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        One frame of the clothing, Z-up.
+    offsets_deg : tuple of float
+        Turns tried around each of the two facings, degrees (0 is the axis itself).
+
+    Returns
+    -------
+    (2 * len(offsets_deg),) float64
+        Both facings for the first offset, then both for the next, and so on.
+    """
+    xy = points[:, :2] - points[:, :2].mean(0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    wide = vecs[:, -1]
+    axis = float(np.arctan2(wide[1], wide[0]))
+    yaws = np.array([axis + np.radians(d) + flip for d in offsets_deg for flip in (0.0, np.pi)])
+    return np.asarray(np.pi - np.mod(np.pi - yaws, 2 * np.pi))
+
+
+def root_start(yaw: float, pitch_deg: float) -> FloatArray:
+    """The root rotation of a facing candidate: turned by ``yaw`` about Z, then tilted
+    forward by ``pitch_deg`` about the turned body's X (Anny faces -Y at rest).
+
+    Parameters
+    ----------
+    yaw : float
+        Radians (:func:`facing_candidates`).
+    pitch_deg : float
+        Degrees, positive forward (``EstimationOptions.init_pitches``).
+
+    Returns
+    -------
+    (3,) float64
+        A rotation vector (``(0, 0, yaw)`` when upright).
+    """
+    from scipy.spatial.transform import Rotation
+
+    return np.asarray(Rotation.from_euler("ZX", [yaw, np.radians(pitch_deg)]).as_rotvec(),
+                      dtype=np.float64)
+
+
+def _bend_legs(objective: _Objective, pose: FloatArray,
+               legs: dict[str, tuple[float, float]]) -> FloatArray:
+    """``pose`` ``(1, J', 3)`` with the X components of the legs' bones set as ``legs``
+    gives them (one of :data:`_LEG_STARTS`: bone -> (left, right) radians); a copy."""
+    out: FloatArray = np.array(pose, dtype=np.float64)
+    names = [objective.body.joint_names[j] for j in objective.bones]
+    for bone, sides in legs.items():
+        for letter, bend in zip("LR", sides, strict=True):
+            if f"{bone}.{letter}" in names:
+                out[0, names.index(f"{bone}.{letter}"), 0] = bend
+    return out
+
+
+def _facing_fit(objective: _Objective, f0: IntArray, yaw: float, pitch: float,
+                trans: FloatArray, logits: FloatArray, o: EstimationOptions,
+                legs: dict[str, tuple[float, float]] | None = None,
+                ) -> tuple[float, FloatArray, FloatArray]:
+    """One facing candidate on frame 0: the root alone under a weak outside penalty, then
+    the pose; its loss, pose ``(1, J', 3)`` and translation ``(1, 3)``. ``legs`` (one of
+    :data:`_LEG_STARTS`) bends the legs of the start; None starts them straight."""
+    straight = np.zeros((1, len(objective.bones), 3))
+    straight[0, 0] = root_start(yaw, pitch)
+    pose = _bend_legs(objective, straight, legs or {})
+    objective.outside_scale = 0.05
+    p, t, _, _ = _adam(objective, f0, pose, trans, logits, o.init_iterations // 2,
+                       fit_shape=False, fit_pose=False, lr=o.learning_rate)
+    objective.outside_scale = 0.2
+    p, t, _, loss = _adam(objective, f0, p, t, logits, o.init_iterations // 2,
+                          fit_shape=False, lr=o.learning_rate)
+    return loss, p, t
+
+
+def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: FloatArray,
+                logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
+                ) -> Facing:
+    """Every facing candidate of frame 0 through :func:`_facing_fit`; the lowest loss wins.
+
+    The pitches after the first (``init_pitches``) are tried only on the facing that won the
+    upright ones.
+
+    Parameters
+    ----------
+    f0 : (1,) int
+        Frame 0.
+    cloth0 : (n, 3) float
+        Frame 0's clothing.
+    trans : (1, 3) float
+        The root's start.
+    logits : (S,) float
+        The shape (fixed here).
+    say : callable
+        Receives one line per candidate.
+
+    Returns
+    -------
+    Facing
+        The winner's loss, pose, translation, yaw and pitch.
+    """
+    best: Facing | None = None
+    yaws = facing_candidates(cloth0, o.init_yaw_offsets)  # the two facings alternate
+    side = 0
+    for k, pitch in enumerate(o.init_pitches):
+        for i, yaw in enumerate(yaws):  # a few candidates: inherent
+            if k > 0 and i % 2 != side:  # a further tilt: only on the facing that won
+                continue
+            loss, p, t = _facing_fit(objective, f0, yaw, pitch, trans, logits, o)
+            say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
+                f"-> loss {loss:.4f}")
+            if best is None or loss < best[0]:
+                best = (loss, p, t, float(yaw), float(pitch))
+                side = i % 2
+    assert best is not None
+    return best
+
+
+def bent_legs(objective: _Objective, f0: IntArray, best: Facing, trans: FloatArray,
+              logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
+              ) -> tuple[float, FloatArray, FloatArray] | None:
+    """The winning facing refitted from each of :data:`_LEG_STARTS` (``leg_starts``).
+
+    Parameters
+    ----------
+    best : Facing
+        :func:`best_facing`'s winner.
+    trans : (1, 3) float
+        The root's start.
+    logits : (S,) float
+    say : callable
+
+    Returns
+    -------
+    tuple or None
+        The lowest loss, pose ``(1, J', 3)`` and translation ``(1, 3)`` of a bent-legged
+        start that scored lower than ``best``; None when none did.
+    """
+    bent: tuple[float, FloatArray, FloatArray] | None = None
+    for name, legs in _LEG_STARTS.items() if o.leg_starts else ():  # a few: inherent
+        loss, p, t = _facing_fit(objective, f0, best[3], best[4], trans, logits, o, legs)
+        say(f"init: legs {name} -> loss {loss:.4f}")
+        if loss < (best[0] if bent is None else bent[0]):
+            bent = (loss, p, t)
+    return bent
+
+
+def fit_frame0(objective: _Objective, f0: IntArray, pose: FloatArray, trans: FloatArray,
+               logits: FloatArray, o: EstimationOptions,
+               ) -> tuple[FloatArray, FloatArray, FloatArray, float]:
+    """Frame 0's pose, then with the shape freed, from ``pose`` ``(1, J', 3)`` and ``trans``
+    ``(1, 3)``; the pose, translation, shape logits ``(S,)`` and loss (:func:`_adam`)."""
+    p, t, _, _ = _adam(objective, f0, pose, trans, logits, o.init_iterations // 2,
+                       fit_shape=False, lr=o.frame0_learning_rate)
+    return _adam(objective, f0, p, t, logits, o.init_iterations // 2, fit_shape=True,
+                 lr=o.learning_rate, pose_lr=o.frame0_learning_rate / 2)
