@@ -22,6 +22,14 @@ Clothed sequences whose body is known go through the same estimation as the cran
    facing backwards: the facing candidates were the negated yaw. Fixed in
    ``estimation.facing_candidates``; the git history holds that run.)
 
+Beside these open-hemmed captures, **capture-like** sequences (garment names ``hull:<garment>``,
+``--cases capture-like`` runs them alone): the surface a multi-view stage records
+(:func:`clothlayer.known_truth.capture_like`: the visual hull of frame 0's body and garment, one
+watertight template closed at a skirt's hem, carried over the frames), with the procedural
+skirt and dress (wide), a tight MakeHuman garment and the simulator's dress, under CMU clips
+of both rigs (``data/motion/cmu``, and the Character Creator clips in ``data/motion/cmu-cc``:
+a dance, a jump, a walk).
+
 Per-sequence results are cached (JSON, outside the repository) so the report stage can be
 re-run; ``--no-cache`` recomputes.
 """
@@ -30,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import os
 import re
@@ -49,6 +58,18 @@ from clothlayer.typed import FloatArray
 
 GARMENT_DIR = SHARED / "data/garments/makehuman"
 CLIP_DIR = SHARED / "data/motion/cmu"
+#: CMU clips on Reallusion Character Creator's rig (60 fps).
+CC_CLIP_DIR = SHARED / "data/motion/cmu-cc"
+#: Prefix of a capture-like case's garment name (``hull:skirt``).
+HULL = "hull:"
+#: Capture-like cases: garment -> motions (CMU clips of either rig). The procedural skirt and
+#: dress (wide) under every motion; a tight MakeHuman suit with a skirt (female_elegantsuit01)
+#: and the simulator's dress (``sim-dress``) under one clip of each rig.
+CAPTURE_CLIPS = ("scaled_131_01", "scaled_131_02", "005_02", "002_04", "002_01")
+CAPTURE_CASES: dict[str, tuple[str, ...]] = {
+    "skirt": CAPTURE_CLIPS, "dress": CAPTURE_CLIPS,
+    "female_elegantsuit01": ("scaled_131_01", "005_02"),
+    "sim-dress": ("scaled_131_01", "005_02")}
 #: Issue 4 targets, mean body vertex error (mm), per category.
 TARGET_MM = {"tight": 20.0, "wide": 35.0}
 #: A garment whose rest-pose vertices lie on average further than this from the body
@@ -146,29 +167,118 @@ def frame0_objective(body: Any, capture: Any, est: Any, options: Any) -> dict[st
     return out
 
 
-def build_case(garment: str, clip: str, body: Any, full_body: Any, frames: int, step: int,
-               start: int) -> tuple[Any, Any, Any]:
-    """The generated sequence, its binding and the body the binding refers to."""
-    from clothlayer.bvh import read_bvh
-    from clothlayer.garments import load_mhclo
-    from clothlayer.motion import WalkParameters
-    from clothlayer.synthetic import generate_sequence, make_garment
+def base_garment(garment: str) -> str:
+    """The garment a case wears (``hull:sim-dress`` -> ``dress``)."""
+    g = garment.removeprefix(HULL)
+    return "dress" if g == "sim-dress" else g
 
-    if garment in ("skirt", "shirt"):
-        binding, gbody = make_garment(body, garment), body
-    else:
-        binding, gbody = load_mhclo(GARMENT_DIR / garment / f"{garment}.mhclo"), full_body
+
+def clip_path(clip: str) -> Path:
+    """A CMU clip's BVH file, in ``data/motion/cmu`` or ``data/motion/cmu-cc``."""
+    path = CLIP_DIR / f"{clip}.bvh"
+    return path if path.exists() else CC_CLIP_DIR / f"{clip}.bvh"
+
+
+def clip_step(fps: float, step: int) -> int:
+    """The frame step giving ``--step``'s rate on a clip of ``fps`` (``--step`` is for 120 fps)."""
+    return max(1, round(step * fps / 120.0))
+
+
+def make_binding(garment: str, body: Any, full_body: Any) -> tuple[Any, Any]:
+    """A garment's binding and the body topology it refers to."""
+    from clothlayer.garments import load_mhclo, procedural_dress
+    from clothlayer.synthetic import make_garment
+
+    g = base_garment(garment)
+    if g in ("skirt", "shirt"):
+        return make_garment(body, g), body
+    if g == "dress":
+        return procedural_dress(body.rest_vertices({}), body.faces, body.joint_names,
+                                body.skinning_weights), body
+    return load_mhclo(GARMENT_DIR / g / f"{g}.mhclo"), full_body
+
+
+def build_case(garment: str, clip: str, body: Any, full_body: Any, frames: int, step: int,
+               start: int, cache: Path | None = None) -> tuple[Any, Any, Any]:
+    """The generated sequence, its binding and the body the binding refers to.
+
+    ``sim-dress`` is the procedural dress simulated by :func:`clothlayer.simulation.
+    simulate_garment` over the same motion (pinned at its top band), cached under ``cache``.
+    """
+    from clothlayer.bvh import read_bvh
+    from clothlayer.motion import WalkParameters
+    from clothlayer.synthetic import generate_sequence
+
+    binding, gbody = make_binding(garment, body, full_body)
     name = f"{garment}@{clip}"
     if clip == "walk":
         gen = generate_sequence(body, binding, name=name, n_frames=frames, fps=30.0,
                                 motion=WalkParameters(), garment_body=gbody)
     else:
-        motion = read_bvh(CLIP_DIR / f"{clip}.bvh", body=body)
+        motion = read_bvh(clip_path(clip), body=body)
+        step = clip_step(motion.fps, step)
         sel = slice(start, start + step * frames, step)
         gen = generate_sequence(body, binding, name=name, fps=motion.fps / step,
                                 pose=motion.pose[sel], translation=motion.translation[sel],
                                 garment_body=gbody)
-    return gen.sequence, binding, gbody
+    seq = gen.sequence
+    if garment.removeprefix(HULL) == "sim-dress":
+        seq = dataclasses.replace(seq, clothing=simulated(seq, binding, body, cache))
+    return seq, binding, gbody
+
+
+def simulated(seq: Any, binding: Any, body: Any, cache: Path | None) -> Any:
+    """The garment simulated over a sequence's motion (cached as ``.npz``, no pickle)."""
+    from clothlayer.sequence import MeshSequence
+    from clothlayer.simulation import simulate_garment
+
+    truth = seq.body
+    key = source_digest("clothlayer/simulation.py", "clothlayer/garments.py")
+    h = hashlib.sha256(np.ascontiguousarray(truth.pose).tobytes()
+                                     + np.ascontiguousarray(truth.translation).tobytes()
+                                     + key.encode()).hexdigest()[:16]
+    path = cache / f"sim-{h}.npz" if cache is not None else None
+    if path is not None and path.exists():
+        with np.load(path, allow_pickle=False) as data:
+            vertices = np.asarray(data["vertices"])
+    else:
+        start = time.perf_counter()
+        result = simulate_garment(body, binding, pose=truth.pose, translation=truth.translation,
+                                  fps=seq.clothing.fps, pin="waistband", name=seq.name)
+        vertices = result.clothing.vertices
+        log(f"{seq.name}: simulated in {time.perf_counter() - start:.0f} s, deepest "
+            f"{result.penetration_mm.max():.1f} mm inside the body")
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(path, vertices=vertices)
+    return MeshSequence(vertices, seq.clothing.faces, fps=seq.clothing.fps, source=seq.name)
+
+
+def surface_measures(capture: Any, body: Any) -> dict[str, Any]:
+    """A capture-like surface in numbers: topology, truth inside, stretch over the frames."""
+    from clothlayer.capture_surface import edge_stretch, folded_faces, surface_topology
+    from clothlayer.estimation import winding_inside
+
+    cloth = capture.clothing
+    topo = surface_topology(cloth.vertices[0], cloth.faces)
+    inside = np.stack([winding_inside(cloth.vertices[k], cloth.faces, capture.truth_vertices[k])
+                       for k in range(cloth.n_frames)])
+    hand = regions(body)["hands"]
+    stretch = edge_stretch(cloth.vertices, cloth.faces)
+    return {
+        "vertices": int(cloth.n_vertices), "faces": int(len(cloth.faces)),
+        "genus": int(topo["genus"]), "components": int(topo["components"]),
+        "watertight": bool(topo["watertight"]),
+        "inside_min": float(inside.mean(1).min()), "inside_mean": float(inside.mean()),
+        "inside_nonhand_min": float(inside[:, ~hand].mean(1).min()),
+        "inside_hand_min": float(inside[:, hand].mean(1).min()),
+        "stretch_p99_worst": float(np.percentile(stretch, 99, axis=1).max()),
+        "stretch_p1_worst": float(np.percentile(stretch, 1, axis=1).min()),
+        "stretch_max": float(stretch.max()),
+        "edges_over_2x": float((stretch.max(0) > 2.0).mean()),
+        "folded_max": int(folded_faces(cloth.vertices, cloth.faces).max()),
+        **{k: float(v) for k, v in capture.made.items()},
+    }
 
 
 def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
@@ -176,6 +286,7 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
     """Generate, dress, estimate and score one sequence."""
     from clothlayer.estimation import estimate_body, facing_candidates
     from clothlayer.known_truth import (
+        capture_like,
         dressed_capture,
         garment_bones,
         joint_positions,
@@ -183,13 +294,27 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
     )
 
     seq, binding, gbody = build_case(garment, clip, body, full_body, args.frames, args.step,
-                                     args.start)
-    covers = garment_bones(binding, gbody)
-    capture = dressed_capture(seq, body, covers=covers)
-    raw_outside = truth_outside(dressed_capture(seq, body, resolve=False, covers=covers))
-    resolved_outside = truth_outside(capture)
-    log(f"{seq.name}: {capture.clothing.n_frames} frames, {binding.n_vertices} garment + "
-        f"{capture.clothing.n_vertices - binding.n_vertices} skin vertices")
+                                     args.start, args.cache)
+    surface: dict[str, Any] | None = None
+    if garment.startswith(HULL):
+        capture = capture_like(seq, body)
+        raw_outside = None
+        resolved_outside = truth_outside(capture)
+        surface = surface_measures(capture, body)
+        log(f"{seq.name}: {capture.clothing.n_frames} frames, capture-like surface of "
+            f"{capture.clothing.n_vertices} vertices, genus {surface['genus']}, hull "
+            f"{surface['hull_seconds']:.1f} s + carried {surface['carry_seconds']:.1f} s; truth "
+            f"inside {100 * surface['inside_min']:.1f} % on the worst frame")
+    else:
+        covers = garment_bones(binding, gbody)
+        capture = dressed_capture(seq, body, covers=covers)
+        raw_outside = truth_outside(dressed_capture(seq, body, resolve=False, covers=covers))
+        resolved_outside = truth_outside(capture)
+        log(f"{seq.name}: {capture.clothing.n_frames} frames, {binding.n_vertices} garment + "
+            f"{capture.clothing.n_vertices - binding.n_vertices} skin vertices")
+    if args.surface_only:
+        return {"garment": garment, "clip": clip, "surface": surface,
+                "frames": int(capture.clothing.n_frames)}
     est = estimate_body(capture.clothing, body, options, progress=lambda s: log(f"  {s}"))
     truth = capture.truth
     assert truth.pose is not None and truth.translation is not None
@@ -207,13 +332,16 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
     return {
         "garment": garment, "clip": clip, "frames": int(capture.clothing.n_frames),
         "fps": float(seq.clothing.fps), "garment_vertices": int(binding.n_vertices),
-        "skin_vertices": int(capture.clothing.n_vertices - binding.n_vertices),
+        "skin_vertices": (0 if surface else
+                          int(capture.clothing.n_vertices - binding.n_vertices)),
+        "surface": surface,
         "vertex_mm": float(err.mean()), "vertex_mm_frame0": float(err[0].mean()),
         "vertex_mm_rest": float(err[1:].mean()) if len(err) > 1 else float("nan"),
         "vertex_mm_worst_frame": float(err.mean(1).max()),
         "vertex_mm_per_frame": [float(x) for x in err.mean(1)],
         "joint_mm": float(jerr.mean()), "joint_mm_fitted": float(jerr[:, fitted].mean()),
-        "truth_outside_raw": [float(raw_outside.mean()), float(raw_outside.max())],
+        "truth_outside_raw": (None if raw_outside is None else
+                              [float(raw_outside.mean()), float(raw_outside.max())]),
         "truth_outside": [float(resolved_outside.mean()), float(resolved_outside.max())],
         "outside_mean": float(est.outside_fraction.mean()),
         "outside_worst": float(est.outside_fraction.max()),
@@ -256,8 +384,10 @@ def distance_from_rest(body: Any, clip: str, args: argparse.Namespace) -> dict[s
         pose, _ = walk(body.joint_names, args.frames, 30.0, WalkParameters())
         pose = np.concatenate([pose[:1], pose])
     else:
-        pose = read_bvh(CLIP_DIR / f"{clip}.bvh", body=body).pose[::args.step]
-        pose = np.concatenate([pose[args.start // args.step:][:1], pose])
+        motion = read_bvh(clip_path(clip), body=body)
+        step = clip_step(motion.fps, args.step)
+        pose = motion.pose[::step]
+        pose = np.concatenate([pose[args.start // step:][:1], pose])
     pose = pose.copy()
     pose[:, 0] = 0.0
     posed = body.posed_vertices({}, pose, np.zeros((len(pose), 3)))
@@ -280,14 +410,18 @@ def yaw_check(body: Any) -> list[tuple[float, float, float]]:
     return out
 
 
-def _cases(quick: bool) -> list[tuple[str, str]]:
+def _cases(quick: bool, which: str = "all") -> list[tuple[str, str]]:
     garments = sorted(p.parent.name for p in GARMENT_DIR.glob("*/*.mhclo"))
     clips = sorted(p.stem for p in CLIP_DIR.glob("*.bvh"))
     if quick:
-        return [(garments[0], clips[0]), ("shirt", "walk")]
-    cases = [(g, c) for c in clips for g in garments]  # every garment under one clip first
-    cases += [(g, m) for g in ("skirt", "shirt") for m in (clips[0], "walk")]
-    return cases
+        cases = [(garments[0], clips[0]), ("shirt", "walk")]
+        hull = [(HULL + "skirt", clips[0])]
+    else:
+        cases = [(g, c) for c in clips for g in garments]  # every garment under one clip first
+        cases += [(g, m) for g in ("skirt", "shirt") for m in (clips[0], "walk")]
+        hull = [(HULL + g, c) for g, cs in CAPTURE_CASES.items() for c in cs
+                if clip_path(c).exists()]
+    return {"all": cases + hull, "open": cases, "capture-like": hull}[which]
 
 
 def _fmt_pass(value: float, target: float) -> str:
@@ -342,6 +476,16 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "a skirt lies on it rather than inside its bell, and a thumb against a jacket is seen "
         "(before this, the skirt under CMU clip 131_01 hid a hand on frame 0). "
         "*Truth inside the capture* below measures what is left.",
+        "- **Capture-like** sequences (garment `hull:<garment>`; `sim-dress` is the procedural "
+        "dress simulated by `simulation.simulate_garment`): `known_truth.capture_like` - the "
+        "surface a multi-view stage records, one watertight template of about 10k vertices "
+        "with one topology over all frames: the visual hull of frame 0's body and garment "
+        "(16 cameras around the actor, at and above its middle, never below), closed at a "
+        "skirt's hem (its inside holds both thighs) and fused wherever no view separates two "
+        "parts (fingers, a hand on the hip), then carried to every frame on the body and the "
+        "garment (`capture_surface.bind_template`). *Capture-like surfaces* below measures "
+        "them. CMU clips of Character Creator's rig (`data/motion/cmu-cc`, 60 fps) are taken "
+        "every `--step / 2`th frame, for the same 30 fps.",
         "- **Estimation**: `estimate_body` with the crane report's options: "
         + ", ".join(f"`{k}={v}`" for k, v in est_opts.items() if k != "weights")
         + "; weights " + ", ".join(f"`{k}={v}`" for k, v in est_opts["weights"].items()) + ".",
@@ -394,8 +538,11 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
                      f"sequences pass; vertex error mean {v.mean():.1f} mm (range "
                      f"{v.min():.1f}-{v.max():.1f}), joint error mean {j.mean():.1f} mm. "
                      f"{'Target met.' if n_pass == len(rs) else 'Target missed.'}")
-        for kind, sel in (("CMU clips", [r for r in rs if r["clip"] != "walk"]),
-                          ("procedural walk", [r for r in rs if r["clip"] == "walk"])):
+        open_hem = [r for r in rs if not r["garment"].startswith(HULL)]
+        for kind, sel in (("CMU clips", [r for r in open_hem if r["clip"] != "walk"]),
+                          ("procedural walk", [r for r in open_hem if r["clip"] == "walk"]),
+                          ("capture-like surfaces",
+                           [r for r in rs if r["garment"].startswith(HULL)])):
             if sel:
                 vv = np.array([r["vertex_mm"] for r in sel])
                 lines.append(f"  - under {kind}: {sum(x < TARGET_MM[c] for x in vv)} of "
@@ -410,6 +557,26 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
                  f"{np.mean([r['vertex_mm'] for r in right]):.1f} mm ("
                  + ", ".join(f"{r['garment']} / {r['clip']} {r['vertex_mm']:.1f}"
                              for r in right) + ")" if right else "") + "."]
+    surfaced = [r for r in results if r.get("surface")]
+    if surfaced:
+        lines += ["", "## Capture-like surfaces", "",
+                  "The capture-like surfaces in numbers: size and topology (frame 0's; every "
+                  "frame has the same faces), the share of the true body inside the surface by "
+                  "its winding number (worst frame; all vertices, non-hand, hands: fingers fuse "
+                  "into a capture's blob hand), the edge stretch over the frames (length over "
+                  "frame 0's; the membrane closing a hem stretches as the legs swing under it), "
+                  "faces folded over a neighbour (> 120 degrees), and the seconds to build the "
+                  "hull and to carry it over the frames.", "", *SURFACE_HEADER]
+        for r in surfaced:
+            sf = r["surface"]
+            lines.append(
+                f"| {r['garment']} | {r['clip']} | {r['frames']} | {sf['vertices']} | "
+                f"{sf['faces']} | {sf['components']} | {sf['genus']} | "
+                f"{'yes' if sf['watertight'] else 'no'} | {100 * sf['inside_min']:.1f} | "
+                f"{100 * sf['inside_nonhand_min']:.1f} | {100 * sf['inside_hand_min']:.1f} | "
+                f"{sf['stretch_p99_worst']:.2f} | {100 * sf['edges_over_2x']:.2f} | "
+                f"{sf['stretch_max']:.1f} | {sf['folded_max']} | {sf['hull_seconds']:.1f} | "
+                f"{sf['carry_seconds']:.1f} | - |")
     lines += _diagnosis(results, category, yaw_rows, rest_distance)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n")
@@ -444,7 +611,9 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
         if "truth_outside" not in r:
             continue
         raw, res = r["truth_outside_raw"], r["truth_outside"]
-        lines.append(f"| {r['garment']} | {r['clip']} | {100 * raw[0]:.2f} | {100 * raw[1]:.2f} "
+        as_bound = (f"{100 * raw[0]:.2f} | {100 * raw[1]:.2f}" if raw is not None
+                    else "- | -")  # a capture-like surface is built from the resolved garment
+        lines.append(f"| {r['garment']} | {r['clip']} | {as_bound} "
                      f"| {100 * res[0]:.2f} | {100 * res[1]:.2f} |")
     lines += [
         "",
@@ -593,12 +762,47 @@ def _wrap(deg: float) -> float:
     return float((deg + 180.0) % 360.0 - 180.0)
 
 
+def surface_table(cases: list[tuple[str, str]], body: Any, full_body: Any,
+                  args: argparse.Namespace) -> int:
+    """``--surface-only``: build every case's capture and print its surface measures."""
+    rows = []
+    for g, c in cases:
+        if not g.startswith(HULL):
+            continue
+        start = time.perf_counter()
+        r = run_case(g, c, body, full_body, None, args, {})
+        s = r["surface"]
+        rows.append(f"| {g} | {c} | {r['frames']} | {s['vertices']} | {s['faces']} | "
+                    f"{s['components']} | {s['genus']} | {'yes' if s['watertight'] else 'no'} | "
+                    f"{100 * s['inside_min']:.1f} | {100 * s['inside_nonhand_min']:.1f} | "
+                    f"{100 * s['inside_hand_min']:.1f} | {s['stretch_p99_worst']:.2f} | "
+                    f"{100 * s['edges_over_2x']:.2f} | {s['stretch_max']:.1f} | "
+                    f"{s['folded_max']} | {s['hull_seconds']:.1f} | {s['carry_seconds']:.1f} | "
+                    f"{time.perf_counter() - start:.1f} |")
+        log(rows[-1])
+    lines = ["# Capture-like surfaces of the known-truth report", "",
+             f"`bench/known_truth_report.py --surface-only` ({args.frames} frames, "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; load average "
+             f"{os.getloadavg()[1]:.1f}).", "", *SURFACE_HEADER, *rows]
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text("\n".join(lines) + "\n")
+    log(f"wrote {args.out}")
+    return 0
+
+
+#: The capture-like surfaces' table (``--surface-only`` and the report's section).
+SURFACE_HEADER = (
+    "| garment | motion | frames | vertices | faces | components | genus | watertight "
+    "| truth inside, worst frame % | non-hand % | hands % | edge stretch p99, worst frame "
+    "| edges ever > 2x % | largest stretch | folded faces, worst frame | hull s | carry s "
+    "| total s |",
+    "|---|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     from clothlayer.body.anny_model import load_body_model
     from clothlayer.estimation import EstimationOptions
-    from clothlayer.garments import load_mhclo
-    from clothlayer.synthetic import make_garment
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="2 sequences of 8 frames")
@@ -615,6 +819,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated garments or garment@motion to run (default all)")
     ap.add_argument("--cached-only", action="store_true",
                     help="write the report from cached sequences only; list the others as not run")
+    ap.add_argument("--cases", choices=("all", "open", "capture-like"), default="all",
+                    help="the open-hemmed captures, the capture-like ones (hull:...) or both")
+    ap.add_argument("--surface-only", action="store_true",
+                    help="build and measure the captures (topology, truth inside, stretch, time) "
+                         "without estimating; prints a table (and writes --out, default "
+                         "/tmp/known_truth_surfaces.md)")
     for name, value in {**CRANE_OPTIONS, **CRANE_WEIGHTS}.items():
         ap.add_argument(f"--{name.replace('_', '-')}", type=type(value), default=value,
                         help=f"estimation option or weight (crane report: {value})")
@@ -624,7 +834,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.frames is None:
         args.frames = 8 if args.quick else 20
     if args.out is None:
-        args.out = (Path("/tmp/known_truth_quick.md") if args.quick
+        args.out = (Path("/tmp/known_truth_surfaces.md") if args.surface_only
+                    else Path("/tmp/known_truth_quick.md") if args.quick
                     else REPO / "docs/results/known_truth.md")
     t_start = time.perf_counter()
     options = EstimationOptions(
@@ -634,25 +845,34 @@ def main(argv: list[str] | None = None) -> int:
     body = load_body_model(f"anny:{args.topology}")
     full_body = load_body_model("anny:anny-full")
     masks = regions(body)
-    cases = _cases(args.quick)
+    cases = _cases(args.quick, args.cases)
+    if args.only:
+        wanted = set(args.only.split(","))
+        cases = [(g, c) for g, c in cases if g in wanted or f"{g}@{c}" in wanted]
+    if args.surface_only:
+        return surface_table(cases, body, full_body, args)
     measures: dict[str, Any] = {}
-    for g in dict.fromkeys(g for g, _ in cases):
-        if g in ("skirt", "shirt"):
-            measures[g] = garment_measure(make_garment(body, g), body, body)
-        else:
-            measures[g] = garment_measure(load_mhclo(GARMENT_DIR / g / f"{g}.mhclo"),
-                                          full_body, body)
+    for g in dict.fromkeys(base_garment(g) for g, _ in cases):
+        binding, gbody = make_binding(g, body, full_body)
+        measures[g] = garment_measure(binding, gbody, body)
         log(f"garment {g}: mean {measures[g]['mean_mm']:.1f} mm from the body")
-    category = {g: "wide" if m["mean_mm"] > WIDE_MEAN_MM else "tight"
-                for g, m in measures.items()}
-    key = json.dumps({"options": repr(options), "topology": args.topology,
-                      "code": source_digest(*ESTIMATION_SOURCES, "clothlayer/known_truth.py",
-                                            "clothlayer/synthetic.py", "clothlayer/bvh.py"),
-                      "frames": args.frames, "step": args.step, "start": args.start})
+    category = {g: "wide" if measures[base_garment(g)]["mean_mm"] > WIDE_MEAN_MM else "tight"
+                for g, _ in cases}
+    category.update({g: "wide" if m["mean_mm"] > WIDE_MEAN_MM else "tight"
+                     for g, m in measures.items()})
+    code = (*ESTIMATION_SOURCES, "clothlayer/known_truth.py", "clothlayer/synthetic.py",
+            "clothlayer/bvh.py")
+    keys = {hull: json.dumps({"options": repr(options), "topology": args.topology,
+                              "code": source_digest(*code, *(
+                                  ("clothlayer/capture_surface.py",
+                                   "clothlayer/simulation.py") if hull else ())),
+                              "frames": args.frames, "step": args.step, "start": args.start})
+            for hull in (False, True)}
 
     def case(g: str, c: str) -> dict[str, Any] | None:
         name = f"{g}@{c}"
-        cache = args.cache / f"{name}.json"
+        key = keys[g.startswith(HULL)]
+        cache = args.cache / f"{name.replace(':', '-')}.json"
         if cache.exists() and not args.no_cache:
             data = json.loads(cache.read_text())
             if data.get("key") == key:
@@ -669,9 +889,6 @@ def main(argv: list[str] | None = None) -> int:
         cache.write_text(json.dumps({"key": key, "result": r}))
         return r
 
-    if args.only:
-        wanted = set(args.only.split(","))
-        cases = [(g, c) for g, c in cases if g in wanted or f"{g}@{c}" in wanted]
     computed = [(g, c, case(g, c)) for g, c in cases]
     results = [r for _, _, r in computed if r is not None]
     missing = [f"{g} / {c}" for g, c, r in computed if r is None]
