@@ -1,9 +1,15 @@
 """``clothlayer simulate``: simulated training data from the command line.
 
-Every combination of the given materials and sizes is simulated on one body and motion (a
-procedural walk or a BVH clip) and written as one dataset bundle, with a JSON report of
-penetration, stretch and timing per sequence. newton (``clothlayer[sim]``) is imported only
-when the command runs.
+Every combination of the given motions, materials and sizes is simulated on one body and
+written as one dataset bundle, with a JSON report of penetration, stretch and timing per
+sequence. newton (``clothlayer[sim]``) is imported only when the command runs.
+
+Motions: any number of BVH clips (``--bvh``, repeatable, each whole or a window of it,
+``clip.bvh:120-360`` in the file's own frames or ``clip.bvh:2s-6s`` in seconds; a rest
+pose its converter prepended at frame 0 is dropped first, and frames are counted from the
+file's frame 0 all the same), each also mirrored left-right with ``--mirror``, and any number of
+procedural walks (``--walk SPEED``); with neither, one walk at ``--speed``. Every motion is
+resampled to ``--fps`` and cut to ``--frames``.
 
 Garments (``--garment``): the procedural ``skirt``, ``dress``, ``tshirt`` and ``trousers``,
 sized by ``--size`` (ratios to body measurements, see ``clothlayer.garment_sizes``), or a
@@ -18,6 +24,7 @@ Example::
         --size 0.55x2.0 --frames 60 --topology notoes_collapse10pc
     clothlayer simulate tee.zip --garment tshirt --size 0.85x0.3x1.2 --size 1.0x0.45x1.4
     clothlayer simulate suit.zip --garment makehuman:female_casualsuit01 --substeps 10
+    clothlayer simulate lib.zip --bvh 002_01.bvh --bvh 005_02.bvh:2s-6s --walk 1.2 --mirror
 """
 
 from __future__ import annotations
@@ -26,9 +33,13 @@ import argparse
 import itertools
 import json
 import os
+import re
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from clothlayer.errors import ClothlayerError, ValidationError
 
@@ -53,7 +64,9 @@ def add_simulate_command(subparsers: Any) -> None:
     sim = subparsers.add_parser(
         "simulate", help="simulate a garment on a moving Anny body (needs clothlayer[sim])"
     )
-    sim.add_argument("output", type=Path, help="dataset bundle to write (.zip or a new folder)")
+    sim.add_argument("output", type=Path, metavar="OUT",
+                     help="dataset bundle to write (.zip or a new folder): the output, "
+                          "never an input")
     sim.add_argument("--garment", default="skirt", metavar="GARMENT",
                      help="skirt, dress, tshirt, trousers (procedural, sized by --size) or "
                           "makehuman:<.mhclo path or name under "
@@ -68,11 +81,25 @@ def add_simulate_command(subparsers: Any) -> None:
     sim.add_argument("--topology", default="anny", help="Anny topology of the body collider")
     sim.add_argument("--shape", action="append", default=[], metavar="NAME=VALUE",
                      help="Anny phenotype in [0, 1] (repeatable)")
-    sim.add_argument("--frames", type=int, default=60)
-    sim.add_argument("--fps", type=float, default=30.0)
-    sim.add_argument("--speed", type=float, default=1.0, help="procedural walk speed, m/s")
-    sim.add_argument("--bvh", type=Path, default=None, help="BVH clip instead of the walk")
-    sim.add_argument("--bvh-units", default="cm", choices=["m", "cm", "mm"])
+    sim.add_argument("--frames", type=int, default=60,
+                     help="frames of each motion (a walk's length, a clip's cap; default 60)")
+    sim.add_argument("--fps", type=float, default=30.0,
+                     help="frame rate every motion is resampled to (default 30)")
+    sim.add_argument("--speed", type=float, default=1.0,
+                     help="speed of the one procedural walk simulated when no --bvh and no "
+                          "--walk is given, m/s (default 1.0)")
+    sim.add_argument("--walk", type=float, action="append", default=[], metavar="SPEED",
+                     help="a procedural walk at SPEED m/s (repeatable)")
+    sim.add_argument("--bvh", action="append", default=[], metavar="CLIP[:WINDOW]",
+                     help="a BVH clip (repeatable): CMU, MotionBuilder, Mixamo or Character "
+                          "Creator joint names, units and up axis detected; WINDOW is "
+                          "START-END in the file's frames (120-360: frames 120 to 359) or in "
+                          "seconds (2s-6s, 2.5s-4s), END excluded, either side may be empty")
+    sim.add_argument("--mirror", action="store_true",
+                     help="also simulate every --bvh clip mirrored left-right (augmentation; "
+                          "walks are left-right symmetric and are not mirrored)")
+    sim.add_argument("--bvh-units", default="auto", choices=["auto", "m", "cm", "mm"],
+                     help="units of the BVH files (default auto: told from the leg length)")
     sim.add_argument("--substeps", type=int, default=10)
     sim.add_argument("--iterations", type=int, default=5)
     sim.add_argument("--preroll", type=int, default=20, help="unrecorded settling frames")
@@ -143,6 +170,66 @@ def _parse_shape(items: list[str]) -> dict[str, float]:
     return out
 
 
+def _parse_window(spec: str) -> tuple[Path, str, str]:
+    """``clip.bvh:120-360`` -> (path, "120", "360"); ``clip.bvh`` -> (path, "", "")."""
+    path, sep, window = spec.rpartition(":")
+    if not sep or not re.fullmatch(r"[0-9.]*s?-[0-9.]*s?", window) or Path(spec).is_file():
+        return Path(spec), "", ""
+    start, _, end = window.partition("-")
+    return Path(path), start, end
+
+
+def _window_frame(value: str, fps: float, spec: str, what: str) -> int | None:
+    """A window bound in source frames: ``"120"`` is frame 120, ``"2.5s"`` the frame at 2.5 s."""
+    if not value:
+        return None
+    try:
+        if value.endswith("s"):
+            return int(round(float(value[:-1]) * fps))
+        return int(value)
+    except ValueError:
+        raise ValidationError(f"a window {what} is a frame (120) or seconds (2.5s)",
+                              field="bvh", value=spec) from None
+
+
+def _clip_motions(spec: str, body: Any, fps: float, n_frames: int, units: str,
+                  mirrored: bool) -> list[tuple[str, Any, Any, dict[str, Any]]]:
+    """The motions of one ``--bvh`` argument: (name, pose, translation, description)."""
+    from clothlayer.bvh import read_bvh, resample_motion
+    from clothlayer.motion import mirror
+
+    path, start, end = _parse_window(spec)
+    if not path.is_file():
+        raise ValidationError("no such BVH file", field="bvh", value=str(path))
+    raw = read_bvh(path, body=body, units=units)
+    src_fps = raw.fps
+    a = _window_frame(start, src_fps, spec, "start")
+    b = _window_frame(end, src_fps, spec, "end")
+    total = raw.n_frames + raw.dropped_frames  # frames of the file, counted from its frame 0
+    a = 0 if a is None else a
+    b = total if b is None else b
+    if not 0 <= a < b <= total or b - raw.dropped_frames < 2:
+        raise ValidationError(f"window {a}-{b} is not inside the clip's frames 0-{total} "
+                              f"({total / src_fps:.2f} s at {src_fps:g} fps)", field="bvh",
+                              value=spec)
+    lo = max(a - raw.dropped_frames, 0)
+    hi = b - raw.dropped_frames
+    window = replace(raw, pose=raw.pose[lo:hi], translation=raw.translation[lo:hi])
+    window = replace(window, translation=window.translation - np.append(
+        window.translation[0, :2], 0.0))  # each window starts at the horizontal origin
+    motion = resample_motion(window, fps)
+    pose, translation = motion.pose[:n_frames], motion.translation[:n_frames]
+    name = path.stem + (f"_f{a}-{b}" if start or end else "")
+    info = {"source": str(path), "window_frames": [a, b], "source_fps": round(src_fps, 4),
+            "dropped_rest_frame": bool(raw.dropped_frames), "units": raw.source_units,
+            "up_axis": raw.source_up_axis, "frames": int(len(pose)), "mirrored": False}
+    out = [(name, pose, translation, info)]
+    if mirrored:
+        m_pose, m_translation = mirror(body.joint_names, pose, translation)
+        out.append((f"{name}_mirror", m_pose, m_translation, {**info, "mirrored": True}))
+    return out
+
+
 def simulate_command(args: argparse.Namespace) -> int:
     """Run ``clothlayer simulate``; returns the exit status (2 on bad input)."""
     try:
@@ -173,15 +260,22 @@ def _run(args: argparse.Namespace) -> int:
     body = load_body_model(f"anny:{args.topology}")
     body.shape_vector(shape)  # refuses unknown names and values outside [0, 1]
     fps = args.fps
-    if args.bvh is not None:
-        from clothlayer.bvh import read_bvh, resample_motion
-
-        # mocap is 120 fps: simulate and record at --fps (30 by default), the rate models train at
-        motion = resample_motion(read_bvh(args.bvh, body=body, units=args.bvh_units), fps)
-        pose, translation = motion.pose[: args.frames], motion.translation[: args.frames]
-    else:
-        pose, translation = walk(body.joint_names, args.frames, fps,
-                                 WalkParameters(speed=args.speed))
+    if args.frames < 2:
+        raise ValidationError("a motion needs at least 2 frames", field="frames",
+                              value=args.frames)
+    # mocap is 60-120 fps: simulated and recorded at --fps (30 by default), the models' rate
+    motions: list[tuple[str, Any, Any, dict[str, Any]]] = []
+    for spec in args.bvh:
+        motions += _clip_motions(spec, body, fps, args.frames, args.bvh_units, args.mirror)
+    speeds = args.walk or ([] if args.bvh else [args.speed])
+    for speed in speeds:
+        pose, translation = walk(body.joint_names, args.frames, fps, WalkParameters(speed=speed))
+        motions.append((f"walk{speed:g}", pose, translation,
+                        {"walk_speed": speed, "frames": args.frames}))
+    names = [m[0] for m in motions]
+    if len(set(names)) != len(names):
+        raise ValidationError("the same motion is given twice", field="bvh",
+                              value=next(n for n in names if names.count(n) > 1))
     rest = body.rest_vertices(shape)
     cases = []
     garment_body = None
@@ -211,17 +305,22 @@ def _run(args: argparse.Namespace) -> int:
             label = "_".join(f"{k[0]}{v:g}" for k, v in zip(keys, size, strict=True))
             cases.append(SimulationCase(f"{garment}_m{mi}_{label}", g, mat, fit=fit))
     groups = [name for name, n in (("material", len(materials)), ("fit", len(sizes))) if n > 1]
+    # one case per motion: named after it when there are several (one motion keeps the names)
+    cases = [replace(c, name=c.name if len(motions) == 1 else f"{c.name}__{m_name}",
+                     pose=m_pose, translation=m_translation)
+             for m_name, m_pose, m_translation, _ in motions for c in cases]
 
     def progress(name: str, fraction: float) -> None:
         print(f"[{fraction:5.0%}] {name}", file=sys.stderr, flush=True)
 
     sim = simulate_dataset(
-        body, cases, shape=shape, pose=pose, translation=translation, fps=fps,
+        body, cases, shape=shape, fps=fps,
         substeps=args.substeps, iterations=args.iterations, preroll_frames=args.preroll,
         pin=pin, garment_body=garment_body, parameters=groups or ("material", "fit"),
         name=args.output.stem, bundle=args.output, progress=progress,
     )
-    report = {"bundle": str(args.output), "sequences": sim.reports}
+    report = {"bundle": str(args.output), "motions": {m[0]: m[3] for m in motions},
+              "sequences": sim.reports}
     text = json.dumps(report, indent=2)
     if args.report is not None:
         args.report.write_text(text + "\n")

@@ -108,9 +108,51 @@ def walk(
     return pose, translation
 
 
+def mirror_joint_order(joint_names: list[str]) -> list[int]:
+    """For every joint, the index of its left-right counterpart (``.L`` <-> ``.R``; itself
+    for the joints on the midline)."""
+    index = {name: i for i, name in enumerate(joint_names)}
+    swap = {".L": ".R", ".R": ".L"}
+    return [index.get(n[:-2] + swap[n[-2:]], i) if n[-2:] in swap else i
+            for i, n in enumerate(joint_names)]
+
+
+def mirror(
+    joint_names: list[str], pose: FloatArray, translation: FloatArray,
+) -> tuple[FloatArray, FloatArray]:
+    """The left-right mirror of a motion: the same motion reflected about the sagittal plane.
+
+    Anny's rest pose is symmetric about ``x = 0`` (the actor's left is +X) and its pose
+    parameters are rotations relative to that rest, so the reflection ``M = diag(-1, 1, 1)``
+    turns a joint's rotation ``R`` into ``M R M`` (rotation vector ``(x, y, z) -> (x, -y,
+    -z)``), moved to the counterpart joint, and the root path ``(x, y, z)`` into ``(-x, y,
+    z)``. Mirroring twice gives the motion back.
+
+    Parameters
+    ----------
+    joint_names : list of str
+        The body's joints (Anny's ``.L`` / ``.R`` labels).
+    pose : (T, J, 3) float
+        Rotation vectors.
+    translation : (T, 3) float
+
+    Returns
+    -------
+    pose : (T, J, 3) float64
+    translation : (T, 3) float64
+    """
+    p = np.asarray(pose, dtype=np.float64)
+    t = np.asarray(translation, dtype=np.float64)
+    if p.ndim != 3 or p.shape[1:] != (len(joint_names), 3) or t.shape != (len(p), 3):
+        raise ValidationError("pose must be (frames, joints, 3) and translation (frames, 3)",
+                              field="pose", value=(tuple(p.shape), tuple(t.shape)))
+    flip = np.array([1.0, -1.0, -1.0])
+    return p[:, mirror_joint_order(joint_names)] * flip, t * np.array([-1.0, 1.0, 1.0])
+
+
 # BVH import lives in its own module; re-exported here because the service reads motions
 # through ``clothlayer.motion``. Importing it does not import torch.
 from clothlayer.bvh import Motion, motion_from_arrays, read_bvh, resample_motion  # noqa: E402
 
-__all__ = ["Motion", "WalkParameters", "motion_from_arrays", "read_bvh", "resample_motion",
-           "walk"]
+__all__ = ["Motion", "WalkParameters", "mirror", "mirror_joint_order", "motion_from_arrays",
+           "read_bvh", "resample_motion", "walk"]

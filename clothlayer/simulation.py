@@ -743,12 +743,18 @@ class SimulationCase:
     material : Material
     fit : dict of str to float
         Garment size as ratios to body measurements (e.g. from :func:`skirt_fit`).
+    pose : (T, J, 3) float, optional
+        This case's own motion (with ``translation``), for datasets over several motions;
+        default the one :func:`simulate_dataset` is given.
+    translation : (T, 3) float, optional
     """
 
     name: str
     garment: GarmentBinding
     material: Material
     fit: dict[str, float] = field(default_factory=dict)
+    pose: FloatArray | None = None
+    translation: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -770,8 +776,8 @@ def simulate_dataset(
     cases: Sequence[SimulationCase],
     *,
     shape: Mapping[str, float] | None = None,
-    pose: FloatArray,
-    translation: FloatArray,
+    pose: FloatArray | None = None,
+    translation: FloatArray | None = None,
     fps: float = 30.0,
     substeps: int = 10,
     iterations: int = 5,
@@ -792,7 +798,8 @@ def simulate_dataset(
     cases : sequence of SimulationCase
         All garments must share one topology (sizes of one pattern).
     shape, pose, translation, fps, substeps, iterations, pin, preroll_frames, garment_body
-        As in :func:`simulate_garment`; pose ``(T, J, 3)``, translation ``(T, 3)``.
+        As in :func:`simulate_garment`; pose ``(T, J, 3)``, translation ``(T, 3)``: the
+        motion of every case that brings none of its own.
     parameters : sequence of {"material", "fit"}
         The per-sequence semantic parameters to record: ``material`` is
         :meth:`Material.to_vector` (log10 of every parameter, :meth:`Material.names` order),
@@ -822,10 +829,16 @@ def simulate_dataset(
     shape = dict(shape or {})
     sequences, reports, results = [], {}, {}
     for i, case in enumerate(cases):
+        case_pose, case_translation = (pose, translation) if case.pose is None else (
+            case.pose, case.translation)
+        if case_pose is None or case_translation is None:
+            raise ValidationError("a case has no motion (give pose and translation)",
+                                  field="pose", value=case.name)
         if progress is not None:
             progress(case.name, i / len(cases))
         result = simulate_garment(
-            body, case.garment, shape=shape, pose=pose, translation=translation, fps=fps,
+            body, case.garment, shape=shape, pose=case_pose, translation=case_translation,
+            fps=fps,
             material=case.material, substeps=substeps, iterations=iterations, pin=pin,
             preroll_frames=preroll_frames, garment_body=garment_body, name=case.name,
             on_frame=None if on_frame is None else functools.partial(on_frame, case.name),
@@ -837,8 +850,8 @@ def simulate_dataset(
             values["fit"] = [float(case.fit[k]) for k in sorted(case.fit)] or [1.0]
         sequences.append(ClothSequence(
             name=case.name, clothing=result.clothing,
-            body=BodySequence(shape=shape, pose=np.asarray(pose, dtype=np.float64),
-                              translation=np.asarray(translation, dtype=np.float64),
+            body=BodySequence(shape=shape, pose=np.asarray(case_pose, dtype=np.float64),
+                              translation=np.asarray(case_translation, dtype=np.float64),
                               model=body.name, source=case.name),
             parameters=values,
         ))

@@ -73,3 +73,62 @@ def test_errors_are_one_clear_line(bundle: Path, tmp_path: Path, capsys) -> None
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def test_simulate_help_documents_clip_lists() -> None:
+    out = subprocess.run([sys.executable, "-m", "clothlayer.cli", "simulate", "--help"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    text = " ".join(out.stdout.split())
+    for words in ("CLIP[:WINDOW]", "120-360", "2s-6s", "--mirror", "--walk SPEED",
+                  "never an input"):
+        assert words in text, words
+
+
+def test_simulate_clip_list_windows_mirror_and_walks(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """Two windows of a Character Creator clip (frames, seconds), both mirrored, and a walk:
+    five sequences on the small body, each with its own motion."""
+    import numpy as np
+
+    from clothlayer.body import load_body_model
+    from clothlayer.bvh import read_bvh
+    from clothlayer.formats import read_bundle
+    from clothlayer.motion import mirror
+
+    from .test_bvh_cc import make_cc_bvh
+
+    clip = tmp_path / "cc.bvh"
+    clip.write_text(make_cc_bvh(60, fps=60.0))  # + a T-pose at file frame 0
+    common = ["--topology", SMALL_TOPOLOGY, "--frames", "3", "--fps", "60", "--preroll", "1",
+              "--substeps", "2", "--iterations", "1", "--rings", "4", "--around", "12"]
+    report_path = tmp_path / "report.json"
+    assert main(["simulate", str(tmp_path / "lib.zip"), "--bvh", f"{clip}:11-20",
+                 "--bvh", f"{clip}:0.5s-", "--mirror", "--walk", "1.2", *common,
+                 "--report", str(report_path)]) == 0
+    report = json.loads(report_path.read_text())
+    assert list(report["motions"]) == ["cc_f11-20", "cc_f11-20_mirror", "cc_f30-61",
+                                       "cc_f30-61_mirror", "walk1.2"]
+    assert report["motions"]["cc_f11-20"]["dropped_rest_frame"] is True
+    assert report["motions"]["cc_f11-20"]["units"] == "cm"
+    seqs = {s.name: s for s in read_bundle(tmp_path / "lib.zip").sequences}
+    assert sorted(seqs) == sorted(f"skirt_m0_l0.45_w1.6__{m}" for m in report["motions"])
+    body = load_body_model(f"anny:{SMALL_TOPOLOGY}")
+    raw = read_bvh(clip, body=body)
+    first = seqs["skirt_m0_l0.45_w1.6__cc_f11-20"].body
+    # file frame 11 is motion frame 10 (frame 0, the T-pose, was dropped)
+    np.testing.assert_allclose(first.pose, raw.pose[10:13], atol=1e-6)
+    np.testing.assert_allclose(first.translation[:, 2], raw.translation[10:13, 2], atol=1e-9)
+    assert np.allclose(first.translation[0, :2], 0.0)  # each window starts at the origin
+    flipped = seqs["skirt_m0_l0.45_w1.6__cc_f11-20_mirror"].body
+    want = mirror(body.joint_names, first.pose, first.translation)
+    np.testing.assert_allclose(flipped.pose, want[0], atol=1e-12)
+    np.testing.assert_allclose(flipped.translation, want[1], atol=1e-12)
+    np.testing.assert_allclose(seqs["skirt_m0_l0.45_w1.6__cc_f30-61"].body.pose,
+                               raw.pose[29:32], atol=1e-6)
+    assert all(s.clothing.n_frames == 3 for s in seqs.values())
+    capsys.readouterr()
+    # a window outside the clip names itself
+    assert main(["simulate", str(tmp_path / "bad.zip"), "--bvh", f"{clip}:50-90",
+                 *common]) == 2
+    err = capsys.readouterr().err
+    assert "50-90" in err and "0-61" in err
