@@ -428,7 +428,7 @@ def _estimate(ctx: JobContext, raw: _Raw, body_model: Any, options: Any, index: 
 
     ctx.check()
     ctx.progress("estimating body", index / count, force=True)
-    est = estimate_body(raw.clothing, body_model, options, progress=progress)
+    est = estimate_body(raw.clothing, body_model, options, progress=progress, check=ctx.check)
     mean = float(est.outside_fraction.mean())
     if mean > OUTSIDE_WARNING_FRACTION:
         ctx.log(f"{raw.name}: the estimated body is more than 5 mm outside the clothing on "

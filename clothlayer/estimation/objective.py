@@ -3,6 +3,8 @@ and the Adam loop every stage but the tracking's L-BFGS step runs on it (:func:`
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -11,6 +13,10 @@ from clothlayer.body.anny_model import AnnyBody
 from clothlayer.estimation.geometry import vertex_normals, winding_inside
 from clothlayer.estimation.options import FITTED_BONES, JOINT_LIMITS, EstimationOptions
 from clothlayer.typed import FloatArray, IntArray
+
+#: Seconds between two calls of the caller's cancellation check (:attr:`_Objective.check`):
+#: a job's check reads the database, an optimiser step takes milliseconds.
+CHECK_EVERY_S = 1.0
 
 #: Pose-prior weight per bone (spine and neck stiffer: they otherwise absorb fitting error).
 _PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, "neck02": 3.0,
@@ -94,6 +100,10 @@ class _Objective:
         self.carry: tuple[Any, Any] | None = None
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
         self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any, Any]] | None = None
+        #: Called every :data:`CHECK_EVERY_S` seconds from inside every stage (each posing
+        #: goes through :meth:`bone_transforms`); it raises to stop the estimation.
+        self.check: Callable[[], None] | None = None
+        self._checked = time.monotonic()
 
     def body_normals(self, verts: Any) -> Any:
         """Outward unit vertex normals ``(B, V, 3)`` of posed body vertices (no gradient)."""
@@ -132,6 +142,9 @@ class _Objective:
         rotation vectors ``(B, J', 3)`` and root translations ``(B, 3)``."""
         import roma
 
+        if self.check is not None and time.monotonic() - self._checked > CHECK_EVERY_S:
+            self._checked = time.monotonic()
+            self.check()
         torch = self.torch
         b = pose.shape[0]
         full = torch.zeros((b, self.n_joints, 3), dtype=torch.float64)

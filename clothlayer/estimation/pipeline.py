@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from clothlayer.body.anny_model import AnnyBody
+from clothlayer.body.anny_model import AnnyBody, load_body_model
 from clothlayer.errors import ValidationError
 from clothlayer.estimation.arms import _arm_columns, _arm_sides, _dominant_bones, _place_arms
 from clothlayer.estimation.containment import contain
@@ -22,10 +22,26 @@ from clothlayer.estimation.tracking import track
 from clothlayer.sequence import BodySequence, MeshSequence
 from clothlayer.typed import FloatArray
 
+#: The Anny topology every stage fits on. Anny's topologies share one skeleton and one shape
+#: space (the same parameters put every joint in the same place, to 1e-12 m), so the fitted
+#: parameters are the body's on any of them and the result is posed on the caller's. This
+#: one's 1,229 vertices lie on the full body's surface (0.05 mm mean off it) and the full
+#: surface within 1.9 mm (mean; 5.8 mm p95, toes and fingers most) of it, while an
+#: iteration costs several times less than on ``anny``'s 13,718 vertices (nearest-point
+#: queries, winding numbers, skinning and normals all scale with them).
+FIT_TOPOLOGY = "notoes_collapse10pc"
+
+
+def fitting_body(body: AnnyBody) -> AnnyBody:
+    """The body the stages fit: :data:`FIT_TOPOLOGY`, or ``body`` if it has no more vertices."""
+    proxy = load_body_model(f"anny:{FIT_TOPOLOGY}")
+    return body if body.n_vertices <= proxy.n_vertices else proxy
+
 
 def estimate_body(
     clothing: MeshSequence, body: AnnyBody, options: EstimationOptions | None = None, *,
     progress: Callable[[str], None] | None = None,
+    check: Callable[[], None] | None = None,
 ) -> BodyEstimate:
     """Fit one Anny shape and a pose and translation per frame inside a clothed sequence.
 
@@ -36,11 +52,14 @@ def estimate_body(
         :func:`clothlayer.units.resolve_units_and_axis` and
         :func:`clothlayer.sequence.to_canonical_frame`). Any facing and position.
     body : AnnyBody
-        The body model to fit (its topology sets the cost: ``anny`` for production,
-        ``notoes_collapse10pc`` for tests).
+        The body model of the result (``anny`` for production); the stages fit on
+        :func:`fitting_body` and the result is posed, and measured, on this one.
     options : EstimationOptions, optional
     progress : callable, optional
         Receives one line per stage, for a job log.
+    check : callable, optional
+        Called about once a second from inside every stage; an exception it raises (a
+        cancelled job) stops the estimation.
 
     Returns
     -------
@@ -69,8 +88,10 @@ def estimate_body(
                 f"the clothed person is {height:.3f} m tall; expected metres, Z-up",
                 file=clothing.source or None, frame=0, field="vertices", value=height)
         normals = vertex_normals(cloth, clothing.faces)
+        result_body, body = body, fitting_body(body)
         obj = _Objective(body, cloth, normals, o, _hand_weight(body, o.hand_weight),
                          clothing.faces)
+        obj.check = check
         logits: FloatArray = np.zeros(len(body.shape_names))
         rest = body.posed_vertices({}, *body.zero_pose(1))[0]
         centre = cloth[:, :, :2].mean(1)
@@ -100,10 +121,11 @@ def estimate_body(
         stages: dict[str, FloatArray] = {}
 
         def snapshot(name: str, p: FloatArray, t: FloatArray, lg: FloatArray) -> None:
-            with torch.no_grad():
-                v = obj.vertices(torch.from_numpy(p), torch.from_numpy(t),
-                                 obj.rest(torch.from_numpy(lg)))
-            stages[name] = v[0].numpy().copy()
+            """Frame 0 after a stage, posed on the result's body."""
+            pose = np.zeros((1, body.n_joints, 3))
+            pose[0, obj.bones] = p[0]
+            phen = dict(zip(body.shape_names, 1 / (1 + np.exp(-lg)), strict=True))
+            stages[name] = result_body.posed_vertices(phen, pose, t)[0]
 
         snapshot("facing", p0, t0, logits)
         clock.lap("init")
@@ -176,10 +198,18 @@ def estimate_body(
         # 5. containment: chunks whose worst frame pokes out get a stronger outside penalty
         verts, frac, worst = contain(obj, pose_all, trans, logits, o, report, say)
         clock.lap("containment")
+        if result_body is not body:  # the fitted parameters on the caller's topology
+            not_hand = _hand_weight(result_body, 0.0) > 0
+            verts = result_body.posed_vertices(shape, full, trans)
+            frac, worst = outside_report(verts, cloth, normals, mask=not_hand,
+                                         faces=clothing.faces, winding=o.winding_inside)
+            say(f"result: posed on {result_body.name} ({result_body.n_vertices} vertices), "
+                f"fitted on {body.name} ({body.n_vertices})")
+            clock.lap("result")
         seconds = time.perf_counter() - started
         say(f"done in {seconds:.1f} s: {100 * frac.mean():.2f} % of non-hand body vertices > 5 mm "
             f"outside on average (worst frame {100 * frac.max():.2f} %)")
-        seq = BodySequence(shape=shape, pose=full, translation=trans, model=body.name,
+        seq = BodySequence(shape=shape, pose=full, translation=trans, model=result_body.name,
                            source=clothing.source)
         return BodyEstimate(seq, verts, frac, worst, float(yaw_best), seconds, log,
                             frame0_stages=stages, stage_seconds=dict(clock.seconds))

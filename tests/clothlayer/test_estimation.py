@@ -341,3 +341,63 @@ def test_carry_targets_follow_rigid_motion_and_drop_folding_fabric() -> None:
     # a body vertex far from the clothing at frame 0 is not carried by it
     far = carry_targets(body0 + 2.0, cloth[:2], neighbours=8, sigma=0.05, rigid=0.01)[1]
     assert far.max() < 1e-6
+
+
+class _Stop(Exception):
+    """Raised by the test's cancellation check."""
+
+
+def _small_capture(small_body, garment: str = "shirt", frames: int = 4):  # type: ignore[no-untyped-def]
+    ds = generate_dataset(n_sequences=1, n_frames=frames, topology="notoes_collapse10pc",
+                          garment=garment)
+    return dressed_capture(ds.sequences[0], small_body)
+
+
+#: A short schedule: the tests below check wiring, not accuracy.
+_SHORT = EstimationOptions(init_iterations=8, track_iterations=4, refine_iterations=4,
+                           anchor_iterations=2, arm_iterations=4, contain_iterations=2,
+                           init_yaw_offsets=(0.0,), init_pitches=(0.0,), leg_starts=False)
+
+
+def test_fits_on_the_small_topology_and_poses_the_result_on_the_callers(small_body) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.body import load_body_model
+    from clothlayer.estimation.pipeline import FIT_TOPOLOGY, fitting_body
+
+    full = load_body_model("anny:anny")
+    assert fitting_body(full).name == f"anny:{FIT_TOPOLOGY}"
+    assert fitting_body(small_body) is small_body
+    capture = _small_capture(small_body)
+    lines: list[str] = []
+    est = estimate_body(capture.clothing, full, _SHORT, progress=lines.append)
+    b = est.body
+    assert b.model == "anny:anny"
+    assert est.vertices.shape == (capture.clothing.n_frames, full.n_vertices, 3)
+    np.testing.assert_allclose(est.vertices, full.posed_vertices(b.shape, b.pose, b.translation),
+                               atol=1e-9)
+    assert all(v.shape == (full.n_vertices, 3) for v in est.frame0_stages.values())
+    assert any(line.startswith("result: posed on anny:anny") for line in lines)
+    # the same parameters on the small body: the full body's vertices lie near its surface
+    small_v = small_body.posed_vertices(b.shape, b.pose, b.translation)
+    from scipy.spatial import cKDTree
+
+    d = cKDTree(small_v[0]).query(est.vertices[0])[0]
+    assert np.median(d) < 0.01
+
+
+def test_cancellation_stops_inside_a_stage(small_body) -> None:  # type: ignore[no-untyped-def]
+    capture = _small_capture(small_body)
+    lines: list[str] = []
+    calls = []
+
+    def check() -> None:
+        calls.append(1)
+        raise _Stop
+
+    with pytest.raises(_Stop):
+        estimate_body(capture.clothing, small_body,
+                      EstimationOptions(init_iterations=4000), progress=lines.append,
+                      check=check)
+    # the check stopped the first facing candidate's 4,000 iterations inside the stage,
+    # before any candidate was scored (each logs its loss when it ends)
+    assert len(calls) == 1
+    assert not any(line.startswith("init: facing") for line in lines)
