@@ -113,6 +113,12 @@ _REST_KEEP_DEG = 60.0
 #: legs down that way, as its own T-pose does (thighs at 180 deg about the facing axis).
 _REST_FLIP_DEG = 150.0
 
+#: The previous direction-aligned bone down each limb.
+_CHAIN_PARENT: dict[str, str] = {
+    f"{b}.{s}": f"{p}.{s}" for s in "LR" for p, b in (
+        ("upperleg01", "lowerleg01"), ("lowerleg01", "foot"), ("clavicle", "upperarm01"),
+        ("upperarm01", "lowerarm01"), ("lowerarm01", "wrist"))}
+
 #: Without these the motion cannot drive a walking body.
 _REQUIRED_BONES = ("root", "upperleg01.L", "upperleg01.R", "lowerleg01.L", "lowerleg01.R")
 
@@ -941,12 +947,20 @@ def retarget(
 
     n_t, n_j = frames.shape[0], body.n_joints
     targets: dict[int, FloatArray] = {}
-    for bone, jb in by_bone.items():
-        ja = anny_index[bone]
+    swing: dict[str, FloatArray] = {}
+    for bone in body.joint_names:  # parents first, so a chain's swings compose down it
+        if bone not in by_bone:
+            continue
+        jb, ja = by_bone[bone], anny_index[bone]
         if bone in local_dir and np.linalg.norm(local_dir[bone]) > 1e-9:
             d_anny = heads[anny_index[_ANNY_BONE_END[bone]]] - heads[ja]
-            # A_c = Q_ref^T S_c: S_c lays Anny's rest bone on the BVH rest bone
-            align = ref_rot[jb].T @ _align(d_anny[None], (ref_rot[jb] @ local_dir[bone])[None])[0]
+            up_chain = _CHAIN_PARENT.get(bone)
+            before = swing.get(up_chain, np.eye(3)) if up_chain else np.eye(3)
+            # S_c lays Anny's rest bone on the BVH rest bone, from where the limb's previous
+            # bone's swing left it (so a bent rest elbow keeps its hinge); A_c = Q_ref^T S_c
+            swing[bone] = _align((before @ d_anny)[None],
+                                 (ref_rot[jb] @ local_dir[bone])[None])[0] @ before
+            align = ref_rot[jb].T @ swing[bone]
         else:
             align = ref_rot[jb].T  # frame-aligned: Anny's rest frame is the BVH rest frame
         targets[ja] = world[:, jb] @ align  # G_c(t) = Q_b(t) A_c
