@@ -99,29 +99,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=REPO / "docs/results")
     ap.add_argument("--topology", default="anny")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache/clothlayer/crane_body.npz")
-    ap.add_argument("--init-iterations", type=int, default=120)
-    ap.add_argument("--track-iterations", type=int, default=20)
-    ap.add_argument("--anchor-iterations", type=int, default=20)
-    ap.add_argument("--refine-iterations", type=int, default=60)
-    ap.add_argument("--nn-every", type=int, default=3)
-    ap.add_argument("--track-lr", type=float, default=0.005)
-    ap.add_argument("--smooth-lr", type=float, default=0.01)
-    ap.add_argument("--temporal-weight", type=float, default=60.0)
-    ap.add_argument("--extent-weight", type=float, default=1.0)
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="any other estimation option, e.g. lowpass_frames=5 (repeatable)")
+                    help="an estimation option other than its default (the service's), e.g. "
+                         "lowpass_frames=0 (repeatable)")
     ap.add_argument("--estimate-only", action="store_true")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     clothing, units_message, read_s = read_crane(args.frames)
     log(f"read {clothing.n_frames} frames x {clothing.n_vertices} vertices in {read_s:.1f} s")
-    options = EstimationOptions(
-        init_iterations=args.init_iterations, track_iterations=args.track_iterations,
-        refine_iterations=args.refine_iterations, anchor_iterations=args.anchor_iterations,
-        nn_every=args.nn_every, track_learning_rate=args.track_lr,
-        smooth_learning_rate=args.smooth_lr,
-        weights={**EstimationOptions().weights, "temporal": args.temporal_weight,
-                 "extent": args.extent_weight})
+    # the service's protocol: EstimationOptions' defaults, as the ingest job runs them
+    options = EstimationOptions()
     options = dataclasses.replace(options, **dict(option_setting(options, s) for s in args.set))
     est = estimate(clothing, args.topology, options, args.cache)
     if args.estimate_only:

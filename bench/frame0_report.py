@@ -24,7 +24,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import option_setting
-from known_truth_report import CRANE_OPTIONS, CRANE_WEIGHTS, build_case
+from known_truth_report import build_case
 
 #: Body parts by the dominant skinning bone of a vertex: name -> bone-name prefixes.
 PARTS = {"upper arm": ("clavicle", "shoulder", "upperarm"), "forearm": ("lowerarm",),
@@ -45,8 +45,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     garment, clip = args.case.split("@")
     body = load_body_model("anny:notoes_collapse10pc")
-    report = EstimationOptions(**CRANE_OPTIONS,
-                               weights={**EstimationOptions().weights, **CRANE_WEIGHTS})
+    report = EstimationOptions()
     options = dataclasses.replace(report, **dict(option_setting(report, s) for s in args.set))
     seq, binding, gbody = build_case(garment, clip, body, load_body_model("anny:anny-full"),
                                      args.frames, 4, 0)

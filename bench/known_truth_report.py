@@ -3,7 +3,8 @@
 Run as ``.venv/bin/python bench/known_truth_report.py [--quick] [--out docs/results]``.
 
 Clothed sequences whose body is known go through the same estimation as the crane capture
-(:func:`clothlayer.estimation.estimate_body`, the crane report's options):
+(:func:`clothlayer.estimation.estimate_body` with its default options: the protocol the
+service's ingest job and the crane report run):
 
 1. sequences: the four MakeHuman garments (bound to Anny's ``anny-full`` topology) driven by
    each CMU clip in ``data/motion/cmu`` (a window of the clip, subsampled to 30 fps), and the
@@ -75,13 +76,6 @@ TARGET_MM = {"tight": 20.0, "wide": 35.0}
 #: A garment whose rest-pose vertices lie on average further than this from the body
 #: surface counts as wide (the measure is printed per garment).
 WIDE_MEAN_MM = 30.0
-#: The estimation options of ``bench/crane_report.py`` (its defaults, the measured run's).
-CRANE_OPTIONS: dict[str, int | float] = {
-    "init_iterations": 120, "track_iterations": 20, "anchor_iterations": 20,
-    "refine_iterations": 60, "nn_every": 3, "track_learning_rate": 0.005,
-    "smooth_learning_rate": 0.01}
-#: ... and the weights it changes from :class:`EstimationOptions`' defaults.
-CRANE_WEIGHTS = {"temporal": 60.0, "extent": 1.0}
 #: Body regions by the dominant skinning bone of a vertex (first match wins).
 REGIONS = (("head", r"^(neck|head|eye)"), ("hands", r"^(wrist|finger|metacarpal)"),
            ("arms", r"^(clavicle|shoulder|upperarm|lowerarm)"), ("feet", r"^(foot|toe)"),
@@ -486,7 +480,8 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "garment (`capture_surface.bind_template`). *Capture-like surfaces* below measures "
         "them. CMU clips of Character Creator's rig (`data/motion/cmu-cc`, 60 fps) are taken "
         "every `--step / 2`th frame, for the same 30 fps.",
-        "- **Estimation**: `estimate_body` with the crane report's options: "
+        "- **Estimation**: `estimate_body` with its default options (the service's and the "
+        "crane report's protocol): "
         + ", ".join(f"`{k}={v}`" for k, v in est_opts.items() if k != "weights")
         + "; weights " + ", ".join(f"`{k}={v}`" for k, v in est_opts["weights"].items()) + ".",
         f"- **Metrics**: vertex error = mean over frames and all {body.n_vertices} body vertices "
@@ -825,9 +820,6 @@ def main(argv: list[str] | None = None) -> int:
                     help="build and measure the captures (topology, truth inside, stretch, time) "
                          "without estimating; prints a table (and writes --out, default "
                          "/tmp/known_truth_surfaces.md)")
-    for name, value in {**CRANE_OPTIONS, **CRANE_WEIGHTS}.items():
-        ap.add_argument(f"--{name.replace('_', '-')}", type=type(value), default=value,
-                        help=f"estimation option or weight (crane report: {value})")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="any other estimation option, e.g. leg_starts=1 (repeatable)")
     args = ap.parse_args(argv)
@@ -838,9 +830,7 @@ def main(argv: list[str] | None = None) -> int:
                     else Path("/tmp/known_truth_quick.md") if args.quick
                     else REPO / "docs/results/known_truth.md")
     t_start = time.perf_counter()
-    options = EstimationOptions(
-        **{k: getattr(args, k) for k in CRANE_OPTIONS},
-        weights={**EstimationOptions().weights, **{k: getattr(args, k) for k in CRANE_WEIGHTS}})
+    options = EstimationOptions()  # the service's protocol, as the crane report's
     options = dataclasses.replace(options, **dict(option_setting(options, s) for s in args.set))
     body = load_body_model(f"anny:{args.topology}")
     full_body = load_body_model("anny:anny-full")

@@ -90,7 +90,8 @@ class EstimationOptions:
         Metres the body keeps inside the clothing.
     weights : dict of str to float
         Weights of the terms ``outside``, ``tight``, ``cloth``, ``prior``, ``limits``,
-        ``temporal``, ``shape``, ``carry`` (see ``carry_neighbours``).
+        ``temporal``, ``shape``, ``carry`` (see ``carry_neighbours``) and ``extent`` (see
+        ``extent_gap``); a request's weights are merged into these.
     threads : int
         torch threads (the machines are shared).
     hand_weight : float
@@ -115,11 +116,11 @@ class EstimationOptions:
         frame is already placed: Adam's first steps move every parameter by about the rate
         whatever its gradient, so a few steps at the full rate add pose jitter.
     smooth_learning_rate : float, optional
-        Adam rate of the smoothing pass (default ``learning_rate / 2``).
+        Adam rate of the smoothing pass (None: ``learning_rate / 2``).
     extent_gap : float
         Metres the body may stay below the clothing's top and above its bottom, for the
-        optional ``extent`` weight (off unless ``weights["extent"]`` > 0): without it the
-        outside penalty shrinks the shape (crane: a 1.57 m body in a 1.81 m capture).
+        ``extent`` weight (0 turns it off): without it the outside penalty shrinks the
+        shape (crane: a 1.57 m body in a 1.81 m capture).
     contain_iterations : int
         Adam steps of the containment pass (0: off): after smoothing, every chunk holding a
         frame with more than ``contain_target`` of its body outside is refitted with the
@@ -267,24 +268,26 @@ class EstimationOptions:
         this).
     """
 
+    # The defaults are the one protocol the service's ingest job and every report run (the
+    # crane and known-truth reports measured them; they had been the reports' overrides)
     init_iterations: int = 120
-    track_iterations: int = 50
-    refine_iterations: int = 150
+    track_iterations: int = 20
+    refine_iterations: int = 60
     key_frames: int = 8
     chunk: int = 24
     learning_rate: float = 0.03
     margin: float = 0.003
     weights: dict[str, float] = field(default_factory=lambda: {
         "outside": 80.0, "tight": 1.0, "cloth": 1.0, "prior": 0.02, "limits": 50.0,
-        "temporal": 5.0, "shape": 0.01, "carry": 5.0,
+        "temporal": 60.0, "shape": 0.01, "carry": 5.0, "extent": 1.0,
     })
     threads: int = 2
     hand_weight: float = 0.1
-    nn_every: int = 1
+    nn_every: int = 3
     anchor_iterations: int = 20
     anchor_sigma: float = 0.015
-    track_learning_rate: float | None = 0.01
-    smooth_learning_rate: float | None = None
+    track_learning_rate: float | None = 0.005
+    smooth_learning_rate: float | None = 0.01
     extent_gap: float = 0.03
     contain_iterations: int = 40
     contain_target: float = 0.01

@@ -17,7 +17,7 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
                             "carry_sigma": 0.02,
                             "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
                             "init_pitches": [0, -5, 15], "arm_shrugs": [],
-                            "smooth_learning_rate": None, "weights": {"outside": 40},
+                            "smooth_learning_rate": 0.02, "weights": {"outside": 40, "extent": 0.5},
                             "leg_starts": False, "lowpass_frames": 0,
                             "contain_temporal_scale": 1})
     assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
@@ -30,6 +30,16 @@ def test_options_are_converted_and_stages_can_be_switched_off() -> None:
     assert o.leg_starts is False and o.lowpass_frames == 0
     assert o.contain_temporal_scale == 1.0 and isinstance(o.contain_temporal_scale, float)
     assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
+    assert o.weights["extent"] == 0.5  # every weight of the protocol may be set (issue 22)
+
+
+def test_the_ingest_job_runs_the_reports_protocol() -> None:
+    """No request options: EstimationOptions' defaults, which the crane and known-truth reports
+    run too (they used to override five options and two weights)."""
+    from clothlayer.estimation import EstimationOptions
+
+    assert estimation_options({}) == EstimationOptions()
+    assert estimation_options({}).weights["extent"] > 0
 
 
 @pytest.mark.parametrize(("values", "field"), [
