@@ -8,15 +8,27 @@ Retargeting aligns rest poses bone by bone. Anny's ``local-ref`` parameterisatio
 for a bone ``c`` of parent ``p``, ``G_c = G_p D_c``, where ``G_c`` is the bone's world rotation
 away from its reference orientation and ``D_c`` is the pose parameter. For a BVH joint ``b``
 mapped onto ``c``, with world rotation ``Q_b(t)`` (expressed in Anny's axes), we set
-``G_c(t) = Q_b(t) A_c``: ``A_c`` is the smallest rotation carrying Anny's reference bone
-direction onto the BVH rest bone direction, so at the BVH rest pose Anny takes the BVH rest
-pose, and every bone direction follows the capture. Torso bones (root, spine, neck, head) are
-aligned as whole frames (``A_c = I``): both skeletons stand upright facing the same way, and
-Anny keeps its natural spine curve. Unmapped bones carry no rotation of their own
-(``D_c = I``), then ``D_c = G_p^T G_c`` for every bone.
+``G_c(t) = Q_b(t) A_c`` with ``A_c = R_b^T S_c``: ``R_b`` is the joint's world rotation in
+the BVH rig's rest pose and ``S_c`` the smallest rotation carrying Anny's reference bone
+direction onto the BVH rest bone direction (down a limb, from where the previous bone's
+``S`` left it), so at the BVH rest pose Anny takes the BVH rest pose, and every bone
+direction follows the capture. Torso bones (root, spine, neck, head) are aligned as whole
+frames (``S_c = I``): both skeletons stand upright facing the same way, and Anny keeps its
+natural spine curve. Unmapped bones carry no rotation of their own (``D_c = I``), then
+``D_c = G_p^T G_c`` for every bone.
+
+The BVH rest pose is built from the rig (:func:`_reference_pose`): its zero pose, stood
+upright, with every limb bone more than 60 degrees from its T-pose direction laid onto it.
+A CMU file's zero pose is its rest (``R_b = I``); Character Creator writes its bind pose as
+channel values, so its zero pose points every bone along +Y, and the built rest matches the
+T-pose its converter writes at frame 0 within 4.8 degrees of twist per bone.
 
 The CMU clips (and MotionBuilder-style names such as Anny's ``cmu_mb`` rig, or Mixamo's after
-its ``mixamorig:`` prefix) share one 31-joint tree; both naming schemes are recognised.
+its ``mixamorig:`` prefix) share one 31-joint tree; both naming schemes are recognised, and so
+is Reallusion Character Creator's ``CC_Base_*`` rig (:data:`CC_TO_ANNY`: its twist, finger,
+toe, face and breast bones drive nothing). Units and up axis are detected from the file
+unless declared, and a rest pose prepended at frame 0 (a T-pose its joints jump away from)
+is dropped.
 """
 
 from __future__ import annotations
