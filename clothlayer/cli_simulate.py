@@ -62,7 +62,14 @@ MAKEHUMAN_DIR = Path("data/garments/makehuman")
 def add_simulate_command(subparsers: Any) -> None:
     """Register ``simulate`` on the ``clothlayer`` argparse CLI."""
     sim = subparsers.add_parser(
-        "simulate", help="simulate a garment on a moving Anny body (needs clothlayer[sim])"
+        "simulate", help="simulate a garment on a moving Anny body (needs clothlayer[sim])",
+        description="Simulate every combination of motions, materials and sizes on one Anny "
+                    "body and write them as one new dataset bundle, OUT. Motions: each --bvh "
+                    "clip (whole or a window, counted in the file's own frames from its "
+                    "frame 0, a prepended T-pose included though it is dropped), each also "
+                    "mirrored with --mirror, and each --walk; with neither --bvh nor --walk, "
+                    "one walk at --speed. Every motion is resampled to --fps and cut to "
+                    "--frames.",
     )
     sim.add_argument("output", type=Path, metavar="OUT",
                      help="dataset bundle to write (.zip or a new folder): the output, "
