@@ -5,25 +5,24 @@ infinity); none of them is a number any field of this API takes, PostgreSQL's JS
 and an error body holding one cannot be rendered. Every JSON body is therefore checked once,
 before FastAPI validates it: a body that is not UTF-8, a non-finite number or an integer beyond
 64 bits is a ``422 validation_error`` whose ``loc`` names the field (``["body", "shape",
-"height"]``). Each router is built with ``route_class=JSONRoute``.
+"height"]``). ``app.main``'s request middleware applies it to every route (the dashboard's
+JSON API too), except tus uploads, whose bodies are bytes streamed to disk.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Coroutine
 from typing import Any
 
-from fastapi import Request, Response
+from fastapi import Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.routing import APIRoute
 
 #: Integers a JSON body may hold: 64-bit signed (every integer field has a smaller range).
 MAX_JSON_INT = 2**63 - 1
 
 
-def _is_json(request: Request) -> bool:
+def is_json(request: Request) -> bool:
     """Whether FastAPI will parse this body as JSON (no content type, or ``*/json``, ``+json``)."""
     content_type = request.headers.get("content-type")
     if not content_type:
@@ -37,8 +36,9 @@ def _error(loc: list[str | int], msg: str, kind: str) -> RequestValidationError:
     return RequestValidationError([{"loc": ("body", *loc), "msg": msg, "type": kind}])
 
 
-def _first_bad_number(value: Any) -> tuple[list[str | int], str] | None:
-    """The path of the first non-finite float or out-of-range integer in ``value`` and why."""
+def _first_bad_number(value: Any) -> tuple[list[str | int], str, str] | None:
+    """The path of the first non-finite float or out-of-range integer in ``value``, why, and
+    the error type."""
     stack: list[tuple[list[str | int], Any]] = [([], value)]
     while stack:
         path, item = stack.pop()
@@ -47,10 +47,11 @@ def _first_bad_number(value: Any) -> tuple[list[str | int], str] | None:
         elif isinstance(item, list):
             stack.extend((path + [i], v) for i, v in reversed(list(enumerate(item))))
         elif isinstance(item, float) and not math.isfinite(item):
-            return path, "must be a finite number (NaN, Infinity and values beyond 1e308 are " \
-                "refused)"
+            return (path, "must be a finite number (NaN, Infinity and values beyond 1e308 are "
+                    "refused)", "finite_number")
         elif isinstance(item, int) and not isinstance(item, bool) and abs(item) > MAX_JSON_INT:
-            return path, f"integer out of range (at most {MAX_JSON_INT} in magnitude)"
+            return (path, f"integer out of range (at most {MAX_JSON_INT} in magnitude)",
+                    "int_out_of_range")
     return None
 
 
@@ -77,23 +78,4 @@ def check_json_body(body: bytes) -> None:
                      "int_out_of_range") from None
     bad = _first_bad_number(value)
     if bad is not None:
-        path, msg = bad
-        raise _error(path, msg, "finite_number")
-
-
-class JSONRoute(APIRoute):
-    """An API route whose JSON body passes :func:`check_json_body` before validation."""
-
-    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
-        handler = super().get_route_handler()
-        if self.body_field is None:
-            return handler
-
-        async def checked(request: Request) -> Response:
-            if _is_json(request):
-                body = await request.body()  # cached on the request: FastAPI reads it again
-                if body:
-                    check_json_body(body)
-            return await handler(request)
-
-        return checked
+        raise _error(*bad)

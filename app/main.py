@@ -17,6 +17,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from app import dashboard, metrics
 from app.api import datasets, jobs, models, ops, studios, uploads
 from app.errors import AppError, error_body
+from app.jsonbody import check_json_body, is_json
 from app.logs import configure_logging, request_id_var
 from app.runtime import Runtime, get_runtime
 
@@ -49,10 +50,13 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
         start = time.perf_counter()
         status = 500
         try:
-            if request.method == "OPTIONS" and not request.url.path.startswith("/v1/uploads") \
+            tus = request.url.path.startswith("/v1/uploads")
+            if request.method == "OPTIONS" and not tus \
                     and (methods := allowed_methods(request)):
                 # every API path answers OPTIONS with what it allows (tus has its own OPTIONS)
                 response = Response(status_code=204, headers={"Allow": ", ".join(methods)})
+            elif (refused := None if tus else await _refused_json(request)) is not None:
+                response = refused
             else:
                 response = await call_next(request)
             status = response.status_code
@@ -76,6 +80,31 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
     return app
 
 
+async def _refused_json(request: Request) -> Response | None:
+    """The 422 for a JSON body that breaks :func:`app.jsonbody.check_json_body`, or None.
+
+    The body read here is cached for the endpoint (Starlette replays it downstream).
+    """
+    if request.method not in ("POST", "PUT", "PATCH", "DELETE") or not is_json(request):
+        return None
+    body = await request.body()
+    if not body:
+        return None
+    try:
+        check_json_body(body)
+    except RequestValidationError as exc:
+        return validation_response(exc)
+    return None
+
+
+def validation_response(exc: RequestValidationError) -> JSONResponse:
+    detail = [
+        {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
+        for e in exc.errors()
+    ]
+    return JSONResponse(error_body("validation_error", detail), status_code=422)
+
+
 def allowed_methods(request: Request) -> list[str]:
     """The methods the request's path answers (``Allow``), from the API's OpenAPI paths; empty
     for a path the API does not have."""
@@ -84,13 +113,13 @@ def allowed_methods(request: Request) -> list[str]:
     if table is None:
         table = []
         for template, item in request.app.openapi()["paths"].items():
-            pattern = re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template))
+            regex = re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template))
             methods = {m.upper() for m in item if m in _HTTP_METHODS}
-            table.append((re.compile(f"^{pattern}$"), methods | {"OPTIONS"}))
+            table.append((re.compile(f"^{regex}$"), methods | {"OPTIONS"}))
         request.app.state.allowed_methods = table
     allowed: set[str] = set()
-    for pattern, methods in table:
-        if pattern.match(request.url.path):
+    for compiled, methods in table:
+        if compiled.match(request.url.path):
             allowed |= methods
     return sorted(allowed)
 
@@ -106,11 +135,7 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
-        detail = [
-            {"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")}
-            for e in exc.errors()
-        ]
-        return JSONResponse(error_body("validation_error", detail), status_code=422)
+        return validation_response(exc)
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(_request: Request, exc: StarletteHTTPException) -> JSONResponse:

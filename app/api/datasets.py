@@ -4,7 +4,6 @@ from fastapi import APIRouter, Response, status
 
 from app.api.deps import CurrentPrincipal, QueueDep, RuntimeDep, SessionDep, SettingsDep
 from app.errors import InvalidData
-from app.jsonbody import JSONRoute
 from app.models import Dataset, Job
 from app.schemas import (
     BundleAdd,
@@ -20,7 +19,7 @@ from app.schemas import (
 )
 from app.services import datasets, jobs, simulation
 
-router = APIRouter(tags=["datasets"], route_class=JSONRoute)
+router = APIRouter(tags=["datasets"])
 
 #: Ingest requests reading at most this many bytes wait for the job and answer with its outcome.
 SYNC_INGEST_MAX_BYTES = 256 * 1024 * 1024

@@ -9,7 +9,6 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import CurrentPrincipal, QueueDep, RuntimeDep, SessionDep
-from app.jsonbody import JSONRoute
 from app.repositories.scope import SYSTEM as _SYSTEM
 from app.runtime import Runtime
 from app.schemas import (
@@ -22,7 +21,7 @@ from app.schemas import (
 )
 from app.services import jobs
 
-router = APIRouter(tags=["jobs"], route_class=JSONRoute)
+router = APIRouter(tags=["jobs"])
 
 #: Largest paging offset: far beyond any studio's job count, well inside a 64-bit integer.
 MAX_OFFSET = 10**9

@@ -12,7 +12,6 @@ from app.api.deps import (
     StoreDep,
 )
 from app.errors import InvalidData
-from app.jsonbody import JSONRoute
 from app.models import ClothingModelRecord, ModelVersion, SynthesisResultRecord
 from app.schemas import (
     AliasRead,
@@ -29,7 +28,7 @@ from app.schemas import (
 from app.services import jobs, results, synthesis, training
 from models_store import ModelStore
 
-router = APIRouter(tags=["models"], route_class=JSONRoute)
+router = APIRouter(tags=["models"])
 
 
 def _model(session: SessionDep, store: ModelStore, record: ClothingModelRecord) -> ModelRead:

@@ -11,11 +11,10 @@ from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from app.api.deps import RuntimeDep, request_token
 from app.errors import Forbidden
-from app.jsonbody import JSONRoute
 from app.schemas import HealthRead
 from app.services import auth, health
 
-router = APIRouter(tags=["operations"], route_class=JSONRoute)
+router = APIRouter(tags=["operations"])
 
 
 @router.get("/healthz", response_model=HealthRead)

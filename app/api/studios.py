@@ -3,11 +3,10 @@ from __future__ import annotations
 from fastapi import APIRouter, status
 
 from app.api.deps import CurrentAdmin, CurrentPrincipal, SessionDep, SettingsDep
-from app.jsonbody import JSONRoute
 from app.schemas import KeyCreate, KeyCreated, KeyRead, StudioCreate, StudioRead, WhoAmI
 from app.services import auth
 
-router = APIRouter(tags=["studios"], route_class=JSONRoute)
+router = APIRouter(tags=["studios"])
 
 
 @router.get("/v1/me", response_model=WhoAmI)
