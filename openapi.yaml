@@ -55,11 +55,14 @@ components:
           type: string
         expected_current:
           anyOf:
-          - type: integer
+          - maximum: 1000000000.0
+            minimum: 1.0
+            type: integer
           - type: 'null'
           description: 'the version the alias points at now (null: unset); 409 if not'
           title: Expected Current
         version:
+          maximum: 1000000000.0
           minimum: 1.0
           title: Version
           type: integer
@@ -88,6 +91,7 @@ components:
       additionalProperties: false
       properties:
         version:
+          maximum: 1000000000.0
           minimum: 1.0
           title: Version
           type: integer
@@ -621,21 +625,36 @@ components:
           title: Fps
           type: number
         pose:
-          description: (T, J, 3) joint rotation vectors
+          description: (T, J, 3) joint rotation vectors, radians, each component within +-100; the same
+            J on every frame; T at most 108000
           items:
             items:
               items:
+                maximum: 100.0
+                minimum: -100.0
                 type: number
+              maxItems: 3
+              minItems: 3
               type: array
+            maxItems: 512
+            minItems: 1
             type: array
+          maxItems: 108000
+          minItems: 1
           title: Pose
           type: array
         translation:
-          description: (T, 3) root translation, metres
+          description: (T, 3) root translation, metres, each within +-10000
           items:
             items:
+              maximum: 10000.0
+              minimum: -10000.0
               type: number
+            maxItems: 3
+            minItems: 3
             type: array
+          maxItems: 108000
+          minItems: 1
           title: Translation
           type: array
       required:
@@ -754,11 +773,17 @@ components:
         parameters:
           additionalProperties:
             anyOf:
-            - type: number
+            - maximum: 1000000.0
+              minimum: -1000000.0
+              type: number
             - items:
+                maximum: 1000000.0
+                minimum: -1000000.0
                 type: number
+              maxItems: 64
               type: array
-          description: per-sequence semantic parameters (material, fit...)
+          description: 'per-sequence semantic parameters (material, fit...): numbers in [-1e6, 1e6] or
+            lists of at most 64 of them'
           title: Parameters
           type: object
         rest_mesh_upload_id:
@@ -768,8 +793,10 @@ components:
           description: rest mesh for PC2 caches
           title: Rest Mesh Upload Id
         units:
-          default: m
-          description: '''auto'': detected from the person''s size (logged)'
+          default: auto
+          description: 'length unit of the clothing file; ''auto'' (the default) detects it: from the
+            person''s size for a raw capture, from the clothing''s size on its body otherwise (logged).
+            A declared unit the data contradict is refused'
           enum:
           - auto
           - m
@@ -778,8 +805,10 @@ components:
           title: Units
           type: string
         up_axis:
-          default: z
-          description: '''auto'': the person''s longest extent (logged)'
+          default: auto
+          description: 'up axis of the clothing file; ''auto'' (the default) detects it: the person''s
+            longest extent for a raw capture, the orientation that puts the clothing on its body otherwise
+            (logged). A declared axis the data contradict is refused'
           enum:
           - auto
           - y
@@ -937,8 +966,10 @@ components:
           type: integer
         shape:
           additionalProperties:
+            maximum: 1.0
+            minimum: 0.0
             type: number
-          description: Anny phenotypes in [0, 1] (checked by the job)
+          description: Anny phenotypes, each in [0, 1] (names checked by the job)
           title: Shape
           type: object
         sizes:
@@ -1032,22 +1063,153 @@ components:
         parameters:
           additionalProperties:
             anyOf:
-            - type: number
+            - maximum: 1000000.0
+              minimum: -1000000.0
+              type: number
             - items:
+                maximum: 1000000.0
+                minimum: -1000000.0
                 type: number
+              maxItems: 64
               type: array
-          description: semantic parameters by the names used in training
+          description: semantic parameters by the names used in training (numbers in [-1e6, 1e6] or lists
+            of at most 64)
           title: Parameters
           type: object
         shape:
           additionalProperties:
+            maximum: 1.0
+            minimum: 0.0
             type: number
-          description: body shape (phenotypes)
+          description: body shape (phenotypes, each in [0, 1])
           title: Shape
           type: object
       required:
       - motion
       title: SynthesisCreate
+      type: object
+    TrainingConfigIn:
+      additionalProperties: false
+      description: Training options (clothlayer ``TrainingConfig``); a missing one keeps its default.
+      properties:
+        feature_smoothing:
+          anyOf:
+          - maximum: 31.0
+            minimum: 1.0
+            type: integer
+          - type: 'null'
+          description: 'frames of the motion features'' moving average (1-31, 1: off)'
+          title: Feature Smoothing
+        hidden_units:
+          anyOf:
+          - items:
+              maximum: 4096.0
+              minimum: 1.0
+              type: integer
+            maxItems: 8
+            minItems: 1
+            type: array
+          - type: 'null'
+          description: hidden layer sizes (1-8 layers of 1-4096 units)
+          title: Hidden Units
+        max_iterations:
+          anyOf:
+          - maximum: 100000.0
+            minimum: 1.0
+            type: integer
+          - type: 'null'
+          description: L-BFGS iteration cap (1-100000)
+          title: Max Iterations
+        n_components:
+          anyOf:
+          - maximum: 10000.0
+            minimum: 1.0
+            type: integer
+          - type: 'null'
+          description: 'PCA components (1-10000; null: all; default 40)'
+          title: N Components
+        n_fuzzy:
+          anyOf:
+          - maximum: 32.0
+            minimum: 1.0
+            type: integer
+          - type: 'null'
+          description: body vertices per clothing vertex (1-32)
+          title: N Fuzzy
+        noise_copies:
+          anyOf:
+          - maximum: 64.0
+            minimum: 0.0
+            type: integer
+          - type: 'null'
+          description: noisy replicas of each frame (0-64)
+          title: Noise Copies
+        parameter_noise:
+          anyOf:
+          - maximum: 10.0
+            minimum: 0.0
+            type: number
+          - type: 'null'
+          description: noise on per-sequence parameters, in units of their spread (0-10)
+          title: Parameter Noise
+        reduce_parameters:
+          anyOf:
+          - additionalProperties:
+              maximum: 64.0
+              minimum: 1.0
+              type: integer
+            type: object
+          - type: 'null'
+          description: 'vector parameters reduced by PCA first: name -> components (1-64)'
+          title: Reduce Parameters
+        reference_frame:
+          anyOf:
+          - maximum: 1000000.0
+            minimum: 0.0
+            type: integer
+          - type: 'null'
+          description: its frame (0-1000000)
+          title: Reference Frame
+        reference_sequence:
+          anyOf:
+          - maxLength: 128
+            type: string
+          - type: 'null'
+          description: sequence used for the association
+          title: Reference Sequence
+        seed:
+          anyOf:
+          - maximum: 4294967295.0
+            minimum: 0.0
+            type: integer
+          - type: 'null'
+          description: random seed (0-4294967295)
+          title: Seed
+        target_error_mm:
+          anyOf:
+          - exclusiveMinimum: 0.0
+            maximum: 1000.0
+            type: number
+          - type: 'null'
+          description: 'instead of n_components: the fewest components under this training error, mm (0-1000)'
+          title: Target Error Mm
+        test_fraction:
+          anyOf:
+          - exclusiveMaximum: 1.0
+            minimum: 0.0
+            type: number
+          - type: 'null'
+          description: share of each sequence's frames held out ([0, 1))
+          title: Test Fraction
+        validation_fraction:
+          anyOf:
+          - exclusiveMaximum: 1.0
+            minimum: 0.0
+            type: number
+          - type: 'null'
+          description: share of training frames for early stopping ([0, 1))
+          title: Validation Fraction
+      title: TrainingConfigIn
       type: object
     UploadRead:
       properties:
@@ -1100,10 +1262,8 @@ components:
       additionalProperties: false
       properties:
         config:
-          additionalProperties: true
+          $ref: '#/components/schemas/TrainingConfigIn'
           description: training options (clothlayer TrainingConfig)
-          title: Config
-          type: object
         dataset_id:
           title: Dataset Id
           type: string
@@ -1186,7 +1346,8 @@ components:
           type: number
         start_frame:
           anyOf:
-          - minimum: 0.0
+          - maximum: 1000000.0
+            minimum: 0.0
             type: integer
           - type: 'null'
           description: 'BVH only: first frame of the window, at fps (default 0)'
@@ -1591,12 +1752,28 @@ paths:
       - operations
   /metrics:
     get:
+      description: 'Prometheus metrics, behind a bearer token: ``CLOTHLAYER_METRICS_TOKEN`` or an admin
+        key
+
+        (they count every studio''s jobs, so a member key is refused).'
       operationId: metrics_metrics_get
       responses:
         '200':
           content:
             text/plain: {}
           description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'no metrics token or admin key (codes: unauthorized)'
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a member key (metrics span every studio) (codes: forbidden)'
         '404':
           content:
             application/json:
@@ -1722,6 +1899,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a dataset of that name exists (codes: conflict)'
         '422':
           content:
             application/json:
@@ -1766,6 +1949,18 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'an upload named in the request is not complete (codes: conflict)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'an upload named in the request has expired (codes: gone)'
         '422':
           content:
             application/json:
@@ -1866,6 +2061,18 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'an upload named in the request is not complete (codes: conflict)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'an upload named in the request has expired (codes: gone)'
         '422':
           content:
             application/json:
@@ -1922,6 +2129,18 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'sequence names already used, or an upload is not complete (codes: conflict)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'an upload named in the request has expired (codes: gone)'
         '422':
           content:
             application/json:
@@ -1946,7 +2165,13 @@ paths:
         required: false
         schema:
           anyOf:
-          - type: string
+          - enum:
+            - queued
+            - running
+            - succeeded
+            - failed
+            - cancelled
+            type: string
           - type: 'null'
           title: State
       - in: query
@@ -1954,23 +2179,29 @@ paths:
         required: false
         schema:
           anyOf:
-          - type: string
+          - maxLength: 64
+            type: string
           - type: 'null'
           title: Kind
-      - in: query
+      - description: jobs per page (1-1000)
+        in: query
         name: limit
         required: false
         schema:
           default: 100
+          description: jobs per page (1-1000)
           maximum: 1000
           minimum: 1
           title: Limit
           type: integer
-      - in: query
+      - description: jobs skipped (0-1000000000)
+        in: query
         name: offset
         required: false
         schema:
           default: 0
+          description: jobs skipped (0-1000000000)
+          maximum: 1000000000
           minimum: 0
           title: Offset
           type: integer
@@ -2124,6 +2355,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the job has already finished (codes: conflict)'
         '422':
           content:
             application/json:
@@ -2305,6 +2542,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a key cannot revoke itself (codes: conflict)'
         '422':
           content:
             application/json:
@@ -2623,6 +2866,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the dataset has no ingested sequence (codes: conflict)'
         '422':
           content:
             application/json:
@@ -2736,6 +2985,19 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the BVH upload is not complete, or the sequence has no canonical arrays (codes:
+            conflict)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'an upload named in the request has expired (codes: gone)'
         '422':
           content:
             application/json:
@@ -2906,12 +3168,24 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a member key (studios are created by admins) (codes: forbidden)'
         '404':
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '409':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a studio of that name exists (codes: conflict)'
         '422':
           content:
             application/json:
@@ -3000,6 +3274,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '403':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a member key asking for an admin key (codes: forbidden)'
         '404':
           content:
             application/json:
@@ -3065,9 +3345,51 @@ paths:
       - uploads
     post:
       operationId: tus_create_v1_uploads_post
+      parameters:
+      - description: the tus version
+        in: header
+        name: Tus-Resumable
+        required: true
+        schema:
+          enum:
+          - 1.0.0
+          type: string
+      - description: the upload's size in bytes
+        in: header
+        name: Upload-Length
+        required: true
+        schema:
+          minimum: 0
+          type: integer
+      - description: 'tus metadata: ''key base64,key2 base64'' (filename...)'
+        in: header
+        name: Upload-Metadata
+        required: false
+        schema:
+          type: string
+      - description: 'creation-with-upload: ''sha256 <base64 digest>'' of the body'
+        in: header
+        name: Upload-Checksum
+        required: false
+        schema:
+          type: string
+      requestBody:
+        content:
+          application/offset+octet-stream:
+            schema:
+              format: binary
+              type: string
+        required: false
       responses:
         '201':
           description: created; Location names the upload
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a tus header is malformed (Upload-Length, Upload-Offset, Upload-Metadata, Upload-Checksum)
+            (codes: bad_request, invalid_upload)'
         '401':
           content:
             application/json:
@@ -3080,6 +3402,19 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '412':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Tus-Resumable: 1.0.0 missing or another version (codes: precondition_failed)'
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Upload-Length over Tus-Max-Size, or a creation-with-upload body longer than Upload-Length
+            (codes: payload_too_large)'
         '422':
           content:
             application/json:
@@ -3087,6 +3422,12 @@ paths:
                 $ref: '#/components/schemas/Error'
           description: 'invalid request body or data (validation_error, invalid_request, invalid_data)
             (codes: invalid_data, invalid_request, validation_error)'
+        '460':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'creation-with-upload: the body does not match Upload-Checksum (codes: checksum_mismatch)'
         '500':
           content:
             application/json:
@@ -3106,9 +3447,24 @@ paths:
         schema:
           title: Upload Id
           type: string
+      - description: the tus version
+        in: header
+        name: Tus-Resumable
+        required: true
+        schema:
+          enum:
+          - 1.0.0
+          type: string
       responses:
         '204':
           description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a tus header is malformed (Upload-Length, Upload-Offset, Upload-Metadata, Upload-Checksum)
+            (codes: bad_request, invalid_upload)'
         '401':
           content:
             application/json:
@@ -3121,6 +3477,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '412':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Tus-Resumable: 1.0.0 missing or another version (codes: precondition_failed)'
         '422':
           content:
             application/json:
@@ -3165,6 +3527,12 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the upload has expired (codes: gone)'
         '422':
           content:
             application/json:
@@ -3189,9 +3557,24 @@ paths:
         schema:
           title: Upload Id
           type: string
+      - description: the tus version
+        in: header
+        name: Tus-Resumable
+        required: true
+        schema:
+          enum:
+          - 1.0.0
+          type: string
       responses:
         '200':
           description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a tus header is malformed (Upload-Length, Upload-Offset, Upload-Metadata, Upload-Checksum)
+            (codes: bad_request, invalid_upload)'
         '401':
           content:
             application/json:
@@ -3204,6 +3587,18 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the upload has expired (codes: gone)'
+        '412':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Tus-Resumable: 1.0.0 missing or another version (codes: precondition_failed)'
         '422':
           content:
             application/json:
@@ -3228,9 +3623,44 @@ paths:
         schema:
           title: Upload Id
           type: string
+      - description: the tus version
+        in: header
+        name: Tus-Resumable
+        required: true
+        schema:
+          enum:
+          - 1.0.0
+          type: string
+      - description: the offset this chunk starts at
+        in: header
+        name: Upload-Offset
+        required: true
+        schema:
+          minimum: 0
+          type: integer
+      - description: '''sha256 <base64 digest>'' of this chunk'
+        in: header
+        name: Upload-Checksum
+        required: false
+        schema:
+          type: string
+      requestBody:
+        content:
+          application/offset+octet-stream:
+            schema:
+              format: binary
+              type: string
+        required: true
       responses:
         '204':
           description: Successful Response
+        '400':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'a tus header is malformed (Upload-Length, Upload-Offset, Upload-Metadata, Upload-Checksum)
+            (codes: bad_request, invalid_upload)'
         '401':
           content:
             application/json:
@@ -3249,6 +3679,30 @@ paths:
               schema:
                 $ref: '#/components/schemas/Error'
           description: 'Upload-Offset does not match (codes: conflict)'
+        '410':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the upload has expired (codes: gone)'
+        '412':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Tus-Resumable: 1.0.0 missing or another version (codes: precondition_failed)'
+        '413':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'the chunk goes past Upload-Length (codes: payload_too_large)'
+        '415':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Content-Type is not application/offset+octet-stream (codes: unsupported_media_type)'
         '422':
           content:
             application/json:

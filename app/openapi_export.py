@@ -22,6 +22,39 @@ ERROR_SCHEMA = {
                                   "field, value (or a list of problems)"},
     },
 }
+#: Statuses particular to some operations, by (method, path): each one documented where it occurs.
+_TUS = {"412": "Tus-Resumable: 1.0.0 missing or another version",
+        "400": "a tus header is malformed (Upload-Length, Upload-Offset, Upload-Metadata, "
+               "Upload-Checksum)"}
+_UPLOAD_IN = {"409": "an upload named in the request is not complete",
+              "410": "an upload named in the request has expired"}
+_PARTICULAR: dict[tuple[str, str], dict[str, str]] = {
+    ("post", "/v1/studios"): {"403": "a member key (studios are created by admins)",
+                              "409": "a studio of that name exists"},
+    ("post", "/v1/studios/{studio_id}/keys"): {"403": "a member key asking for an admin key"},
+    ("delete", "/v1/keys/{key_id}"): {"409": "a key cannot revoke itself"},
+    ("post", "/v1/datasets"): {"409": "a dataset of that name exists"},
+    ("post", "/v1/datasets/simulated"): {"409": "a dataset of that name exists", **_UPLOAD_IN},
+    ("post", "/v1/datasets/{dataset_id}/sequences"): {
+        "409": "sequence names already used, or an upload is not complete",
+        "410": _UPLOAD_IN["410"]},
+    ("post", "/v1/datasets/{dataset_id}/bundle"): _UPLOAD_IN,
+    ("post", "/v1/models/{name}/versions"): {"409": "the dataset has no ingested sequence"},
+    ("post", "/v1/models/{name}/versions/{ref}/synthesize"): {
+        "409": "the BVH upload is not complete, or the sequence has no canonical arrays",
+        "410": _UPLOAD_IN["410"]},
+    ("post", "/v1/jobs/{job_id}/cancel"): {"409": "the job has already finished"},
+    ("post", "/v1/uploads"): {**_TUS, "413": "Upload-Length over Tus-Max-Size, or a "
+                              "creation-with-upload body longer than Upload-Length",
+                              "460": "creation-with-upload: the body does not match "
+                              "Upload-Checksum"},
+    ("head", "/v1/uploads/{upload_id}"): {**_TUS, "410": "the upload has expired"},
+    ("patch", "/v1/uploads/{upload_id}"): {
+        **_TUS, "410": "the upload has expired", "413": "the chunk goes past Upload-Length",
+        "415": "Content-Type is not application/offset+octet-stream"},
+    ("delete", "/v1/uploads/{upload_id}"): _TUS,
+    ("get", "/v1/uploads/{upload_id}"): {"410": "the upload has expired"},
+}
 _COMMON = {
     "401": "missing, unknown or revoked API key",
     "404": "not found (also: belongs to another studio)",
@@ -45,8 +78,10 @@ def openapi_document() -> dict[str, Any]:
     schemas.pop("ValidationError", None)
     ref = {"$ref": "#/components/schemas/Error"}
     for path, item in doc["paths"].items():
-        for op in item.values():
+        for method, op in item.items():
             responses = op.setdefault("responses", {})
+            for status, text in _PARTICULAR.get((method, path), {}).items():
+                responses.setdefault(status, {"description": text})
             for status, text in _COMMON.items():
                 if status == "401" and path in ("/healthz", "/readyz", "/metrics"):
                     continue

@@ -11,12 +11,38 @@ from starlette.requests import ClientDisconnect
 
 from app.api.deps import CurrentPrincipal, SessionDep, SettingsDep
 from app.errors import AppError, InvalidUpload, PayloadTooLarge, PreconditionFailed
-from app.jsonbody import JSONRoute
 from app.schemas import UploadRead
 from app.services import uploads
 
-router = APIRouter(tags=["uploads"], route_class=JSONRoute)
+router = APIRouter(tags=["uploads"])
 _WRITE_SIZE = 1024 * 1024
+
+
+def _header(name: str, description: str, required: bool = True, **schema: object
+            ) -> dict[str, object]:
+    return {"name": name, "in": "header", "required": required, "description": description,
+            "schema": {"type": "string", **schema}}
+
+
+#: The tus request headers, documented for the contract (the endpoints read them themselves).
+TUS_RESUMABLE = _header("Tus-Resumable", "the tus version", enum=[uploads.TUS_VERSION])
+_LENGTH = {"type": "integer", "minimum": 0}
+_CHUNK_BODY = {"required": False, "content": {"application/offset+octet-stream": {
+    "schema": {"type": "string", "format": "binary"}}}}
+CREATE_EXTRA = {"parameters": [
+    TUS_RESUMABLE,
+    {**_header("Upload-Length", "the upload's size in bytes"), "schema": _LENGTH},
+    _header("Upload-Metadata", "tus metadata: 'key base64,key2 base64' (filename...)",
+            required=False),
+    _header("Upload-Checksum", "creation-with-upload: 'sha256 <base64 digest>' of the body",
+            required=False)],
+    "requestBody": _CHUNK_BODY}
+PATCH_EXTRA = {"parameters": [
+    TUS_RESUMABLE,
+    {**_header("Upload-Offset", "the offset this chunk starts at"), "schema": _LENGTH},
+    _header("Upload-Checksum", "'sha256 <base64 digest>' of this chunk", required=False)],
+    "requestBody": {**_CHUNK_BODY, "required": True}}
+TUS_ONLY = {"parameters": [TUS_RESUMABLE]}
 
 
 def tus_headers(settings: object | None = None) -> dict[str, str]:
@@ -54,7 +80,8 @@ def tus_options(settings: SettingsDep, upload_id: str | None = None) -> Response
 
 
 @router.post("/v1/uploads", status_code=201, response_class=Response,
-             responses={201: {"description": "created; Location names the upload"}})
+             responses={201: {"description": "created; Location names the upload"}},
+             openapi_extra=CREATE_EXTRA)
 async def tus_create(request: Request, session: SessionDep, settings: SettingsDep,
                      principal: CurrentPrincipal) -> Response:
     _require_tus(request)
@@ -94,7 +121,8 @@ def _discard(session: SessionDep, principal: CurrentPrincipal, settings: Setting
     session.commit()
 
 
-@router.head("/v1/uploads/{upload_id}", response_class=Response, name="tus_head")
+@router.head("/v1/uploads/{upload_id}", response_class=Response, name="tus_head",
+             openapi_extra=TUS_ONLY)
 def tus_head(upload_id: str, request: Request, session: SessionDep,
              principal: CurrentPrincipal) -> Response:
     _require_tus(request)
@@ -150,7 +178,8 @@ async def _receive(request: Request, session: SessionDep, settings: SettingsDep,
 
 @router.patch("/v1/uploads/{upload_id}", status_code=204, response_class=Response,
               responses={409: {"description": "Upload-Offset does not match"},
-                         460: {"description": "checksum mismatch; the chunk was discarded"}})
+                         460: {"description": "checksum mismatch; the chunk was discarded"}},
+              openapi_extra=PATCH_EXTRA)
 async def tus_patch(upload_id: str, request: Request, session: SessionDep,
                     settings: SettingsDep, principal: CurrentPrincipal) -> Response:
     _require_tus(request)
@@ -162,7 +191,8 @@ async def tus_patch(upload_id: str, request: Request, session: SessionDep,
     return Response(status_code=204, headers=headers)
 
 
-@router.delete("/v1/uploads/{upload_id}", status_code=204, response_class=Response)
+@router.delete("/v1/uploads/{upload_id}", status_code=204, response_class=Response,
+               openapi_extra=TUS_ONLY)
 def tus_delete(upload_id: str, request: Request, session: SessionDep, settings: SettingsDep,
                principal: CurrentPrincipal) -> Response:
     _require_tus(request)
