@@ -1,0 +1,104 @@
+"""Schemathesis over the committed ``openapi.yaml`` against the service, with a member key (issue
+19): a bounded, reproducible run (hypothesis derandomized, a few positive and negative examples
+per operation) asserting no 5xx, no status code the contract does not list for the operation and
+no response that breaks its documented schema or content type.
+
+The member key's studio holds a dataset, so that generated requests also reach past the 404s.
+A key revoking itself is refused (409), so the run keeps its key to the end; the test checks it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import requests
+import schemathesis
+from hypothesis import HealthCheck, Phase, given, settings
+from schemathesis.checks import not_a_server_error
+from schemathesis.core.result import Ok
+from schemathesis.generation import GenerationMode
+from schemathesis.specs.openapi.checks import (
+    content_type_conformance,
+    response_schema_conformance,
+    status_code_conformance,
+)
+from service_env import ServiceEnv, service_env
+
+ROOT = Path(__file__).resolve().parents[2]
+# tus chunks are raw bytes, sent as application/octet-stream would be
+schemathesis.serializer.alias("application/offset+octet-stream", "application/octet-stream")
+#: Examples per operation and generation mode (positive: valid per the contract; negative:
+#: invalid). 5 x 2 x 44 operations take some 25 s; 12 took 51 s, also without failure.
+EXAMPLES = 5
+CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance,
+          response_schema_conformance]
+#: Operations left out: the event stream stays open until its job ends (the flow tests read
+#: it).
+SKIP = {("GET", "/v1/jobs/{job_id}/events")}
+
+
+@pytest.fixture(scope="module")
+def senv(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceEnv]:
+    with service_env("sqlite", tmp_path_factory.mktemp("schemathesis")) as env:
+        yield env
+
+
+def test_schemathesis_finds_no_5xx_nor_contract_breaks(senv: ServiceEnv) -> None:
+    key = senv.new_studio("fuzzed")
+    headers = {"Authorization": f"Bearer {key}"}
+    with senv.client(key) as c:
+        assert c.post("/v1/datasets", json={"name": "fuzz"}).status_code == 201
+        me = c.get("/v1/me").json()
+    schema = schemathesis.openapi.from_path(ROOT / "openapi.yaml")
+    operations = []
+    for result in schema.get_all_operations():
+        assert isinstance(result, Ok), result  # the committed contract is a valid schema
+        if (result.ok().method.upper(), result.ok().path) not in SKIP:
+            operations.append(result.ok())
+    failures: list[str] = []
+    cases = 0
+    start = time.monotonic()
+    session = requests.Session()
+    for op in operations:
+        for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
+            ran, failed = _fuzz(op, mode, senv.url, headers, session)
+            cases += ran
+            failures += failed
+    elapsed = time.monotonic() - start
+    print(f"schemathesis: {len(operations)} operations, {cases} cases, {len(failures)} "
+          f"failures, {elapsed:.1f} s")
+    assert cases >= len(operations) * 2, cases
+    assert not failures, "\n".join(failures)
+    with senv.client(key) as c:  # the member key survived the run
+        assert c.get("/v1/me").json() == me
+
+
+def _fuzz(op: Any, mode: GenerationMode, url: str, headers: dict[str, str],
+          session: requests.Session) -> tuple[int, list[str]]:
+    """Run EXAMPLES generated cases of one operation; the number run and every failure."""
+    where = f"{op.method.upper()} {op.path} ({mode.value})"
+    seen: list[Any] = []
+    failures: list[str] = []
+
+    @settings(max_examples=EXAMPLES, derandomize=True, database=None, deadline=None,
+              phases=[Phase.generate], suppress_health_check=list(HealthCheck))
+    @given(case=op.as_strategy(generation_mode=mode))
+    def run(case: Any) -> None:
+        seen.append(case)
+        response = case.call(base_url=url, headers=headers, session=session, timeout=30)
+        try:
+            case.validate_response(response, checks=CHECKS)
+        except (Exception, BaseExceptionGroup) as exc:  # reported together by the test
+            failures.append(f"{where}: {response.status_code} {type(exc).__name__}: "
+                            f"{str(exc)[:600]}\n    {case.as_curl_command()[:600]}")
+
+    try:
+        run()
+    except Exception as exc:  # generation could not satisfy the schema
+        if "Unsatisfiable" not in type(exc).__name__:
+            failures.append(f"{where}: {type(exc).__name__}: {str(exc)[:300]}")
+    return len(seen), failures
