@@ -89,7 +89,8 @@ def add_simulate_command(subparsers: Any) -> None:
     sim.add_argument("--shape", action="append", default=[], metavar="NAME=VALUE",
                      help="Anny phenotype in [0, 1] (repeatable)")
     sim.add_argument("--frames", type=int, default=60,
-                     help="frames of each motion (a walk's length, a clip's cap; default 60)")
+                     help="frames of each motion: a walk's length, a clip's cap; 0 keeps every "
+                          "clip or window whole (only with --bvh and no --walk); default 60")
     sim.add_argument("--fps", type=float, default=30.0,
                      help="frame rate every motion is resampled to (default 30)")
     sim.add_argument("--speed", type=float, default=1.0,
@@ -225,7 +226,8 @@ def _clip_motions(spec: str, body: Any, fps: float, n_frames: int, units: str,
     window = replace(window, translation=window.translation - np.append(
         window.translation[0, :2], 0.0))  # each window starts at the horizontal origin
     motion = resample_motion(window, fps)
-    pose, translation = motion.pose[:n_frames], motion.translation[:n_frames]
+    cap = n_frames or motion.n_frames
+    pose, translation = motion.pose[:cap], motion.translation[:cap]
     name = path.stem + (f"_f{a}-{b}" if start or end else "")
     info = {"source": str(path), "window_frames": [a, b], "source_fps": round(src_fps, 4),
             "dropped_rest_frame": bool(raw.dropped_frames), "units": raw.source_units,
@@ -267,9 +269,9 @@ def _run(args: argparse.Namespace) -> int:
     body = load_body_model(f"anny:{args.topology}")
     body.shape_vector(shape)  # refuses unknown names and values outside [0, 1]
     fps = args.fps
-    if args.frames < 2:
-        raise ValidationError("a motion needs at least 2 frames", field="frames",
-                              value=args.frames)
+    if args.frames < 2 and not (args.frames == 0 and args.bvh and not args.walk):
+        raise ValidationError("a motion needs at least 2 frames (0, whole clips, only with "
+                              "--bvh and no --walk)", field="frames", value=args.frames)
     # mocap is 60-120 fps: simulated and recorded at --fps (30 by default), the models' rate
     motions: list[tuple[str, Any, Any, dict[str, Any]]] = []
     for spec in args.bvh:

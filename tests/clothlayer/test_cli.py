@@ -132,3 +132,10 @@ def test_simulate_clip_list_windows_mirror_and_walks(tmp_path: Path, capsys) -> 
                  *common]) == 2
     err = capsys.readouterr().err
     assert "50-90" in err and "0-61" in err
+    # --frames 0: the window whole (file frames 55-61 are motion frames 54-60)
+    assert main(["simulate", str(tmp_path / "whole.zip"), "--bvh", f"{clip}:55-",
+                 *common, "--frames", "0"]) == 0
+    assert read_bundle(tmp_path / "whole.zip").sequences[0].clothing.n_frames == 6
+    assert main(["simulate", str(tmp_path / "no.zip"), "--walk", "1", *common,
+                 "--frames", "0"]) == 2
+    assert "frames" in capsys.readouterr().err
