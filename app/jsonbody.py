@@ -3,7 +3,8 @@
 Python's ``json`` accepts ``NaN``, ``Infinity`` and ``-Infinity`` (and turns ``1e400`` into
 infinity); none of them is a number any field of this API takes, PostgreSQL's JSON refuses them
 and an error body holding one cannot be rendered. Every JSON body is therefore checked once,
-before FastAPI validates it: a body that is not UTF-8, a non-finite number or an integer beyond
+before FastAPI validates it: a body that is not UTF-8, a string that is not Unicode (JSON's
+``\\ud800`` escapes; PostgreSQL cannot store them), a non-finite number or an integer beyond
 64 bits is a ``422 validation_error`` whose ``loc`` names the field (``["body", "shape",
 "height"]``). ``app.main``'s request middleware applies it to every route (the dashboard's
 JSON API too), except tus uploads, whose bodies are bytes streamed to disk.
@@ -36,14 +37,22 @@ def _error(loc: list[str | int], msg: str, kind: str) -> RequestValidationError:
     return RequestValidationError([{"loc": ("body", *loc), "msg": msg, "type": kind}])
 
 
-def _first_bad_number(value: Any) -> tuple[list[str | int], str, str] | None:
-    """The path of the first non-finite float or out-of-range integer in ``value``, why, and
-    the error type."""
+def _first_bad_value(value: Any) -> tuple[list[str | int], str, str] | None:
+    """The path of the first non-finite float, out-of-range integer or string that is not
+    Unicode (a lone surrogate escape such as ``"\\ud800"``) in ``value``, why, and the error
+    type."""
     stack: list[tuple[list[str | int], Any]] = [([], value)]
     while stack:
         path, item = stack.pop()
         if isinstance(item, dict):
+            for k in item:
+                if not _unicode(k):
+                    return path + [k.encode("utf-8", "backslashreplace").decode()], \
+                        "the key is not valid Unicode (a lone surrogate)", "string_unicode"
             stack.extend((path + [k], v) for k, v in reversed(list(item.items())))
+        elif isinstance(item, str) and not _unicode(item):
+            return (path, "not valid Unicode (a lone surrogate escape such as \\ud800)",
+                    "string_unicode")
         elif isinstance(item, list):
             stack.extend((path + [i], v) for i, v in reversed(list(enumerate(item))))
         elif isinstance(item, float) and not math.isfinite(item):
@@ -53,6 +62,14 @@ def _first_bad_number(value: Any) -> tuple[list[str | int], str, str] | None:
             return (path, f"integer out of range (at most {MAX_JSON_INT} in magnitude)",
                     "int_out_of_range")
     return None
+
+
+def _unicode(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
 
 
 def check_json_body(body: bytes) -> None:
@@ -76,6 +93,6 @@ def check_json_body(body: bytes) -> None:
             return
         raise _error([], "an integer in the body has too many digits",
                      "int_out_of_range") from None
-    bad = _first_bad_number(value)
+    bad = _first_bad_value(value)
     if bad is not None:
         raise _error(*bad)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$"
 
@@ -417,6 +417,16 @@ class MotionArrays(Strict):
                 raise ValueError(f"frame {t} has {len(frame)} joints, frame 0 has {joints}: "
                                  "pose must be (T, J, 3)")
         return pose
+
+    @field_validator("translation")
+    @classmethod
+    def _same_frames(cls, translation: list[list[float]], info: ValidationInfo
+                     ) -> list[list[float]]:
+        pose = info.data.get("pose")
+        if pose is not None and len(pose) != len(translation):
+            raise ValueError(f"translation has {len(translation)} frames but pose has "
+                             f"{len(pose)}")
+        return translation
 
 
 class MotionInput(Strict):

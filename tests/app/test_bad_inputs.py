@@ -381,6 +381,9 @@ CASES: list[Case] = [
     Case("dataset-description-nan", raw("POST", "/v1/datasets",
                                         b'{"name": "x", "description": NaN}'), 422,
          ("description", "finite")),
+    Case("dataset-description-lone-surrogate", raw("POST", "/v1/datasets",
+                                                   b'{"name": "x", "description": "a\\ud800"}'),
+         422, ("description", "Unicode")),
     Case("dataset-duplicate-name", post("/v1/datasets", {"name": "target"}), 409, ("target",)),
     Case("dataset-foreign-id", get("/v1/datasets/{other_dataset}"), 404, ("{other_dataset}",)),
     Case("dataset-body-not-utf8", raw("POST", "/v1/datasets", b'{"name": "caf\xe9"}'), 422,
@@ -508,6 +511,9 @@ CASES: list[Case] = [
     Case("synth-pose-1e300", post(SYNTH, pose([[[1e300, 0, 0]], [[0, 0, 0]]])), 422, ("pose",)),
     Case("synth-translation-huge", post(SYNTH, {"motion": {"arrays": {
         "pose": [[[0, 0, 0]]], "translation": [[1e9, 0, 0]]}}}), 422, ("translation",)),
+    Case("synth-pose-translation-frames-differ", post(SYNTH, {"motion": {"arrays": {
+        "pose": [[[0, 0, 0]]] * 3, "translation": [[0, 0, 0]] * 2}}}), 422,
+        ("translation", "3")),
     Case("synth-pose-strings", post(SYNTH, pose([[["a", "b", "c"]]])), 422, ("pose",)),
     Case("synth-shape-out-of-range", post(SYNTH, synth(shape={"height": 5.0})), 422,
          ("height",)),
