@@ -3,11 +3,12 @@
 Python's ``json`` accepts ``NaN``, ``Infinity`` and ``-Infinity`` (and turns ``1e400`` into
 infinity); none of them is a number any field of this API takes, PostgreSQL's JSON refuses them
 and an error body holding one cannot be rendered. Every JSON body is therefore checked once,
-before FastAPI validates it: a body that is not UTF-8, a string that is not Unicode (JSON's
-``\\ud800`` escapes; PostgreSQL cannot store them), a non-finite number or an integer beyond
-64 bits is a ``422 validation_error`` whose ``loc`` names the field (``["body", "shape",
-"height"]``). ``app.main``'s request middleware applies it to every route (the dashboard's
-JSON API too), except tus uploads, whose bodies are bytes streamed to disk.
+before FastAPI validates it: a body that is not UTF-8, a string that is not Unicode text
+(JSON's ``\\ud800`` or ``\\u0000`` escapes; PostgreSQL cannot store them), a non-finite
+number or an integer beyond 64 bits is a ``422 validation_error`` whose ``loc`` names the
+field (``["body", "shape", "height"]``); query parameters get the text check too (a path with
+a NUL names nothing: 404). ``app.main``'s request middleware applies it to every route (the
+dashboard's JSON API too), except tus uploads, whose bodies are bytes streamed to disk.
 """
 
 from __future__ import annotations
@@ -48,11 +49,12 @@ def _first_bad_value(value: Any) -> tuple[list[str | int], str, str] | None:
             for k in item:
                 if not _unicode(k):
                     return path + [k.encode("utf-8", "backslashreplace").decode()], \
-                        "the key is not valid Unicode (a lone surrogate)", "string_unicode"
+                        "the key is not valid Unicode text (a lone surrogate or NUL)", \
+                        "string_unicode"
             stack.extend((path + [k], v) for k, v in reversed(list(item.items())))
         elif isinstance(item, str) and not _unicode(item):
-            return (path, "not valid Unicode (a lone surrogate escape such as \\ud800)",
-                    "string_unicode")
+            return (path, "not valid Unicode text (a lone surrogate escape such as \\ud800, "
+                    "or NUL \\u0000)", "string_unicode")
         elif isinstance(item, list):
             stack.extend((path + [i], v) for i, v in reversed(list(enumerate(item))))
         elif isinstance(item, float) and not math.isfinite(item):
@@ -64,7 +66,15 @@ def _first_bad_value(value: Any) -> tuple[list[str | int], str, str] | None:
     return None
 
 
+def storable_text(text: str) -> bool:
+    """Whether ``text`` is storable text: Unicode (no lone surrogate) without NUL."""
+    return _unicode(text)
+
+
 def _unicode(text: str) -> bool:
+    """Whether ``text`` is storable text: Unicode (no lone surrogate) without NUL."""
+    if "\x00" in text:
+        return False
     try:
         text.encode("utf-8")
     except UnicodeEncodeError:

@@ -17,7 +17,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from app import dashboard, metrics
 from app.api import datasets, jobs, models, ops, studios, uploads
 from app.errors import AppError, error_body
-from app.jsonbody import check_json_body, is_json
+from app.jsonbody import check_json_body, is_json, storable_text
 from app.logs import configure_logging, request_id_var
 from app.runtime import Runtime, get_runtime
 
@@ -55,7 +55,8 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
                     and (methods := allowed_methods(request)):
                 # every API path answers OPTIONS with what it allows (tus has its own OPTIONS)
                 response = Response(status_code=204, headers={"Allow": ", ".join(methods)})
-            elif (refused := None if tus else await _refused_json(request)) is not None:
+            elif (refused := _refused_text(request) or (
+                    None if tus else await _refused_json(request))) is not None:
                 response = refused
             else:
                 response = await call_next(request)
@@ -78,6 +79,20 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
         return response
 
     return app
+
+
+def _refused_text(request: Request) -> Response | None:
+    """A path or query parameter that is not storable text (NUL, lone surrogates): 404 for a
+    path (no resource has such a name), 422 naming the query parameter; None if all is well."""
+    if not storable_text(request.url.path):
+        return JSONResponse(error_body("not_found", "no such resource: the path holds a NUL "
+                                       "or a character that is not Unicode"), status_code=404)
+    for name, value in request.query_params.multi_items():
+        if not (storable_text(name) and storable_text(value)):
+            return validation_response(RequestValidationError([{
+                "loc": ("query", name), "type": "string_unicode",
+                "msg": "not valid Unicode text (NUL or a lone surrogate)"}]))
+    return None
 
 
 async def _refused_json(request: Request) -> Response | None:

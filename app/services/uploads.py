@@ -62,6 +62,8 @@ def parse_metadata(header: str | None) -> dict[str, str]:
             out[key] = base64.b64decode(value.strip(), validate=True).decode("utf-8")
         except (binascii.Error, UnicodeDecodeError):
             raise InvalidUpload(f"Upload-Metadata: value of {key!r} is not base64 UTF-8") from None
+        if "\x00" in out[key] or "\x00" in key:
+            raise InvalidUpload(f"Upload-Metadata: value of {key!r} holds a NUL character")
     return out
 
 

@@ -349,6 +349,10 @@ CASES: list[Case] = [
     Case("tus-metadata-not-base64", tus("POST", "/v1/uploads", {
         **TUS, "Upload-Length": "5", "Upload-Metadata": "filename %%%"}), 400,
         ("Upload-Metadata", "filename")),
+    Case("tus-metadata-nul", tus("POST", "/v1/uploads", {
+        **TUS, "Upload-Length": "5",
+        "Upload-Metadata": "filename " + base64.b64encode(b"a\0b.zip").decode()}), 400,
+        ("Upload-Metadata", "filename")),
     Case("tus-creation-body-longer-than-length", tus("POST", "/v1/uploads", {
         **TUS, "Upload-Length": "4", "Content-Type": "application/offset+octet-stream"},
         content=b"0123456789"), 413, ("Upload-Length",)),
@@ -384,6 +388,11 @@ CASES: list[Case] = [
     Case("dataset-description-lone-surrogate", raw("POST", "/v1/datasets",
                                                    b'{"name": "x", "description": "a\\ud800"}'),
          422, ("description", "Unicode")),
+    Case("dataset-description-nul", raw("POST", "/v1/datasets",
+                                        b'{"name": "x", "description": "a\\u0000b"}'),
+         422, ("description", "NUL")),
+    Case("dataset-id-nul", get("/v1/datasets/a%00b"), 404, ("not_found",)),
+    Case("jobs-kind-nul", get("/v1/jobs", {"kind": "a\x00b"}), 422, ("kind",)),
     Case("dataset-duplicate-name", post("/v1/datasets", {"name": "target"}), 409, ("target",)),
     Case("dataset-foreign-id", get("/v1/datasets/{other_dataset}"), 404, ("{other_dataset}",)),
     Case("dataset-body-not-utf8", raw("POST", "/v1/datasets", b'{"name": "caf\xe9"}'), 422,
