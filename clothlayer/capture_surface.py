@@ -11,11 +11,14 @@ made of separate surfaces, a different problem for body estimation.
 from a ring of virtual cameras (:data:`CAMERA_AZIMUTHS_DEG`, :data:`CAMERA_ELEVATIONS_DEG`),
 carved on a voxel grid, the largest solid kept and its cavities filled, iso-surfaced by
 marching cubes and decimated to a capture's vertex count (libigl's ``marching_cubes`` and
-``qslim``, already a dependency for the winding number). :func:`bind_template` then carries
-that template to every frame as a capture's template is carried: each template vertex rides
-on the nearest point of the source surface (body or garment), and vertices far from every
-surface (the membrane closing a skirt's hem, the web between an arm and the torso) on a
-distance-weighted blend of nearby source vertices.
+``decimate``, already a dependency for the winding number). :func:`bind_template` then
+carries that template to every frame as a capture's template is carried: each template
+vertex rides on the nearest point of the source surface (body or garment); vertices far from
+every surface (the membrane closing a skirt's hem) and those on a seam between parts that
+move apart (the web between a hand and the hip it was fused with) follow the harmonic blend
+of their neighbours' motion, so the membrane stretches evenly instead of tearing along one
+edge (:class:`TemplateBinding`). :func:`edge_stretch` and :func:`folded_faces` measure how
+well that went.
 """
 
 from __future__ import annotations
@@ -31,7 +34,9 @@ from clothlayer.typed import FloatArray, IntArray
 #: their template was a laser scan, accurate wherever a camera sees; a visual hull of only 8
 #: views grows phantom wedges between the legs and octagonal limbs (a 20 cm skirt's hull
 #: bulges 1.6 cm between views). 16 views keep the property that matters - nothing a ring of
-#: cameras cannot separate is ever separated - and come closer to a scanned template's shape.
+#: cameras cannot separate is ever separated - and come closer to a scanned template's shape
+#: (the small body in the skirt, CMU 131_01 frame 0: 121 L against 8 views' 128 L, the hull
+#: a median 10.6 mm from the actor against 12.9 mm).
 CAMERA_AZIMUTHS_DEG = tuple(22.5 * i for i in range(16))
 #: Camera elevations (degrees above the horizontal through the actor's centre), alternating
 #: around the ring: a capture stage mounts its cameras at and above the actor's middle,
@@ -39,8 +44,9 @@ CAMERA_AZIMUTHS_DEG = tuple(22.5 * i for i in range(16))
 CAMERA_ELEVATIONS_DEG = (5.0, 20.0)
 #: Camera distance from the actor's centre, metres (a capture stage's radius).
 CAMERA_DISTANCE_M = 4.0
-#: Voxel edge, metres: fine enough for a hand, and marching cubes gives ~10x the target
-#: vertex count, so the decimation picks the shape rather than the grid's steps.
+#: Voxel edge, metres: fine enough for a hand, and marching cubes gives ~5x the target
+#: vertex count (48-56k on the small body in a skirt or dress), so the decimation picks the
+#: shape rather than the grid's steps.
 VOXEL_M = 0.008
 #: Pixel footprint at the actor, in voxels: half a voxel, so the silhouettes are finer than
 #: the carving.
@@ -215,7 +221,9 @@ def visual_hull(vertices: FloatArray, faces: IntArray, *,
     """
     import igl
 
-    v = np.asarray(vertices, dtype=np.float64)
+    # to a micrometre: the decimation's collapse order hangs on ties of edge lengths, so
+    # round-off from another thread count (torch's posing) could pinch a different handle
+    v = np.round(np.asarray(vertices, dtype=np.float64), 6)
     f = np.asarray(faces, dtype=np.int64)
     pad = 4 * VOXEL_M + MARGIN_M
     lower, upper = v.min(0) - pad, v.max(0) + pad
@@ -256,6 +264,8 @@ def visual_hull(vertices: FloatArray, faces: IntArray, *,
     n_marched = len(mv)
     target = 2 * n_vertices - 4
     if len(mf) > target:
+        # shortest edge first, collapsed to its midpoint: even triangles like a capture's
+        # template (quadric collapses keep flat regions coarse), and 4x faster than qslim
         dv, df, _, _ = igl.decimate(np.asfortranarray(mv), np.asfortranarray(mf, dtype=np.int32),
                                     target)
         mv, mf = np.asarray(dv, dtype=np.float64), np.asarray(df, dtype=np.int64)
@@ -431,6 +441,9 @@ class TemplateBinding:
 
     def pose(self, source: FloatArray) -> FloatArray:
         """The template on every frame of the source surface.
+
+        The seams are found over the frames given (an edge whose anchors part anywhere in
+        them), so pose a whole sequence at once: a sub-range may blend fewer vertices.
 
         Parameters
         ----------

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from clothlayer.body.anny_model import AnnyBody
+from clothlayer.errors import ValidationError
 from clothlayer.garments import GarmentBinding
 from clothlayer.sequence import BodySequence, MeshSequence, Sequence
 from clothlayer.typed import FloatArray, IntArray
@@ -216,15 +217,16 @@ def joint_positions(body: AnnyBody, shape: dict[str, float], pose: FloatArray,
 
 
 def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
-                 clearance: float = 0.004, n_vertices: int | None = None) -> DressedCapture:
+                 clearance: float = 0.004, n_vertices: int | None = None,
+                 template_frame: int = 0) -> DressedCapture:
     """The surface a multi-view capture stage would record of a generated sequence.
 
     One watertight surface with one topology over all frames, as a real capture's template:
-    the visual hull of frame 0's body and garment (:func:`clothlayer.capture_surface.
-    visual_hull`), closed at a skirt's hem and fused wherever no camera separates two parts,
-    carried to every frame on the body and the garment (:func:`clothlayer.capture_surface.
-    bind_template`). Works for any garment whose vertices are known on every frame (skinned
-    or simulated).
+    the visual hull of one frame's body and garment, frame 0 by default
+    (:func:`clothlayer.capture_surface.visual_hull`), closed at a skirt's hem and fused
+    wherever no camera separates two parts, carried to every frame on the body and the
+    garment (:func:`clothlayer.capture_surface.bind_template`). Works for any garment whose
+    vertices are known on every frame (skinned or simulated).
 
     Parameters
     ----------
@@ -239,6 +241,12 @@ def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
         Metres, for ``resolve``.
     n_vertices : int, optional
         Template vertex count (default :data:`clothlayer.capture_surface.TEMPLATE_VERTICES`).
+    template_frame : int
+        The frame the template is carved on and bound to. A real capture's template is a
+        scan in a pose of the studio's choosing, arms apart; a hull fuses what touches on
+        its frame (arms hanging against the torso, hands in a skinned skirt's bell) and
+        cannot follow those parts once they separate, so a frame where they are apart gives
+        a template that holds the body on more frames.
 
     Returns
     -------
@@ -261,11 +269,15 @@ def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
     source = np.concatenate([verts, garment.vertices], axis=1)
     source_faces = np.concatenate([np.asarray(body.faces), garment.faces + body.n_vertices])
     start = time.perf_counter()
-    template, faces, report = visual_hull(source[0], source_faces,
+    if not 0 <= template_frame < len(source):
+        raise ValidationError(f"the template frame must be one of the {len(source)} frames",
+                              field="template_frame", value=template_frame)
+    template, faces, report = visual_hull(source[template_frame], source_faces,
                                           n_vertices=n_vertices or TEMPLATE_VERTICES)
     hull_s = time.perf_counter() - start
     start = time.perf_counter()
-    surface = bind_template(template, faces, source[0], source_faces).pose(source)
+    surface = bind_template(template, faces, source[template_frame],
+                            source_faces).pose(source)
     made = {"cameras": float(report.cameras), "marching_cubes_vertices":
             float(report.marching_cubes_vertices), "dropped_share": report.dropped_share,
             "filled_share": report.filled_share, "hull_seconds": hull_s,

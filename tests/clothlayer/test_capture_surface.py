@@ -175,3 +175,12 @@ def test_the_true_body_stays_inside_and_the_template_stretches_boundedly(
     source = np.concatenate([cap.truth_vertices, seq.clothing.vertices], axis=1)
     tree = [cKDTree(source[k]).query(cloth.vertices[k])[0].max() for k in range(FRAMES)]
     assert max(tree) < tree[0] + 0.05, tree
+
+
+def test_a_template_frame_outside_the_sequence_is_refused(captures, small_body) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.errors import ValidationError
+
+    seq, _ = captures["skirt"]
+    with pytest.raises(ValidationError) as err:
+        capture_like(seq, small_body, template_frame=FRAMES)
+    assert err.value.field == "template_frame"  # type: ignore[attr-defined]
