@@ -291,7 +291,7 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
                                      args.start, args.cache)
     surface: dict[str, Any] | None = None
     if garment.startswith(HULL):
-        capture = capture_like(seq, body)
+        capture = capture_like(seq, body, template_frame=args.template_frame)
         raw_outside = None
         resolved_outside = truth_outside(capture)
         surface = surface_measures(capture, body)
@@ -816,6 +816,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the report from cached sequences only; list the others as not run")
     ap.add_argument("--cases", choices=("all", "open", "capture-like"), default="all",
                     help="the open-hemmed captures, the capture-like ones (hull:...) or both")
+    ap.add_argument("--template-frame", type=int, default=0,
+                    help="the frame capture-like surfaces are carved on (default 0)")
     ap.add_argument("--surface-only", action="store_true",
                     help="build and measure the captures (topology, truth inside, stretch, time) "
                          "without estimating; prints a table (and writes --out, default "
@@ -856,7 +858,8 @@ def main(argv: list[str] | None = None) -> int:
                               "code": source_digest(*code, *(
                                   ("clothlayer/capture_surface.py",
                                    "clothlayer/simulation.py") if hull else ())),
-                              "frames": args.frames, "step": args.step, "start": args.start})
+                              "frames": args.frames, "step": args.step, "start": args.start,
+                              **({"template_frame": args.template_frame} if hull else {})})
             for hull in (False, True)}
 
     def case(g: str, c: str) -> dict[str, Any] | None:
