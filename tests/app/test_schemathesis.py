@@ -32,8 +32,9 @@ ROOT = Path(__file__).resolve().parents[2]
 # tus chunks are raw bytes, sent as application/octet-stream would be
 schemathesis.serializer.alias("application/offset+octet-stream", "application/octet-stream")
 #: Examples per operation and generation mode (positive: valid per the contract; negative:
-#: invalid). 5 x 2 x 44 operations take some 25 s; 12 took 51 s, also without failure.
-EXAMPLES = 5
+#: invalid): 4 x 2 x 44 operations take some 20 s per backend; 12 (680 cases) took 42-51 s,
+#: also without failure.
+EXAMPLES = 4
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance,
           response_schema_conformance]
 #: Operations left out: the event stream stays open until its job ends (the flow tests read
@@ -41,9 +42,11 @@ CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance,
 SKIP = {("GET", "/v1/jobs/{job_id}/events")}
 
 
-@pytest.fixture(scope="module")
-def senv(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceEnv]:
-    with service_env("sqlite", tmp_path_factory.mktemp("schemathesis")) as env:
+@pytest.fixture(scope="module", params=["postgres", "sqlite"])
+def senv(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+         ) -> Iterator[ServiceEnv]:
+    """Both backends: PostgreSQL refuses text SQLite stores (NUL), so 500s differ."""
+    with service_env(request.param, tmp_path_factory.mktemp(f"st-{request.param}")) as env:
         yield env
 
 
