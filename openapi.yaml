@@ -181,6 +181,7 @@ components:
           type: string
         params:
           additionalProperties: true
+          description: 'sleep: {"seconds": 0-3600} (default 1); noop: none'
           title: Params
           type: object
       required:
@@ -3359,6 +3360,8 @@ paths:
         name: Upload-Length
         required: true
         schema:
+          description: bytes; an Upload-Length over Tus-Max-Size is refused (413)
+          maximum: 9223372036854775807
           minimum: 0
           type: integer
       - description: 'tus metadata: ''key base64,key2 base64'' (filename...)'
@@ -3636,6 +3639,8 @@ paths:
         name: Upload-Offset
         required: true
         schema:
+          description: bytes; an Upload-Length over Tus-Max-Size is refused (413)
+          maximum: 9223372036854775807
           minimum: 0
           type: integer
       - description: '''sha256 <base64 digest>'' of this chunk'

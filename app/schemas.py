@@ -137,7 +137,9 @@ class JobList(BaseModel):
 
 class DiagnosticJobCreate(Strict):
     kind: Literal["noop", "sleep"]
-    params: dict[str, Any] = Field(default_factory=dict)
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="sleep: {\"seconds\": 0-3600} (default 1); noop: "
+        "none")
 
 
 # --- datasets ------

@@ -26,7 +26,8 @@ def _header(name: str, description: str, required: bool = True, **schema: object
 
 #: The tus request headers, documented for the contract (the endpoints read them themselves).
 TUS_RESUMABLE = _header("Tus-Resumable", "the tus version", enum=[uploads.TUS_VERSION])
-_LENGTH = {"type": "integer", "minimum": 0}
+_LENGTH = {"type": "integer", "minimum": 0, "maximum": 2**63 - 1,
+           "description": "bytes; an Upload-Length over Tus-Max-Size is refused (413)"}
 _CHUNK_BODY = {"required": False, "content": {"application/offset+octet-stream": {
     "schema": {"type": "string", "format": "binary"}}}}
 CREATE_EXTRA = {"parameters": [
