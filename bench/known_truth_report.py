@@ -25,7 +25,7 @@ service's ingest job and the crane report run):
 
 Beside these open-hemmed captures, **capture-like** sequences (garment names ``hull:<garment>``,
 ``--cases capture-like`` runs them alone): the surface a multi-view stage records
-(:func:`clothlayer.known_truth.capture_like`: the visual hull of frame 0's body and garment, one
+(:func:`clothlayer.known_truth.capture_like`: the visual hull of one frame's body and garment, one
 watertight template closed at a skirt's hem, carried over the frames), with the procedural
 skirt and dress (wide), a tight MakeHuman garment and the simulator's dress, under CMU clips
 of both rigs (``data/motion/cmu``, and the Character Creator clips in ``data/motion/cmu-cc``:
@@ -473,7 +473,9 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "- **Capture-like** sequences (garment `hull:<garment>`; `sim-dress` is the procedural "
         "dress simulated by `simulation.simulate_garment`): `known_truth.capture_like` - the "
         "surface a multi-view stage records, one watertight template of about 10k vertices "
-        "with one topology over all frames: the visual hull of frame 0's body and garment "
+        "with one topology over all frames: the visual hull of one frame's body and garment "
+        f"({'the open frame' if args.template_frame is None else f'frame {args.template_frame}'}"
+        ", `--template-frame`) "
         "(16 cameras around the actor, at and above its middle, never below), closed at a "
         "skirt's hem (its inside holds both thighs) and fused wherever no view separates two "
         "parts (fingers, a hand on the hip), then carried to every frame on the body and the "
@@ -570,7 +572,8 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
                 f"{'yes' if sf['watertight'] else 'no'} | {100 * sf['inside_min']:.1f} | "
                 f"{100 * sf['inside_nonhand_min']:.1f} | {100 * sf['inside_hand_min']:.1f} | "
                 f"{sf['stretch_p99_worst']:.2f} | {100 * sf['edges_over_2x']:.2f} | "
-                f"{sf['stretch_max']:.1f} | {sf['folded_max']} | {sf['hull_seconds']:.1f} | "
+                f"{sf['stretch_max']:.1f} | {sf['folded_max']} | {sf['template_frame']:.0f} | "
+                f"{sf['hull_seconds']:.1f} | "
                 f"{sf['carry_seconds']:.1f} | - |")
     lines += _diagnosis(results, category, yaw_rows, rest_distance)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -772,8 +775,8 @@ def surface_table(cases: list[tuple[str, str]], body: Any, full_body: Any,
                     f"{100 * s['inside_min']:.1f} | {100 * s['inside_nonhand_min']:.1f} | "
                     f"{100 * s['inside_hand_min']:.1f} | {s['stretch_p99_worst']:.2f} | "
                     f"{100 * s['edges_over_2x']:.2f} | {s['stretch_max']:.1f} | "
-                    f"{s['folded_max']} | {s['hull_seconds']:.1f} | {s['carry_seconds']:.1f} | "
-                    f"{time.perf_counter() - start:.1f} |")
+                    f"{s['folded_max']} | {s['template_frame']:.0f} | {s['hull_seconds']:.1f} | "
+                    f"{s['carry_seconds']:.1f} | {time.perf_counter() - start:.1f} |")
         log(rows[-1])
     lines = ["# Capture-like surfaces of the known-truth report", "",
              f"`bench/known_truth_report.py --surface-only` ({args.frames} frames, "
@@ -789,9 +792,9 @@ def surface_table(cases: list[tuple[str, str]], body: Any, full_body: Any,
 SURFACE_HEADER = (
     "| garment | motion | frames | vertices | faces | components | genus | watertight "
     "| truth inside, worst frame % | non-hand % | hands % | edge stretch p99, worst frame "
-    "| edges ever > 2x % | largest stretch | folded faces, worst frame | hull s | carry s "
-    "| total s |",
-    "|---|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    "| edges ever > 2x % | largest stretch | folded faces, worst frame | template frame "
+    "| hull s | carry s | total s |",
+    "|---|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -816,8 +819,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the report from cached sequences only; list the others as not run")
     ap.add_argument("--cases", choices=("all", "open", "capture-like"), default="all",
                     help="the open-hemmed captures, the capture-like ones (hull:...) or both")
-    ap.add_argument("--template-frame", type=int, default=0,
-                    help="the frame capture-like surfaces are carved on (default 0)")
+    ap.add_argument("--template-frame", type=lambda v: None if v == "open" else int(v),
+                    default=0, help="the frame capture-like surfaces are carved on (default 0), "
+                    "or 'open': the frame whose arms touch the rest least (known_truth.open_frame)")
     ap.add_argument("--surface-only", action="store_true",
                     help="build and measure the captures (topology, truth inside, stretch, time) "
                          "without estimating; prints a table (and writes --out, default "

@@ -218,7 +218,7 @@ def joint_positions(body: AnnyBody, shape: dict[str, float], pose: FloatArray,
 
 def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
                  clearance: float = 0.004, n_vertices: int | None = None,
-                 template_frame: int = 0) -> DressedCapture:
+                 template_frame: int | None = 0) -> DressedCapture:
     """The surface a multi-view capture stage would record of a generated sequence.
 
     One watertight surface with one topology over all frames, as a real capture's template:
@@ -241,9 +241,10 @@ def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
         Metres, for ``resolve``.
     n_vertices : int, optional
         Template vertex count (default :data:`clothlayer.capture_surface.TEMPLATE_VERTICES`).
-    template_frame : int
-        The frame the template is carved on and bound to. A real capture's template is a
-        scan in a pose of the studio's choosing, arms apart; a hull fuses what touches on
+    template_frame : int or None
+        The frame the template is carved on and bound to; None picks the frame whose arms
+        touch the rest of the actor least (:func:`open_frame`). A real capture's template is
+        a scan in a pose of the studio's choosing, arms apart; a hull fuses what touches on
         its frame (arms hanging against the torso, hands in a skinned skirt's bell) and
         cannot follow those parts once they separate, so a frame where they are apart gives
         a template that holds the body on more frames.
@@ -269,6 +270,8 @@ def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
     source = np.concatenate([verts, garment.vertices], axis=1)
     source_faces = np.concatenate([np.asarray(body.faces), garment.faces + body.n_vertices])
     start = time.perf_counter()
+    if template_frame is None:
+        template_frame = open_frame(verts, garment.vertices, body)
     if not 0 <= template_frame < len(source):
         raise ValidationError(f"the template frame must be one of the {len(source)} frames",
                               field="template_frame", value=template_frame)
@@ -278,9 +281,42 @@ def capture_like(sequence: Sequence, body: AnnyBody, *, resolve: bool = True,
     start = time.perf_counter()
     surface = bind_template(template, faces, source[template_frame],
                             source_faces).pose(source)
-    made = {"cameras": float(report.cameras), "marching_cubes_vertices":
-            float(report.marching_cubes_vertices), "dropped_share": report.dropped_share,
-            "filled_share": report.filled_share, "hull_seconds": hull_s,
+    made = {"template_frame": float(template_frame), "cameras": float(report.cameras),
+            "marching_cubes_vertices": float(report.marching_cubes_vertices),
+            "dropped_share": report.dropped_share, "filled_share": report.filled_share,
+            "hull_seconds": hull_s,
             "carry_seconds": time.perf_counter() - start}
     clothing = MeshSequence(surface, faces, fps=garment.fps, source=f"{sequence.name}+hull")
     return DressedCapture(clothing, truth, verts, np.asarray(body.faces), made)
+
+
+#: Arm vertices closer than this to the rest of the actor count as touching it (a hull
+#: fuses gaps of about its margin plus a voxel on either side).
+TOUCH_M = 0.03
+#: The body parts :func:`open_frame` keeps apart from the rest.
+_ARM_PARTS = ("upperarm", "lowerarm", "wrist", "finger", "metacarpal")
+
+
+def open_frame(body_vertices: FloatArray, garment_vertices: FloatArray, body: AnnyBody) -> int:
+    """The frame whose arms touch the rest of the actor least: a template frame.
+
+    Parameters
+    ----------
+    body_vertices : (T, V, 3) float
+    garment_vertices : (T, n, 3) float
+    body : AnnyBody
+
+    Returns
+    -------
+    int
+        The frame with the smallest share of arm and hand vertices within :data:`TOUCH_M`
+        of the torso, the legs or the garment (the first such frame on a tie).
+    """
+    names = body.joint_names
+    arm = np.array([names[j].startswith(_ARM_PARTS) for j in body.dominant_joints()])
+    touching = np.empty(len(body_vertices))
+    for t in range(len(body_vertices)):  # one KD-tree per frame
+        rest = np.concatenate([body_vertices[t][~arm], garment_vertices[t]])
+        dist, _ = cKDTree(rest).query(body_vertices[t][arm], distance_upper_bound=TOUCH_M)
+        touching[t] = np.isfinite(dist).mean()
+    return int(np.argmin(touching))

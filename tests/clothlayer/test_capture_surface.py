@@ -184,3 +184,21 @@ def test_a_template_frame_outside_the_sequence_is_refused(captures, small_body) 
     with pytest.raises(ValidationError) as err:
         capture_like(seq, small_body, template_frame=FRAMES)
     assert err.value.field == "template_frame"  # type: ignore[attr-defined]
+
+
+def test_the_open_frame_is_the_one_with_the_arms_away_from_the_actor(small_body) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.known_truth import open_frame
+
+    pose, trans = small_body.zero_pose(3)
+    pose = pose.copy()
+    left = small_body.joint_names.index("upperarm01.L")
+    right = small_body.joint_names.index("upperarm01.R")
+    pose[0, left, 1], pose[0, right, 1] = 0.8, -0.8  # arms down against the sides
+    pose[2, left, 1], pose[2, right, 1] = -0.8, 0.8  # arms raised
+    verts = small_body.posed_vertices({}, pose, trans)
+    assert open_frame(verts, np.zeros((3, 0, 3)), small_body) == 2
+    # a garment around the raised hands touches them: the rest pose is then the open one
+    hands = np.array([n.startswith(("finger", "wrist")) for n in
+                      np.asarray(small_body.joint_names)[small_body.dominant_joints()]])
+    sleeve = np.repeat(verts[2][hands][None], 3, axis=0) + 0.01
+    assert open_frame(verts, sleeve, small_body) == 1
