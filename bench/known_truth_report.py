@@ -142,7 +142,7 @@ def frame0_objective(body: Any, capture: Any, est: Any, options: Any) -> dict[st
     import torch
 
     from clothlayer.estimation import vertex_normals
-    from clothlayer.estimation.objective import _hand_weight, _Objective
+    from clothlayer.estimation.objective import WEIGHTS, _hand_weight, _Objective
 
     cloth = capture.clothing.vertices[:1]
     obj = _Objective(body, cloth, vertex_normals(cloth, capture.clothing.faces), options,
@@ -157,7 +157,7 @@ def frame0_objective(body: Any, capture: Any, est: Any, options: Any) -> dict[st
             total, terms = obj(np.array([0]), torch.from_numpy(seq.pose[:1, obj.bones]),
                                torch.from_numpy(seq.translation[:1]), logits, obj.rest(logits))
         out[key] = float(total)
-        out[f"{key}_limits"] = terms["limits"] * options.weights["limits"]
+        out[f"{key}_limits"] = terms["limits"] * WEIGHTS["limits"]
     return out
 
 
@@ -318,10 +318,11 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
     je = joint_positions(body, est.body.shape, est.body.pose, est.body.translation)
     jerr = np.linalg.norm(je - jt, axis=-1) * 1000  # (T, J)
     from clothlayer.estimation import FITTED_BONES
+    from clothlayer.estimation.objective import WEIGHTS
+    from clothlayer.estimation.start import INIT_YAW_OFFSETS
 
     fitted = [body.joint_names.index(b) for b in FITTED_BONES]
-    candidates = np.degrees(facing_candidates(capture.clothing.vertices[0],
-                                              options.init_yaw_offsets))
+    candidates = np.degrees(facing_candidates(capture.clothing.vertices[0], INIT_YAW_OFFSETS))
     obj = frame0_objective(body, capture, est, options)
     return {
         "garment": garment, "clip": clip, "frames": int(capture.clothing.n_frames),
@@ -346,7 +347,7 @@ def run_case(garment: str, clip: str, body: Any, full_body: Any, options: Any,
         "yaw_init": float(np.degrees(est.yaw)),
         "yaw_fitted": facing_deg(est.body.pose[0, 0]),
         "objective": obj, "limit_violations": limit_violations(body, truth.pose),
-        "limits_weight": float(options.weights["limits"]),
+        "limits_weight": float(WEIGHTS["limits"]),
         "height_truth": float(np.ptp(capture.truth_vertices[0, :, 2])),
         "height_estimate": float(np.ptp(est.vertices[0, :, 2])),
         "shape": est.body.shape, "log": est.log,
@@ -427,6 +428,8 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
                  yaw_rows: list[tuple[float, float, float]], total_s: float,
                  body: Any, missing: list[str], rest_distance: dict[str, dict[str, float]]) -> None:
     """Write the markdown report from the measurements."""
+    from clothlayer.estimation.objective import WEIGHTS
+
     est_opts = asdict(options)
     lines = [
         "# Known-truth evaluation of the body fit under clothing",
@@ -484,8 +487,9 @@ def write_report(path: Path, results: list[dict[str, Any]], measures: dict[str, 
         "every `--step / 2`th frame, for the same 30 fps.",
         "- **Estimation**: `estimate_body` with its default options (the service's and the "
         "crane report's protocol): "
-        + ", ".join(f"`{k}={v}`" for k, v in est_opts.items() if k != "weights")
-        + "; weights " + ", ".join(f"`{k}={v}`" for k, v in est_opts["weights"].items()) + ".",
+        + ", ".join(f"`{k}={v}`" for k, v in est_opts.items())
+        + "; every other value is a constant of the estimation (`docs/estimation.md`), the "
+        "objective's weights " + ", ".join(f"`{k}={v}`" for k, v in WEIGHTS.items()) + ".",
         f"- **Metrics**: vertex error = mean over frames and all {body.n_vertices} body vertices "
         "of the distance to the true body; joint error = mean over frames of the distance of "
         f"every bone head ({body.n_joints} joints, fingers and toes included; the column "
@@ -730,8 +734,8 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
         "",
         "The initialisation tries both facings along the widest horizontal axis of frame 0 "
         "(`estimation.facing_candidates`), each also turned by the offsets "
-        "`init_yaw_offsets`, upright, and those on the facing that won also tilted forward by "
-        "the further `init_pitches` (`estimation.root_start`); every candidate gets a global "
+        "`INIT_YAW_OFFSETS`, upright, and those on the facing that won also tilted forward by "
+        "the further `INIT_PITCHES` (`estimation.root_start`); every candidate gets a global "
         "and a first pose fit and the lowest loss wins. Check of the two unturned candidates "
         "on Anny's rest pose turned by a known yaw (degrees):",
         "",
@@ -820,14 +824,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cases", choices=("all", "open", "capture-like"), default="all",
                     help="the open-hemmed captures, the capture-like ones (hull:...) or both")
     ap.add_argument("--template-frame", type=lambda v: None if v == "open" else int(v),
-                    default=0, help="the frame capture-like surfaces are carved on (default 0), "
-                    "or 'open': the frame whose arms touch the rest least (known_truth.open_frame)")
+                    default=None, help="the frame capture-like surfaces are carved on: 'open' "
+                    "(default), the frame whose arms touch the rest least (known_truth."
+                    "open_frame), or a frame number. Against frame 0 the open frame left less of "
+                    "the true body outside on the worst frame of 8 of the 14 capture-like "
+                    "sequences (skirt under 002_04: 2.2 %% against 20.5 %%) and more on 5 (by at "
+                    "most 2.1 points): a scan-like template with the arms apart")
     ap.add_argument("--surface-only", action="store_true",
                     help="build and measure the captures (topology, truth inside, stretch, time) "
                          "without estimating; prints a table (and writes --out, default "
                          "/tmp/known_truth_surfaces.md)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="any other estimation option, e.g. leg_starts=1 (repeatable)")
+                    help="an estimation option other than its default (the service's): "
+                         "threads, init_iterations, track_iterations, refine_iterations, "
+                         "margin, hand_weight or lowpass_frames, e.g. lowpass_frames=0 "
+                         "(repeatable)")
     args = ap.parse_args(argv)
     if args.frames is None:
         args.frames = 8 if args.quick else 20
