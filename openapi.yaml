@@ -877,13 +877,11 @@ components:
           type: string
         estimation:
           additionalProperties: true
-          description: 'body-estimation options, any field of clothlayer''s EstimationOptions (e.g. init_iterations,
-            track_iterations, refine_iterations, key_frames, chunk, learning_rate, margin, weights (merged
-            into the defaults), anchor_iterations, arm_iterations and carry_neighbours (0: off), arm_sigma,
-            carry_sigma and carry_rigid (> 0), arm_back, arm_inside and arm_keep (>= 0), arm_starts, init_yaw_offsets
-            (degrees), init_pitches (degrees, within 45), arm_shrugs (degrees, within 90, may be empty),
-            normal_check, leg_starts, lowpass_frames (frames, 0: off), contain_temporal_scale (>= 0)),
-            each checked against its default''s type; unknown ones are refused'
+          description: 'body-estimation options (docs/estimation.md), each optional, the service''s protocol
+            by default: init_iterations, track_iterations and refine_iterations (integers >= 1: effort,
+            speed against fit), threads (integer >= 1), margin (metres >= 0 the body keeps inside the
+            clothing), hand_weight (>= 0, 1 for data whose hands are modelled), lowpass_frames (integer
+            >= 0, 0 and 1: no low-pass); any other name is refused'
           title: Estimation
           type: object
         sequences:

@@ -100,8 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--topology", default="anny")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache/clothlayer/crane_body.npz")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="an estimation option other than its default (the service's), e.g. "
-                         "lowpass_frames=0 (repeatable)")
+                    help="an estimation option other than its default (the service's): "
+                         "threads, init_iterations, track_iterations, refine_iterations, "
+                         "margin, hand_weight or lowpass_frames, e.g. lowpass_frames=0 "
+                         "(repeatable)")
     ap.add_argument("--estimate-only", action="store_true")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()

@@ -1,15 +1,15 @@
 """Frame 0 of one known-truth sequence, stage by stage and body part by body part.
 
 Run as ``.venv/bin/python bench/frame0_report.py male_worksuit01@scaled_131_01
-[--frames 1] [--set arm_shrugs=] [--set leg_twist_prior=1]``.
+[--frames 1] [--set init_iterations=240] [--set hand_weight=1]``.
 
 The known-truth report (``bench/known_truth_report.py``) prints frame 0's error after each
 stage of the initialisation for the whole body, the hands and the arms; this splits it into
 each side's upper arm, forearm and hand, and the legs and feet, for one sequence and any
-estimation options (``--set name=value``, the report's options otherwise; a tuple option
-takes comma-separated degrees, empty for none). The estimation is deterministic on one
-machine, so two invocations that differ in one option isolate that option's effect (about
-40 s for one frame on the small topology).
+estimation options (``--set name=value`` for any of ``EstimationOptions``' fields, the
+service's defaults otherwise; every other value is a constant of the estimation, changed in its
+module). The estimation is deterministic on one machine, so two invocations that differ in one
+option or constant isolate its effect (about 40 s for one frame on the small topology).
 """
 
 from __future__ import annotations

@@ -109,10 +109,10 @@ def _upload_size(session: Session, scope: Scope, settings: Settings, upload_id: 
 def estimation_options(values: dict[str, Any]) -> Any:
     """``clothlayer.estimation.EstimationOptions`` from a request's dict, refusing by name.
 
-    Unknown options and out-of-range values raise a ``ValidationError`` whose field is
-    ``estimation.<name>`` (a 422 before any job is queued). ``weights`` are merged into the
-    defaults, so one weight can be changed alone. ``clothlayer.estimation`` imports no torch at
-    module level, so the web layer may call this.
+    Unknown options (every value a user would not set is a constant of the estimation, not an
+    option) and out-of-range values raise a ``ValidationError`` whose field is
+    ``estimation.<name>`` (a 422 before any job is queued). ``clothlayer.estimation`` imports
+    no torch at module level, so the web layer may call this.
     """
     from clothlayer.errors import ValidationError
     from clothlayer.estimation import EstimationOptions
@@ -123,29 +123,12 @@ def estimation_options(values: dict[str, Any]) -> Any:
         if name not in fields:
             raise ValidationError(f"unknown estimation option; known: {sorted(fields)}",
                                   field=f"estimation.{name}", value=name)
-    merged = dict(values)
-    if "weights" in merged:
-        weights = merged["weights"]
-        if not isinstance(weights, dict) or any(
-                k not in defaults.weights or not _number(v) or v < 0
-                for k, v in weights.items()):
-            raise ValidationError(
-                f"weights must map some of {sorted(defaults.weights)} to numbers >= 0",
-                field="estimation.weights", value=weights)
-        merged["weights"] = {**defaults.weights, **weights}
-    for name, value in merged.items():
-        if name != "weights":
-            merged[name] = _checked_option(name, value, fields[name])
+    merged = {name: _checked_option(name, value, fields[name]) for name, value in values.items()}
     return EstimationOptions(**merged)
 
 
-#: Estimation options that must be at least 1 (the other counts may be 0: that stage is off).
-_AT_LEAST_ONE = ("init_iterations", "track_iterations", "refine_iterations", "key_frames",
-                 "chunk", "threads", "nn_every")
-#: Estimation options that must be above 0 (scales that divide).
-_POSITIVE = ("arm_sigma", "carry_sigma", "carry_rigid")
-#: Lists of extra starts, which may be empty (no extra start).
-_MAY_BE_EMPTY = ("arm_shrugs",)
+#: Estimation options that must be at least 1 (``lowpass_frames`` may be 0: no low-pass).
+_AT_LEAST_ONE = ("init_iterations", "track_iterations", "refine_iterations", "threads")
 
 
 def _checked_option(name: str, value: Any, default: Any) -> Any:
@@ -153,31 +136,12 @@ def _checked_option(name: str, value: Any, default: Any) -> Any:
     from clothlayer.errors import ValidationError
 
     field = f"estimation.{name}"
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ValidationError("must be true or false", field=field, value=value)
-        return value
     if isinstance(default, int):
         low = 1 if name in _AT_LEAST_ONE else 0
         if not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
             raise ValidationError(f"must be an integer >= {low}", field=field, value=value)
         return value
-    if isinstance(default, tuple):  # init_yaw_offsets, init_pitches, arm_shrugs: degrees
-        # a start tilted further is not standing; a shoulder turned further is not a shrug
-        bound = {"init_pitches": 45, "arm_shrugs": 90}.get(name, 180)
-        least = 0 if name in _MAY_BE_EMPTY else 1
-        if not (isinstance(value, list | tuple) and least <= len(value) <= 12
-                and all(_number(v) and math.isfinite(v) and abs(v) <= bound for v in value)):
-            raise ValidationError(f"must be a list of {least} to 12 angles in [-{bound}, "
-                                  f"{bound}] degrees", field=field, value=value)
-        return tuple(float(v) for v in value)
-    # floats, and the optional rates whose default is None
-    if value is None and default is None:
-        return value
-    if name in _POSITIVE:
-        if not (_number(value) and math.isfinite(value) and value > 0):
-            raise ValidationError("must be a number > 0", field=field, value=value)
-        return float(value)
+    # margin and hand_weight
     if not (_number(value) and math.isfinite(value) and value >= 0):
         raise ValidationError("must be a number >= 0", field=field, value=value)
     return float(value)

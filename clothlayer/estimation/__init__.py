@@ -10,7 +10,7 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   turned by ±20° (:func:`facing_candidates`), upright, and those on the better facing also
   tilted forward by 10°, get a global and a first pose fit without the arms, and the lowest
   loss wins; the root starts at the clothing's horizontal centre with the soles on the
-  clothing's lowest point. The winner is refitted from bent legs too (``leg_starts``).
+  clothing's lowest point. The winner is refitted from bent legs too.
   Then both arms are moved onto the clothing the rest of the body (the straight-legged
   winner's) leaves unexplained, from several start poses (:func:`_place_arms`), and frame
   0's fit keeps them on it, from that winner and from a bent-legged start that scored
@@ -40,8 +40,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   onto the carried body; then the shape fitted jointly on key
   frames spread over the sequence, a whole-sequence smoothing pass over chunks of frames
   with the temporal term, and a containment pass that refits the chunks whose worst frame
-  still pokes out with a stronger outside penalty (and the temporal term as much stronger,
-  ``contain_temporal_scale``). Every Adam stage hands on the lowest-loss
+  still pokes out with a stronger outside penalty (and the temporal term as much stronger).
+  Every Adam stage hands on the lowest-loss
   iterate it saw, not its last one (the objective is piecewise in its correspondences, and
   Adam started at a good point can climb out of it).
 
@@ -50,7 +50,9 @@ from the last): both inherent. Everything inside an iteration is batched over fr
 vertices.
 
 The package follows those stages, one idea per module: :mod:`~clothlayer.estimation.options`
-(the options and the constants the stages share), :mod:`~clothlayer.estimation.geometry`
+(what a user may set; every other value is a named constant, with the measurement behind it,
+in the module of the stage that uses it: ``docs/estimation.md``),
+:mod:`~clothlayer.estimation.geometry`
 (normals, winding, the outside measure), :mod:`~clothlayer.estimation.objective`,
 :mod:`~clothlayer.estimation.start`, :mod:`~clothlayer.estimation.arms`,
 :mod:`~clothlayer.estimation.tracking`, :mod:`~clothlayer.estimation.smoothing`,
@@ -59,14 +61,15 @@ The package follows those stages, one idea per module: :mod:`~clothlayer.estimat
 (the web layer reads :class:`EstimationOptions`).
 """
 
-from clothlayer.estimation.geometry import outside_report, vertex_normals, winding_inside
-from clothlayer.estimation.options import (
-    FITTED_BONES,
-    JOINT_LIMITS,
+from clothlayer.estimation.geometry import (
     OUTSIDE_REPORT_M,
     WINDING_INSIDE,
-    EstimationOptions,
+    outside_report,
+    vertex_normals,
+    winding_inside,
 )
+from clothlayer.estimation.objective import FITTED_BONES, JOINT_LIMITS
+from clothlayer.estimation.options import EstimationOptions
 from clothlayer.estimation.pipeline import estimate_body
 from clothlayer.estimation.result import BodyEstimate
 from clothlayer.estimation.start import facing_candidates, root_start

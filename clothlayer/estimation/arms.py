@@ -8,8 +8,7 @@ from typing import Any
 import numpy as np
 
 from clothlayer.body.anny_model import AnnyBody
-from clothlayer.estimation.objective import _Objective
-from clothlayer.estimation.options import _ARM_STARTS
+from clothlayer.estimation.objective import ARM_SIGMA, LEARNING_RATE, WEIGHTS, _Objective
 from clothlayer.typed import FloatArray
 
 #: Vertices whose dominant skinning bone starts with one of these belong to an arm (its side
@@ -20,6 +19,43 @@ _ARM_BONES = ("clavicle", "shoulder", "upperarm", "lowerarm", "wrist", "finger",
 _ARM_FLOOR = 0.15
 #: The bones :func:`_place_arms` moves, per side.
 _ARM_FITTED = ("clavicle", "upperarm01", "lowerarm01", "wrist")
+#: Starts of the arm placement (:func:`_place_arms`): the direction of the upper arm and of the
+#: forearm in the chest's frame, (outward, forward, up), both arms alike; None keeps the
+#: arms as the facing fit left them (the rest pose's A).
+_ARM_STARTS: dict[str, tuple[tuple[float, float, float], ...] | None] = {
+    "as fitted": None,
+    "hanging": ((0.2, 0.0, -1.0), (0.1, 0.1, -1.0)),
+    "forearm forward": ((0.15, 0.0, -1.0), (0.0, 1.0, 0.0)),
+    "forearm across": ((0.15, 0.2, -1.0), (-1.0, 1.0, 0.0)),
+    "reaching": ((0.0, 1.0, 0.0), (0.0, 1.0, 0.0)),
+    "out": ((1.0, 0.0, 0.3), (1.0, 0.0, 0.3)),
+}
+#: Adam steps of the arm placement from each start. The facing candidates are fitted without
+#: the arm vertices in the body-side terms, then both arms are moved together to cover the
+#: clothing the rest of the body leaves unexplained: from the rest pose's A the outside penalty
+#: pushes hanging or bent arms into the torso, where nothing sees them (known-truth report, the
+#: shirt under CMU clip 131_01: 82.8 mm before the placement and the capture fix that came with
+#: it, 29.9 with one arm per side of the body, 16.5 with both arms together, 9.6 from several
+#: starts with :data:`ARM_INSIDE` and :data:`~clothlayer.estimation.objective.ARM_KEEP`).
+ARM_ITERATIONS = 100
+#: Weight of the placement's pull of every arm vertex towards the clothing it is placed on
+#: (without it the arm only has to reach that clothing).
+ARM_BACK = 1.0
+#: Weight of a last placement stage (half the steps) that also pulls the arm vertices inside
+#: the clothing they are placed on. The placed arms reached their clothing but stuck out of it,
+#: and the next stage's outside penalty pulled them into the torso rather than back into their
+#: sleeves.
+ARM_INSIDE = 1.0
+#: Degrees: every start of the arm placement is also run with both clavicles turned so that the
+#: shoulder joint lies this far above the clavicle's head, straight out in the chest's frame,
+#: and each arm keeps the start that scores lowest (each costs one placement per start). The
+#: facing fit leaves the arm vertices out, so the clavicles end wherever the clothing term
+#: dragged them, and the placement does not lift a dropped shoulder by 7 cm (known truth,
+#: male_worksuit01 under CMU clip 131_01: Anny's rest clavicle falls 8 degrees, the retargeted
+#: clip's rises 25, the facing fit's fell further; the right upper arm ended 71 mm from the
+#: truth from every arm start, 15 mm from a shrug of 25 degrees, which the placement's own
+#: score preferred, 0.276 against 0.329).
+ARM_SHRUGS = (25.0,)
 
 
 def _dominant_bones(body: AnnyBody) -> list[str]:
@@ -132,8 +168,8 @@ def _arm_start(objective: _Objective, pose: FloatArray, trans: FloatArray,
 
 
 def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
-                logits: FloatArray, dominant: list[str], iterations: int, lr: float,
-                ) -> tuple[FloatArray, str, FloatArray]:
+                logits: FloatArray, dominant: list[str], iterations: int = ARM_ITERATIONS,
+                lr: float = LEARNING_RATE) -> tuple[FloatArray, str, FloatArray]:
     """Move both arms of frame 0 onto the clothing the rest of the body does not explain.
 
     A clothing vertex is *explained* when its nearest non-arm body vertex lies within 4 cm
@@ -142,10 +178,10 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     beside the torso, faces the torso and is not. The unexplained vertices above mid-thigh
     (the body's hip height less 15 % of its height) are the *targets*. Both arms' clavicle,
     upper arm, forearm and wrist are fitted together by Adam: the mean over the targets of
-    ``d^2 / (d^2 + arm_sigma^2)``, d the distance to the nearest vertex of either arm (each
+    ``d^2 / (d^2 + ARM_SIGMA^2)``, d the distance to the nearest vertex of either arm (each
     target goes to whichever arm reaches it: a forearm across the belly puts its hand past
     the body's midline, and a split by side gave that hand to the other arm), plus
-    ``arm_back`` times the same saturating distance from each arm vertex to its nearest
+    :data:`ARM_BACK` times the same saturating distance from each arm vertex to its nearest
     target (hands weighted as in the objective; without it the arm covers the targets with
     some of its vertices and leaves the rest wherever, often outside the clothing, and the
     outside penalty of the next stage throws it into the torso), plus the joint limits of
@@ -154,14 +190,14 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     known-truth shirt under a CMU clip 53.8 mm with the stiff prior, 30.3 without). The
     torso, legs and root stay where they are.
 
-    With ``arm_starts`` the fit runs from every start of :data:`_ARM_STARTS` (both arms
-    turned alike), each also with the clavicles lifted to every angle of ``arm_shrugs``, and
+    The fit runs from every start of :data:`_ARM_STARTS` (both arms turned alike), each
+    also with the clavicles lifted to every angle of :data:`ARM_SHRUGS`, and
     each arm keeps the start whose result, combined with the other
     arm's, scores lowest: the loss separates into each arm's terms but for the cover's
     nearest arm, so every pairing is scored exactly without another fit. From the rest
     pose's A alone a forearm held out in front ends hanging down across the belly, a
-    local minimum (known truth, female_elegantsuit01 under CMU clip 131_01). With
-    ``arm_inside`` the kept pose gets half as many steps again with a penalty on the arm
+    local minimum (known truth, female_elegantsuit01 under CMU clip 131_01). The kept pose
+    gets half as many steps again (:data:`ARM_INSIDE`) with a penalty on the arm
     vertices outside the placed clothing (by its nearest vertex and normal, as the
     objective's outside term, hands weighted down).
 
@@ -222,8 +258,8 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     goal_tree = cKDTree(target)
     t = torch.from_numpy(np.asarray(trans, dtype=np.float64))
     low, high = objective.low[cols], objective.high[cols]
-    w = o.weights
-    sigma2 = o.arm_sigma**2
+    w = WEIGHTS
+    sigma2 = ARM_SIGMA**2
     goal_n = torch.from_numpy(cloth_n[chosen])
 
     def fit(base: Any, steps: int = iterations, inside: float = 0.0) -> Any:
@@ -240,7 +276,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
             near = torch.from_numpy(goal_tree.query(v_np)[1])
             e2 = ((v - goal[near]) ** 2).sum(-1)
             back = (arm_w * e2 / (e2 + sigma2)).sum() / arm_w.sum()
-            loss = (cover + o.arm_back * back + w["prior"] * (q**2).sum()
+            loss = (cover + ARM_BACK * back + w["prior"] * (q**2).sum()
                     + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
             if inside > 0:  # as the objective's outside term, against the placed clothing
                 signed = ((v - goal[near]) * goal_n[near]).sum(-1)
@@ -267,14 +303,13 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
             e2 = goal_tree.query(va)[0] ** 2
             wa = arm_w.numpy()[mine]
             lo, hi = k * half, (k + 1) * half
-            rest_of_loss[k] = (o.arm_back * (wa * e2 / (e2 + sigma2)).sum() / arm_w.sum().item()
+            rest_of_loss[k] = (ARM_BACK * (wa * e2 / (e2 + sigma2)).sum() / arm_w.sum().item()
                                + w["prior"] * prior[lo:hi].sum() + w["limits"] * limit[lo:hi].sum())
         return cover, rest_of_loss
 
     base = torch.from_numpy(np.array(pose, dtype=np.float64))
-    arm_starts = _ARM_STARTS if o.arm_starts else {"as fitted": None}
     starts = {(name if shrug is None else f"{name}, shrug {shrug:g} deg"): (start, shrug)
-              for shrug in (None, *o.arm_shrugs) for name, start in arm_starts.items()}
+              for shrug in (None, *ARM_SHRUGS) for name, start in _ARM_STARTS.items()}
     fits = []
     for start, shrug in starts.values():  # a few starts: inherent
         begin = base if start is None and shrug is None else torch.from_numpy(
@@ -291,8 +326,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
              + np.array([f[2][1] for f in fits])[None])
     a, b = np.unravel_index(int(np.argmin(score)), score.shape)
     q = torch.cat([fits[a][0][:half], fits[b][0][half:]])
-    if o.arm_inside > 0:
-        q = fit(base.index_copy(1, cols, q[None]), iterations // 2, o.arm_inside)
+    q = fit(base.index_copy(1, cols, q[None]), iterations // 2, ARM_INSIDE)
     out = base.numpy().copy()
     out[0, cols.numpy()] = q.numpy()
     labels = list(starts)

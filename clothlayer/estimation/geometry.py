@@ -7,8 +7,18 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
-from clothlayer.estimation.options import OUTSIDE_REPORT_M, WINDING_INSIDE
 from clothlayer.typed import BoolArray, FloatArray, IntArray
+
+#: A body vertex further than this outside the clothing counts as "outside" in the report.
+OUTSIDE_REPORT_M = 0.005
+#: A body vertex whose generalized winding number with respect to the clothing mesh exceeds
+#: this is enclosed by it (:func:`winding_inside`, at every correspondence refresh): it never
+#: counts as outside, in the objective and in the report, whatever its nearest clothing
+#: vertex's normal says. Under a wide skirt the nearest capture vertex of a hidden thigh can be
+#: a fingertip of the hand beside the skirt, 5-17 cm away, whose outward normal puts the thigh
+#: outside the hand (known truth, skirt under CMU clip 131_01: every one of the true body's
+#: 19-46 vertices outside by that test). Half-way between outside (0) and inside (1).
+WINDING_INSIDE = 0.5
 
 
 def vertex_normals(vertices: FloatArray, faces: IntArray) -> FloatArray:
@@ -92,8 +102,8 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
     along that vertex's outward normal (positive outside). With ``body_normals``, a body
     vertex whose normal disagrees with that clothing vertex's (the objective's normal
     check) found another surface and is never outside; with ``faces``, neither is a body
-    vertex the clothing encloses (:func:`winding_inside` above ``winding``: the
-    objective's ``winding_inside``).
+    vertex the clothing encloses (:func:`winding_inside` above ``winding``, as in the
+    objective).
 
     Parameters
     ----------

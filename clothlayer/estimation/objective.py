@@ -4,15 +4,91 @@ and the Adam loop every stage but the tracking's L-BFGS step runs on it (:func:`
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
 from clothlayer.body.anny_model import AnnyBody
-from clothlayer.estimation.geometry import vertex_normals, winding_inside
-from clothlayer.estimation.options import FITTED_BONES, JOINT_LIMITS, EstimationOptions
+from clothlayer.estimation.geometry import WINDING_INSIDE, vertex_normals, winding_inside
+from clothlayer.estimation.options import EstimationOptions
 from clothlayer.typed import FloatArray, IntArray
+
+#: Bones fitted (the rest keep Anny's standard pose): the ones that move a body's silhouette.
+FITTED_BONES = (
+    "root", "spine05", "spine03", "spine01", "neck01", "neck02", "head",
+    "upperleg01.L", "lowerleg01.L", "foot.L", "upperleg01.R", "lowerleg01.R", "foot.R",
+    "clavicle.L", "upperarm01.L", "lowerarm01.L", "wrist.L",
+    "clavicle.R", "upperarm01.R", "lowerarm01.R", "wrist.R",
+)
+
+#: Rotation-vector component bounds (radians) per bone: (low xyz, high xyz). Read off Anny's
+#: local-ref axes (world-aligned): X bends in the sagittal plane (negative swings a thigh
+#: forward, positive bends a knee), Y rolls about the forward axis, Z twists about the vertical.
+#: They admit every frame of the CMU clips in ``../shared/data/motion`` retargeted onto Anny
+#: (tested): real motion reaches clavicles at ±0.59 rad (the clips' rest offset) and forearm
+#: rolls past ±1.2 rad.
+JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "spine05": ((-0.5, -0.3, -0.4), (0.75, 0.3, 0.4)),
+    "spine03": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "spine01": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "neck01": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
+    "neck02": ((-0.9, -0.4, -0.8), (0.9, 0.4, 0.8)),
+    "head": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
+    "upperleg01.L": ((-2.0, -0.65, -0.7), (0.8, 0.9, 0.7)),
+    "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.65, 0.7)),
+    "lowerleg01.L": ((-0.2, -0.15, -0.3), (2.5, 0.15, 0.3)),
+    "lowerleg01.R": ((-0.2, -0.15, -0.3), (2.5, 0.15, 0.3)),
+    "foot.L": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.7)),
+    "foot.R": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.7)),
+    "clavicle.L": ((-0.4, -0.75, -0.4), (0.4, 0.4, 0.4)),
+    "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.75, 0.4)),
+    "upperarm01.L": ((-2.0, -1.5, -1.7), (2.0, 1.75, 1.5)),
+    "upperarm01.R": ((-2.0, -1.75, -1.5), (2.0, 1.5, 1.7)),
+    "lowerarm01.L": ((-2.5, -1.5, -1.5), (0.6, 0.6, 1.5)),
+    "lowerarm01.R": ((-2.5, -0.6, -1.5), (0.6, 1.5, 1.5)),
+    "wrist.L": ((-1.4, -1.4, -1.4), (1.4, 1.4, 1.4)),
+    "wrist.R": ((-1.4, -1.4, -1.4), (1.4, 1.4, 1.4)),
+}
+
+#: Weights of the objective's terms (see the package docstring). ``outside`` is strong and
+#: quadratic; ``tight`` and ``cloth`` saturate; ``prior``, ``limits`` and ``shape`` regularise;
+#: ``temporal`` weighs the second difference of pose and translation across frames; ``carry``
+#: is the pull towards frame 0's fit carried by the clothing (:data:`CARRY_NEIGHBOURS`);
+#: ``extent`` the reach to the clothing's top and bottom (:data:`EXTENT_GAP`). Tuned on crane
+#: and the known-truth sequences; the defaults are what their reports measured (temporal 60
+#: against the former 5, the extent term on).
+WEIGHTS: Mapping[str, float] = MappingProxyType({
+    "outside": 80.0, "tight": 1.0, "cloth": 1.0, "prior": 0.02, "limits": 50.0,
+    "temporal": 60.0, "shape": 0.01, "carry": 5.0, "extent": 1.0,
+})
+#: Adam's rate of the facing candidates, of the shape (frame 0's and the key frames') and of
+#: the arm placement; the tracked frames, the smoothing pass and frame 0's pose have their own
+#: (``TRACK_LEARNING_RATE``, ``SMOOTH_LEARNING_RATE``, ``FRAME0_LEARNING_RATE``).
+LEARNING_RATE = 0.03
+#: Iterations between refreshes of the nearest-neighbour correspondences (1: every
+#: iteration). The KD-tree queries dominate an iteration at 13.7k body vertices, and the
+#: correspondences barely move within a few Adam steps.
+NN_EVERY = 3
+#: Metres the body may stay below the clothing's top and above its bottom (the ``extent``
+#: term): without it the outside penalty shrinks the shape (crane: a 1.57 m body in a 1.81 m
+#: capture).
+EXTENT_GAP = 0.03
+#: Multiplier of the pose prior's weight on the legs' twist (the Z component of the thighs',
+#: shins' and feet's rotation vectors, about the vertical at rest). A leg's silhouette looks
+#: the same however it is twisted, so the data barely see it: the fit twisted a stepping leg
+#: by 1.2 rad in all and bent its knee sideways instead of lifting the thigh (known truth,
+#: male_casualsuit01 under CMU clip 131_02: feet 94 mm from the truth, the left one's toes
+#: 18 cm).
+LEG_TWIST_PRIOR = 50.0
+#: Weight, in frame 0's fit after the arm placement, of the placement's cover term (the placed
+#: clothing's distance to the nearest arm vertex, :attr:`_Objective.arm_targets`): the outside
+#: penalty may push the arms in, but not off the clothing they were placed on.
+ARM_KEEP = 30.0
+#: Metres: scale of the saturating distance the arm placement minimises
+#: (:func:`~clothlayer.estimation.arms._place_arms`) and of the :data:`ARM_KEEP` term.
+ARM_SIGMA = 0.08
 
 #: Seconds between two calls of the caller's cancellation check (:attr:`_Objective.check`):
 #: a job's check reads the database, an optimiser step takes milliseconds.
@@ -46,9 +122,9 @@ class _Objective:
         self.options = options
         from scipy.spatial import cKDTree
 
-        #: The clothing's triangles, for the winding check (``winding_inside``); None: off.
+        #: The clothing's triangles, for the winding check (:data:`WINDING_INSIDE`); None: off.
         self.cloth_faces = (np.ascontiguousarray(faces, dtype=np.int64)
-                            if faces is not None and options.winding_inside > 0 else None)
+                            if faces is not None else None)
         self.cloth_np = np.ascontiguousarray(clothing, dtype=np.float64)
         self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
         self.trees = [cKDTree(c) for c in self.cloth_np]
@@ -67,7 +143,7 @@ class _Objective:
         prior = prior[:, None].repeat(3, 1)  # (J', 3): per rotation-vector component
         legs = [k for k, j in enumerate(self.bones)
                 if names[j].startswith(("upperleg", "lowerleg", "foot"))]
-        prior[legs, 2] *= options.leg_twist_prior  # Z twists about the vertical
+        prior[legs, 2] *= LEG_TWIST_PRIOR  # Z twists about the vertical
         # the root's orientation is free: no prior, and no bounds (a rotation vector past pi
         # is still a rotation, and a facing near 180 degrees must be able to cross it)
         prior[0] = 0.0
@@ -79,7 +155,7 @@ class _Objective:
         #: Scales the outside penalty: kept low while the body is still being placed, so a
         #: badly placed start does not shrink it into the clothing (FACTS, dresses).
         self.outside_scale = 1.0
-        #: Scales the temporal term (the containment pass, ``contain_temporal_scale``).
+        #: Scales the temporal term (the containment pass, ``CONTAIN_TEMPORAL_SCALE``).
         self.temporal_scale = 1.0
         self.bone_index = torch.tensor(self.bones)
         self.root_index = torch.tensor([0])
@@ -93,7 +169,7 @@ class _Objective:
         outward = vertex_normals(rest_v, body.faces)[0]
         self.normal_sign = float(np.sign(np.einsum("vk,vk->", wound, outward)) or 1.0)
         #: Frame 0's arm targets ``(n, 3)`` and the arm vertices ``(A,)`` while frame 0 is
-        #: fitted after the arm placement (``arm_keep``), else None.
+        #: fitted after the arm placement (:data:`ARM_KEEP`), else None.
         self.arm_targets: tuple[Any, Any] | None = None
         #: Carried targets ``(T, V, 3)`` and their weights ``(T, V)`` once frame 0 is fitted
         #: (:func:`carry_targets`), else None.
@@ -174,7 +250,7 @@ class _Objective:
         """Nearest clothing vertex of each body vertex and nearest body vertex of each
         clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once),
         and whether each body vertex may count as outside, ``(B, V)`` (False where its
-        winding number says it is inside the clothing, ``winding_inside``)."""
+        winding number says it is inside the clothing, :data:`WINDING_INSIDE`)."""
         from scipy.spatial import cKDTree
 
         nb = np.empty(verts.shape[:2], dtype=np.int64)
@@ -185,7 +261,7 @@ class _Objective:
             nc[i] = cKDTree(verts[i]).query(self.cloth_np[int(k)])[1]
             if self.cloth_faces is not None:
                 may_out[i] = ~winding_inside(self.cloth_np[int(k)], self.cloth_faces,
-                                             verts[i], self.options.winding_inside)
+                                             verts[i], WINDING_INSIDE)
         return (self.torch.from_numpy(nb), self.torch.from_numpy(nc),
                 self.torch.from_numpy(may_out))
 
@@ -199,7 +275,7 @@ class _Objective:
         normals = self.normals[frames]
         key = tuple(int(k) for k in frames)
         if (self.nn_cache is not None and self.nn_cache[0] == key
-                and self.nn_cache[1] < o.nn_every):
+                and self.nn_cache[1] < NN_EVERY):
             nn_body, nn_cloth, may_out = self.nn_cache[2]
             self.nn_cache = (key, self.nn_cache[1] + 1, self.nn_cache[2])
         else:
@@ -211,12 +287,11 @@ class _Objective:
         outside = torch.relu(signed + o.margin) / 0.01
         d_b = ((verts - c_at) ** 2).sum(-1)
         body_w = self.vertex_weight
-        if o.normal_check:
-            # a body vertex whose nearest clothing point faces the other way has found the
-            # wrong surface (a chest vertex under a forearm held across it): it neither
-            # counts as outside nor pulls
-            agree = (self.body_normals(verts) * n_at).sum(-1) > 0
-            body_w = body_w * agree.to(verts.dtype)
+        # a body vertex whose nearest clothing point faces the other way has found the wrong
+        # surface (a chest vertex under a forearm held across it, the inner side of the
+        # forearm): it neither counts as outside nor pulls
+        agree = (self.body_normals(verts) * n_at).sum(-1) > 0
+        body_w = body_w * agree.to(verts.dtype)
         b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
         d_c = ((cloth - b_at) ** 2).sum(-1)
         terms = {
@@ -227,7 +302,7 @@ class _Objective:
             "limits": ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2
                        ).sum((1, 2)),
         }
-        if self.arm_targets is not None and o.arm_keep > 0:
+        if self.arm_targets is not None:
             from scipy.spatial import cKDTree
 
             goal, arm = self.arm_targets
@@ -236,8 +311,8 @@ class _Objective:
                                               for x in va.detach().numpy()]))
             d2 = ((goal[None] - torch.gather(va, 1, near[..., None].expand(-1, -1, 3))) ** 2
                   ).sum(-1)
-            terms["arms"] = (d2 / (d2 + o.arm_sigma**2)).mean(1)
-        if self.carry is not None:  # set only while its weight is > 0
+            terms["arms"] = (d2 / (d2 + ARM_SIGMA**2)).mean(1)
+        if self.carry is not None:  # set once frame 0 is fitted
             goal, cw = self.carry[0][frames], self.carry[1][frames]
             d2 = ((verts - goal) ** 2).sum(-1)
             # pseudo-Huber (1 cm): linear far away, so a limb carried far still comes back
@@ -245,11 +320,10 @@ class _Objective:
                               / cw.sum(1).clamp_min(1e-9))
         # extent: the body reaches to within a few cm of the clothing's top (head, hair) and
         # bottom (soles); the saturating terms give no pull once the body is too short
-        if o.weights.get("extent", 0.0) > 0:
-            top = cloth[..., 2].amax(1) - o.extent_gap
-            bottom = cloth[..., 2].amin(1) + o.extent_gap
-            terms["extent"] = (torch.relu(top - verts[..., 2].amax(1)) ** 2
-                               + torch.relu(verts[..., 2].amin(1) - bottom) ** 2) / 0.01**2
+        top = cloth[..., 2].amax(1) - EXTENT_GAP
+        bottom = cloth[..., 2].amin(1) + EXTENT_GAP
+        terms["extent"] = (torch.relu(top - verts[..., 2].amax(1)) ** 2
+                           + torch.relu(verts[..., 2].amin(1) - bottom) ** 2) / 0.01**2
         return terms
 
     def __call__(self, frames: IntArray, pose: Any, trans: Any, logits: Any,
@@ -261,7 +335,7 @@ class _Objective:
         consecutive (the key frames of the shape fit), whose second differences are motion.
         """
         torch = self.torch
-        w = self.options.weights
+        w = WEIGHTS
         means = {k: v.mean() for k, v in self._frame_terms(frames, pose, trans, rest).items()}
         e_shape = ((torch.sigmoid(logits) - 0.5) ** 2).sum()
         e_temp = torch.zeros((), dtype=torch.float64)
@@ -274,7 +348,7 @@ class _Objective:
             acc_t = (t_all[2:] - 2 * t_all[1:-1] + t_all[:-2]) / 0.01
             e_temp = (acc_p**2).sum((1, 2)).mean() + (acc_t**2).sum(1).mean()
         total = (self.outside_scale * w["outside"] * means["outside"]
-                 + sum((self.options.arm_keep if k == "arms" else w.get(k, 0.0)) * v
+                 + sum((ARM_KEEP if k == "arms" else w.get(k, 0.0)) * v
                        for k, v in means.items() if k != "outside")
                  + w["shape"] * e_shape + self.temporal_scale * w["temporal"] * e_temp)
         terms = {k: float(v.detach()) for k, v in means.items() if k != "extent"}

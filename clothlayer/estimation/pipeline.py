@@ -12,13 +12,13 @@ from clothlayer.body.anny_model import AnnyBody, load_body_model
 from clothlayer.errors import ValidationError
 from clothlayer.estimation.arms import _arm_columns, _arm_sides, _dominant_bones, _place_arms
 from clothlayer.estimation.containment import contain
-from clothlayer.estimation.geometry import outside_report, vertex_normals
-from clothlayer.estimation.objective import _adam, _hand_weight, _Objective
+from clothlayer.estimation.geometry import WINDING_INSIDE, outside_report, vertex_normals
+from clothlayer.estimation.objective import LEARNING_RATE, _adam, _hand_weight, _Objective
 from clothlayer.estimation.options import EstimationOptions
 from clothlayer.estimation.result import BodyEstimate, _StageClock
-from clothlayer.estimation.smoothing import lowpass, refit_chunks
+from clothlayer.estimation.smoothing import CHUNK_FRAMES, lowpass, refit_chunks
 from clothlayer.estimation.start import bent_legs, best_facing, fit_frame0
-from clothlayer.estimation.tracking import track
+from clothlayer.estimation.tracking import TRACK_LEARNING_RATE, track
 from clothlayer.sequence import BodySequence, MeshSequence
 from clothlayer.typed import FloatArray
 
@@ -30,6 +30,9 @@ from clothlayer.typed import FloatArray
 #: iteration costs several times less than on ``anny``'s 13,718 vertices (nearest-point
 #: queries, winding numbers, skinning and normals all scale with them).
 FIT_TOPOLOGY = "notoes_collapse10pc"
+#: Frames the one shape of the sequence is fitted on jointly (one Adam batch), spread evenly
+#: over it.
+KEY_FRAMES = 8
 
 
 def fitting_body(body: AnnyBody) -> AnnyBody:
@@ -108,10 +111,9 @@ def estimate_body(
         all_weights = obj.vertex_weight
         dominant = _dominant_bones(body)
         arm_vertices = np.flatnonzero(_arm_sides(dominant))
-        if o.arm_iterations > 0:  # the arms are placed after the facing: leave them out
-            not_arm = np.ones(body.n_vertices)
-            not_arm[arm_vertices] = 0.0
-            obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
+        not_arm = np.ones(body.n_vertices)  # the arms are placed after the facing: leave them out
+        not_arm[arm_vertices] = 0.0
+        obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
         best = best_facing(obj, f0, cloth[0], trans[:1], logits, o, say)
         # the legs' starts refit the winner from bent legs; the arms are placed on the
         # straight-legged winner's torso either way (a bent torso moved the placement's
@@ -130,15 +132,12 @@ def estimate_body(
         snapshot("facing", p0, t0, logits)
         clock.lap("init")
         obj.vertex_weight = all_weights
-        if o.arm_iterations > 0:
-            p0, line, targets = _place_arms(obj, p0, t0, logits, dominant, o.arm_iterations,
-                                            o.learning_rate)
-            if len(targets):
-                obj.arm_targets = (torch.from_numpy(targets),
-                                   torch.from_numpy(arm_vertices))
-            say(line)
-            snapshot("arms placed", p0, t0, logits)
-            say(f"arms: placed in {clock.lap('arms'):.1f} s")
+        p0, line, targets = _place_arms(obj, p0, t0, logits, dominant)
+        if len(targets):
+            obj.arm_targets = (torch.from_numpy(targets), torch.from_numpy(arm_vertices))
+        say(line)
+        snapshot("arms placed", p0, t0, logits)
+        say(f"arms: placed in {clock.lap('arms'):.1f} s")
         obj.outside_scale = 1.0
 
         fitted = fit_frame0(obj, f0, p0, t0, logits, o)
@@ -159,26 +158,26 @@ def estimate_body(
             f"{pitch_best:.1f} deg, loss {loss:.4f}")
 
         # 2. tracking, frame by frame from the previous one (constant-velocity start)
-        pose_all, per_frame = track(obj, cloth, normals, centre, p0, t0, trans, logits, o, say)
+        pose_all, per_frame = track(obj, cloth, centre, p0, t0, trans, logits, o, say)
         clock.lap("tracking")
         say(f"tracking: {n_t - 1} frames, {per_frame:.2f} s per frame")
 
         # 3. one shape for the sequence, fitted jointly on key frames
-        keys = np.unique(np.linspace(0, n_t - 1, min(o.key_frames, n_t)).astype(int))
+        keys = np.unique(np.linspace(0, n_t - 1, min(KEY_FRAMES, n_t)).astype(int))
         # key frames far apart: their second differences are motion, not jitter
         consecutive = bool(np.all(np.diff(keys) == 1))
         p, t, logits, loss = _adam(obj, keys, pose_all[keys], trans[keys], logits,
-                                   o.refine_iterations, fit_shape=True, lr=o.learning_rate,
-                                   temporal=consecutive, pose_lr=o.track_learning_rate)
+                                   o.refine_iterations, fit_shape=True, lr=LEARNING_RATE,
+                                   temporal=consecutive, pose_lr=TRACK_LEARNING_RATE)
         pose_all[keys], trans[keys] = p, t
         clock.lap("shape")
         say(f"shape: fitted on {len(keys)} key frames, loss {loss:.4f}")
 
         # 4. whole-sequence smoothing pass, chunk by chunk with the temporal term
-        loss = refit_chunks(obj, pose_all, trans, logits, list(range(0, n_t, o.chunk)),
-                            o.refine_iterations, o)
+        loss = refit_chunks(obj, pose_all, trans, logits, list(range(0, n_t, CHUNK_FRAMES)),
+                            o.refine_iterations)
         clock.lap("smoothing")
-        say(f"smoothing: {n_t} frames in chunks of {o.chunk}, last loss {loss:.4f}")
+        say(f"smoothing: {n_t} frames in chunks of {CHUNK_FRAMES}, last loss {loss:.4f}")
 
         if o.lowpass_frames > 1 and n_t > 2:
             # 4b. low-pass (:func:`lowpass`)
@@ -193,16 +192,16 @@ def estimate_body(
             full[:, obj.bones] = pose_all
             v = body.posed_vertices(shape, full, trans)
             return (v, *outside_report(v, cloth, normals, mask=not_hand, faces=clothing.faces,
-                                       winding=o.winding_inside))
+                                       winding=WINDING_INSIDE))
 
         # 5. containment: chunks whose worst frame pokes out get a stronger outside penalty
-        verts, frac, worst = contain(obj, pose_all, trans, logits, o, report, say)
+        verts, frac, worst = contain(obj, pose_all, trans, logits, report, say)
         clock.lap("containment")
         if result_body is not body:  # the fitted parameters on the caller's topology
             not_hand = _hand_weight(result_body, 0.0) > 0
             verts = result_body.posed_vertices(shape, full, trans)
             frac, worst = outside_report(verts, cloth, normals, mask=not_hand,
-                                         faces=clothing.faces, winding=o.winding_inside)
+                                         faces=clothing.faces, winding=WINDING_INSIDE)
             say(f"result: posed on {result_body.name} ({result_body.n_vertices} vertices), "
                 f"fitted on {body.name} ({body.n_vertices})")
             clock.lap("result")

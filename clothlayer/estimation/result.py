@@ -33,7 +33,7 @@ class BodyEstimate:
     frame0_stages : dict of str to (V, 3) float64
         Frame 0's body after each stage of the initialisation, in order: ``facing`` (the
         winning facing candidate's global and first pose fit), ``arms placed`` (after
-        :func:`_place_arms`; absent when it is off) and ``frame 0 fitted`` (full outside
+        :func:`_place_arms`) and ``frame 0 fitted`` (full outside
         penalty, shape freed), for diagnosis against a known truth. The final frame 0 is
         ``vertices[0]``.
     stage_seconds : dict of str to float

@@ -7,15 +7,22 @@ from __future__ import annotations
 import numpy as np
 
 from clothlayer.estimation.objective import _adam, _Objective
-from clothlayer.estimation.options import EstimationOptions
 from clothlayer.features import moving_average
 from clothlayer.typed import FloatArray
 
+#: Frames per chunk of the smoothing pass and of the containment's refits (about a second of
+#: capture): each chunk is one Adam batch, joined to the two frames before it by the temporal
+#: term.
+CHUNK_FRAMES = 24
+#: Adam rate of the smoothing pass: the frames are already tracked, and Adam moves every
+#: parameter by about its rate per step (it was half of ``LEARNING_RATE``, 0.015, until the
+#: crane and known-truth reports' 0.01 became the one protocol, 928cf02).
+SMOOTH_LEARNING_RATE = 0.01
+
 
 def refit_chunks(objective: _Objective, pose: FloatArray, trans: FloatArray,
-                 logits: FloatArray, starts: list[int], iterations: int,
-                 o: EstimationOptions) -> float:
-    """Adam over the chunks of ``o.chunk`` frames starting at ``starts``, the temporal term
+                 logits: FloatArray, starts: list[int], iterations: int) -> float:
+    """Adam over the chunks of :data:`CHUNK_FRAMES` frames starting at ``starts``, the temporal term
     joining each to the two frames before it.
 
     Parameters
@@ -39,12 +46,12 @@ def refit_chunks(objective: _Objective, pose: FloatArray, trans: FloatArray,
     n_t = len(pose)
     last = float("nan")
     for start in starts:
-        frames = np.arange(start, min(start + o.chunk, n_t))
+        frames = np.arange(start, min(start + CHUNK_FRAMES, n_t))
         before = (pose[max(start - 2, 0):start], trans[max(start - 2, 0):start]) \
             if start >= 2 else None
         p, t, _, last = _adam(objective, frames, pose[frames], trans[frames], logits,
                               iterations, fit_shape=False,
-                              lr=o.smooth_learning_rate or o.learning_rate / 2,
+                              lr=SMOOTH_LEARNING_RATE,
                               fixed_before=before)
         pose[frames], trans[frames] = p, t
     return last

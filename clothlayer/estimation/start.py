@@ -8,9 +8,53 @@ from collections.abc import Callable
 
 import numpy as np
 
-from clothlayer.estimation.objective import _adam, _Objective
-from clothlayer.estimation.options import _LEG_STARTS, EstimationOptions
+from clothlayer.estimation.objective import LEARNING_RATE, _adam, _Objective
+from clothlayer.estimation.options import EstimationOptions
 from clothlayer.typed import FloatArray, IntArray
+
+#: Degrees: each of the two facings is tried turned by each of these
+#: (:func:`facing_candidates`); every candidate costs a frame-0 global and pose fit. The
+#: clothing's widest axis sits 10-25 degrees off the root's facing in a walk or a
+#: motion-capture pose (arms, spine twist), and a fit started that far off can stay there
+#: (known-truth report).
+INIT_YAW_OFFSETS = (-20.0, 0.0, 20.0)
+#: Degrees: the facing candidates are started with the root tilted forward by the first of
+#: these (0: upright) on both facings, and by each further one on the facing that won so far
+#: only (``2 * len(INIT_YAW_OFFSETS)`` candidates, then ``len(INIT_YAW_OFFSETS)`` per further
+#: pitch; in the known-truth report the losing facing's candidates scored 7.6-30.7 against the
+#: winning one's 0.9-11.9, separated on every sequence). The pose fit that follows frees the
+#: root, but the start decides the basin the arms end in: motion-capture retargets stand with
+#: the pelvis tilted forward and the spine bent back (CMU 131: root pitch 0.18 rad), and from
+#: an upright start the fit bends the spine instead.
+INIT_PITCHES = (0.0, 10.0)
+#: Starts of the legs: the X component (a bend about the hip's and the knee's sideways axis)
+#: of each thigh's and shin's rotation vector, (left, right); a negative thigh value swings
+#: the knee forward, a positive shin value bends the knee. The winning facing candidate is
+#: refitted from each (:func:`bent_legs`); when one scores lower, frame 0's fit also runs from
+#: it (its root, torso and legs with the arms placed on the straight-legged winner) and the
+#: lower loss of the two wins. CMU's walks step with bent knees, and from straight legs
+#: male_worksuit01 / 131_02 kept its legs 43 mm and its feet 77 mm from the truth (the
+#: sequence 22.1 mm; 12.9 with these starts). Placing the arms on the bent start's own torso
+#: instead moved the arm placement's targets (904 clothing vertices instead of 952 on
+#: male_worksuit01 / 131_01) and its left hand 69 mm off, and the tracking then lost that hand
+#: as it dropped 25 cm in 10 frames: 34.4 mm against 13.8 (15.8 with these starts).
+_LEG_STARTS: dict[str, dict[str, tuple[float, float]]] = {
+    "knees bent": {"upperleg01": (-0.3, -0.3), "lowerleg01": (0.4, 0.4)},
+    "left stride": {"upperleg01": (-0.4, 0.2), "lowerleg01": (0.3, 0.2)},
+    "right stride": {"upperleg01": (0.2, -0.4), "lowerleg01": (0.2, 0.3)},
+}
+#: Adam rate of frame 0's pose in the fit that follows the facing and the arm placement
+#: (:func:`fit_frame0`); half of it while the shape is fitted after that (the shape keeps
+#: ``LEARNING_RATE``). Adam moves every parameter by about its rate per step whatever its
+#: gradient, so at the full rate a placed forearm and hand, whose terms weigh little, wander
+#: off for a small drop in loss (known truth, female_casualsuit01 under 131_01, frame 0: hands
+#: 40 mm from the truth after the placement, 63 mm after this fit at the full rate, 25 mm at
+#: 0.01; with 200 placement steps 30 -> 294 mm). At 0.01 the right forearm and hand of
+#: male_worksuit01 under 131_01 still went from 6 and 29 mm after the placement to 54 and 66
+#: (33 and 27 at 0.004), although the true pose scores lower than where the fit ended (0.96
+#: against 1.15): the sequence 20.0 -> 13.8 mm at 0.005, the tight known-truth sequences 12.7
+#: -> 11.6 mm on average.
+FRAME0_LEARNING_RATE = 0.005
 
 #: The winning facing candidate: loss, pose ``(1, J', 3)``, translation ``(1, 3)``, yaw
 #: (radians) and pitch (degrees).
@@ -55,7 +99,7 @@ def root_start(yaw: float, pitch_deg: float) -> FloatArray:
     yaw : float
         Radians (:func:`facing_candidates`).
     pitch_deg : float
-        Degrees, positive forward (``EstimationOptions.init_pitches``).
+        Degrees, positive forward (:data:`INIT_PITCHES`).
 
     Returns
     -------
@@ -93,10 +137,10 @@ def _facing_fit(objective: _Objective, f0: IntArray, yaw: float, pitch: float,
     pose = _bend_legs(objective, straight, legs or {})
     objective.outside_scale = 0.05
     p, t, _, _ = _adam(objective, f0, pose, trans, logits, o.init_iterations // 2,
-                       fit_shape=False, fit_pose=False, lr=o.learning_rate)
+                       fit_shape=False, fit_pose=False, lr=LEARNING_RATE)
     objective.outside_scale = 0.2
     p, t, _, loss = _adam(objective, f0, p, t, logits, o.init_iterations // 2,
-                          fit_shape=False, lr=o.learning_rate)
+                          fit_shape=False, lr=LEARNING_RATE)
     return loss, p, t
 
 
@@ -105,8 +149,8 @@ def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: 
                 ) -> Facing:
     """Every facing candidate of frame 0 through :func:`_facing_fit`; the lowest loss wins.
 
-    The pitches after the first (``init_pitches``) are tried only on the facing that won the
-    upright ones.
+    The pitches after the first (:data:`INIT_PITCHES`) are tried only on the facing that won
+    the upright ones.
 
     Parameters
     ----------
@@ -127,9 +171,9 @@ def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: 
         The winner's loss, pose, translation, yaw and pitch.
     """
     best: Facing | None = None
-    yaws = facing_candidates(cloth0, o.init_yaw_offsets)  # the two facings alternate
+    yaws = facing_candidates(cloth0, INIT_YAW_OFFSETS)  # the two facings alternate
     side = 0
-    for k, pitch in enumerate(o.init_pitches):
+    for k, pitch in enumerate(INIT_PITCHES):
         for i, yaw in enumerate(yaws):  # a few candidates: inherent
             if k > 0 and i % 2 != side:  # a further tilt: only on the facing that won
                 continue
@@ -146,7 +190,7 @@ def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: 
 def bent_legs(objective: _Objective, f0: IntArray, best: Facing, trans: FloatArray,
               logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
               ) -> tuple[float, FloatArray, FloatArray] | None:
-    """The winning facing refitted from each of :data:`_LEG_STARTS` (``leg_starts``).
+    """The winning facing refitted from each of :data:`_LEG_STARTS`.
 
     Parameters
     ----------
@@ -164,7 +208,7 @@ def bent_legs(objective: _Objective, f0: IntArray, best: Facing, trans: FloatArr
         start that scored lower than ``best``; None when none did.
     """
     bent: tuple[float, FloatArray, FloatArray] | None = None
-    for name, legs in _LEG_STARTS.items() if o.leg_starts else ():  # a few: inherent
+    for name, legs in _LEG_STARTS.items():  # a few: inherent
         loss, p, t = _facing_fit(objective, f0, best[3], best[4], trans, logits, o, legs)
         say(f"init: legs {name} -> loss {loss:.4f}")
         if loss < (best[0] if bent is None else bent[0]):
@@ -178,6 +222,6 @@ def fit_frame0(objective: _Objective, f0: IntArray, pose: FloatArray, trans: Flo
     """Frame 0's pose, then with the shape freed, from ``pose`` ``(1, J', 3)`` and ``trans``
     ``(1, 3)``; the pose, translation, shape logits ``(S,)`` and loss (:func:`_adam`)."""
     p, t, _, _ = _adam(objective, f0, pose, trans, logits, o.init_iterations // 2,
-                       fit_shape=False, lr=o.frame0_learning_rate)
+                       fit_shape=False, lr=FRAME0_LEARNING_RATE)
     return _adam(objective, f0, p, t, logits, o.init_iterations // 2, fit_shape=True,
-                 lr=o.learning_rate, pose_lr=o.frame0_learning_rate / 2)
+                 lr=LEARNING_RATE, pose_lr=FRAME0_LEARNING_RATE / 2)

@@ -1,66 +1,43 @@
 """Tracking: frame by frame from the previous frame (:func:`track`), each frame first moved by an
-L-BFGS step onto the body carried by the clothing's local rigid motion (:func:`carry_targets`)
-or onto anchors embedded in it at frame 0 (:func:`_embed_anchors`), then fitted by Adam."""
+L-BFGS step onto the body carried by the clothing's local rigid motion (:func:`carry_targets`),
+then fitted by Adam."""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
-from functools import partial
 from typing import Any
 
 import numpy as np
 
-from clothlayer.estimation.objective import _adam, _Objective
+from clothlayer.estimation.objective import WEIGHTS, _adam, _Objective
 from clothlayer.estimation.options import EstimationOptions
 from clothlayer.typed import FloatArray, IntArray
 
-
-@dataclass(frozen=True)
-class _Anchors:
-    """Body vertices embedded in the clothing surface at frame 0."""
-
-    vertex: IntArray  # (A,) body vertices carrying an anchor
-    cloth: IntArray  # (A,) their clothing vertex
-    normal_offset: FloatArray  # (A,) metres along the clothing normal
-    weight: FloatArray  # (A,)
-
-
-def _embed_anchors(body_vertices: FloatArray, cloth: FloatArray, normals: FloatArray,
-                   vertex_weight: FloatArray, sigma: float) -> _Anchors:
-    """Anchors of frame 0: nearest clothing vertex, normal offset, weight towards tight regions.
-
-    Parameters
-    ----------
-    body_vertices : (V, 3) float
-        The fitted frame-0 body.
-    cloth, normals : (n, 3) float
-        Frame-0 clothing and its outward normals.
-    vertex_weight : (V,) float
-        Per-vertex weight (hands down-weighted).
-    sigma : float
-        Metres; weight ``exp(-(d / sigma)^2)`` of a vertex at distance d.
-    """
-    from scipy.spatial import cKDTree
-
-    dist, idx = cKDTree(cloth).query(body_vertices)
-    weight = np.exp(-((dist / sigma) ** 2)) * vertex_weight
-    keep = np.flatnonzero(weight > 0.05)
-    off = np.einsum("vk,vk->v", body_vertices[keep] - cloth[idx[keep]], normals[idx[keep]])
-    return _Anchors(keep, idx[keep], off, weight[keep])
-
-
-def _anchor_targets(objective: _Objective, anchors: _Anchors, frame: int
-                    ) -> tuple[IntArray, Any, Any]:
-    """Anchored body vertices, their targets ``(A, 3)`` on frame ``frame`` and weights."""
-    import torch
-
-    cloth = objective.cloth[frame]
-    normals = objective.normals[frame]
-    target = (cloth[anchors.cloth] + normals[anchors.cloth]
-              * torch.from_numpy(anchors.normal_offset)[:, None])
-    return anchors.vertex, target, torch.from_numpy(anchors.weight)
+#: Clothing vertices per body vertex whose rigid motion carries it (the *carry* term, weight
+#: ``WEIGHTS["carry"]``): after frame 0's fit every body vertex is moved, frame by frame, by the
+#: rigid motion (Kabsch) of its nearest clothing vertices at frame 0, and the later stages pull
+#: it towards that target (:func:`carry_targets`); the tracking's L-BFGS step fits the pose to
+#: these targets. The capture keeps its vertices on the same fabric, so frame 0's fit travels
+#: with the clothing instead of each frame being found again from the last (known-truth report,
+#: female_casualsuit01 / 131_01: frame 0 17.4 mm, frames 1.. 33.0 with anchors embedded in the
+#: clothing at frame 0 alone, 14.6 / 15.9 with this; the tight sequences under the CMU clips
+#: 28.1 -> 22.1 mm).
+CARRY_NEIGHBOURS = 12
+#: Metres: a body vertex's carry weight falls off as ``exp(-(d / sigma)^2)`` with its distance d
+#: to the clothing at frame 0 (a leg under a skirt does not move with it).
+CARRY_SIGMA = 0.04
+#: Metres: ... and as ``exp(-(r / CARRY_RIGID)^2)`` with the RMS residual r of its neighbours'
+#: rigid fit on that frame (fabric that folds or slides carries nothing).
+CARRY_RIGID = 0.01
+#: L-BFGS steps per tracked frame before the Adam steps, onto the carried body. The capture
+#: keeps the same vertices on the same fabric, so the carried body follows fast limbs that Adam
+#: alone loses (FACTS: crane's knee lift).
+CARRY_LBFGS_ITERATIONS = 20
+#: Adam rate of the tracked frames (and of pose and translation in the key-frame shape fit).
+#: After the L-BFGS step a frame is already placed: Adam's first steps move every parameter by
+#: about the rate whatever its gradient, so a few steps at the full rate (0.03) add pose jitter.
+TRACK_LEARNING_RATE = 0.005
 
 
 def _carried_targets(carry: tuple[Any, Any], frame: int) -> tuple[IntArray, Any, Any]:
@@ -71,9 +48,9 @@ def _carried_targets(carry: tuple[Any, Any], frame: int) -> tuple[IntArray, Any,
     return sel, carry[0][frame][sel], weight[sel]
 
 
-def _anchor_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: Any,
-                  pose: FloatArray, trans: FloatArray, rest: tuple[Any, Any], iterations: int,
-                  ) -> tuple[FloatArray, FloatArray]:
+def _carry_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: Any,
+                 pose: FloatArray, trans: FloatArray, rest: tuple[Any, Any], iterations: int,
+                 ) -> tuple[FloatArray, FloatArray]:
     """L-BFGS of one frame's pose and translation onto targets of some body vertices
     ``vertex`` (``(A, 3)`` and weights ``(A,)``; no nearest queries).
 
@@ -81,8 +58,7 @@ def _anchor_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: 
     """
     import torch
 
-    o = objective.options
-    w = o.weights
+    w = WEIGHTS
     sub_w = objective.dense_weights[torch.from_numpy(vertex)]
     rest_v = rest[0][0][torch.from_numpy(vertex)]
     p = torch.tensor(pose[None], dtype=torch.float64, requires_grad=True)
@@ -163,17 +139,17 @@ def carry_targets(body0: FloatArray, cloth: FloatArray, neighbours: int, sigma: 
     return targets, weight
 
 
-def track(objective: _Objective, cloth: FloatArray, normals: FloatArray, centre: FloatArray,
+def track(objective: _Objective, cloth: FloatArray, centre: FloatArray,
           pose0: FloatArray, trans0: FloatArray, trans: FloatArray, logits: FloatArray,
           o: EstimationOptions, say: Callable[[str], None]) -> tuple[FloatArray, float]:
     """Track every frame after frame 0, each from the previous one (constant-velocity start).
 
-    Sets ``objective.carry`` when the carry term is on.
+    Sets ``objective.carry``.
 
     Parameters
     ----------
-    cloth, normals : (T, n, 3) float
-        The clothing and its outward normals.
+    cloth : (T, n, 3) float
+        The clothing.
     centre : (T, 2) float
         The clothing's horizontal centre per frame.
     pose0 : (1, J', 3) float
@@ -204,32 +180,22 @@ def track(objective: _Objective, cloth: FloatArray, normals: FloatArray, centre:
         rest_fixed = obj.rest(torch.from_numpy(logits))
         v0 = obj.vertices(torch.from_numpy(pose0), torch.from_numpy(trans0),
                           rest_fixed)[0].numpy()
-    # the L-BFGS step's targets of a frame: the carried body, or the anchors
-    # without it
-    lbfgs_targets: Callable[[int], tuple[IntArray, Any, Any]] | None = None
-    if o.weights.get("carry", 0.0) > 0 and o.carry_neighbours > 0:
-        goal, cw = carry_targets(v0, cloth, o.carry_neighbours, o.carry_sigma,
-                                 o.carry_rigid)
-        obj.carry = (torch.from_numpy(goal), torch.from_numpy(cw))
-        lbfgs_targets = partial(_carried_targets, obj.carry)
-        say(f"tracking: the body carried by the clothing's local motion, mean weight "
-            f"{cw[1:].mean() if n_t > 1 else cw.mean():.2f}")
-    elif o.anchor_iterations > 0:
-        anchors = _embed_anchors(v0, cloth[0], normals[0], obj.vertex_weight.numpy(),
-                                 o.anchor_sigma)
-        lbfgs_targets = partial(_anchor_targets, obj, anchors)
-        say(f"tracking: {len(anchors.vertex)} body vertices anchored in the clothing")
+    # the L-BFGS step's targets of a frame: the carried body
+    goal, cw = carry_targets(v0, cloth, CARRY_NEIGHBOURS, CARRY_SIGMA, CARRY_RIGID)
+    carry = (torch.from_numpy(goal), torch.from_numpy(cw))
+    obj.carry = carry
+    say(f"tracking: the body carried by the clothing's local motion, mean weight "
+        f"{cw[1:].mean() if n_t > 1 else cw.mean():.2f}")
     for k in range(1, n_t):
         guess_p = pose_all[k - 1] + (pose_all[k - 1] - pose_all[k - 2] if k >= 2 else 0.0)
         move = centre[k] - centre[k - 1]
         guess_t = trans[k - 1] + np.array([move[0], move[1], 0.0])
-        if lbfgs_targets is not None and o.anchor_iterations > 0:
-            guess_p, guess_t = _anchor_lbfgs(obj, *lbfgs_targets(k), guess_p, guess_t,
-                                             rest_fixed, o.anchor_iterations)
+        guess_p, guess_t = _carry_lbfgs(obj, *_carried_targets(carry, k), guess_p, guess_t,
+                                        rest_fixed, CARRY_LBFGS_ITERATIONS)
         before = (pose_all[max(k - 2, 0):k], trans[max(k - 2, 0):k]) if k >= 2 else None
         p, t, _, _ = _adam(obj, np.array([k]), guess_p[None], guess_t[None], logits,
                            o.track_iterations, fit_shape=False,
-                           lr=o.track_learning_rate or o.learning_rate, fixed_before=before)
+                           lr=TRACK_LEARNING_RATE, fixed_before=before)
         pose_all[k], trans[k] = p[0], t[0]
         if k % 25 == 0:
             say(f"tracking: frame {k}, {time.perf_counter() - track_start:.0f} s")

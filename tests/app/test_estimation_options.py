@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import pytest
@@ -10,67 +11,66 @@ from app.services.datasets import estimation_options
 from clothlayer.errors import ValidationError
 
 
-def test_options_are_converted_and_stages_can_be_switched_off() -> None:
-    o = estimation_options({"anchor_iterations": 0, "contain_iterations": 0, "arm_iterations": 0,
-                            "arm_sigma": 0.05, "arm_back": 0, "arm_starts": False,
-                            "arm_inside": 0, "arm_keep": 0.5, "carry_neighbours": 0,
-                            "carry_sigma": 0.02,
-                            "normal_check": False, "init_yaw_offsets": [-30, 0, 30],
-                            "init_pitches": [0, -5, 15], "arm_shrugs": [],
-                            "smooth_learning_rate": 0.02, "weights": {"outside": 40, "extent": 0.5},
-                            "leg_starts": False, "lowpass_frames": 0,
-                            "contain_temporal_scale": 1})
-    assert o.anchor_iterations == 0 and o.contain_iterations == 0 and o.normal_check is False
-    assert o.arm_iterations == 0 and o.arm_sigma == 0.05 and o.arm_back == 0.0
-    assert o.arm_starts is False and o.arm_inside == 0.0 and o.arm_keep == 0.5
-    assert o.carry_neighbours == 0 and o.carry_sigma == 0.02
-    assert o.init_yaw_offsets == (-30.0, 0.0, 30.0)
-    assert o.init_pitches == (0.0, -5.0, 15.0)
-    assert o.arm_shrugs == ()  # no extra clavicle starts
-    assert o.leg_starts is False and o.lowpass_frames == 0
-    assert o.contain_temporal_scale == 1.0 and isinstance(o.contain_temporal_scale, float)
-    assert o.weights["outside"] == 40 and o.weights["tight"] == 1.0  # merged into the defaults
-    assert o.weights["extent"] == 0.5  # every weight of the protocol may be set (issue 22)
+def test_options_are_converted() -> None:
+    o = estimation_options({"init_iterations": 40, "track_iterations": 5, "refine_iterations": 1,
+                            "threads": 1, "margin": 0, "hand_weight": 1, "lowpass_frames": 0})
+    assert (o.init_iterations, o.track_iterations, o.refine_iterations, o.threads) == (40, 5, 1, 1)
+    assert o.margin == 0.0 and isinstance(o.margin, float)
+    assert o.hand_weight == 1.0 and isinstance(o.hand_weight, float)
+    assert o.lowpass_frames == 0  # 0 (and 1): no low-pass
 
 
 def test_the_ingest_job_runs_the_reports_protocol() -> None:
     """No request options: EstimationOptions' defaults, which the crane and known-truth reports
-    run too (they used to override five options and two weights)."""
+    run too."""
     from clothlayer.estimation import EstimationOptions
 
     assert estimation_options({}) == EstimationOptions()
-    assert estimation_options({}).weights["extent"] > 0
+
+
+def test_a_user_sets_only_the_documented_options() -> None:
+    """The options a studio engineer may set: resources, effort, clothing thickness, hands and
+    capture noise; every other value of the estimation is a constant."""
+    from clothlayer.estimation import EstimationOptions
+
+    assert {f.name for f in dataclasses.fields(EstimationOptions)} == {
+        "threads", "init_iterations", "track_iterations", "refine_iterations", "margin",
+        "hand_weight", "lowpass_frames"}
 
 
 @pytest.mark.parametrize(("values", "field"), [
+    ({"init_iterations": 0}, "estimation.init_iterations"),
+    ({"init_iterations": 2.5}, "estimation.init_iterations"),
     ({"track_iterations": 0}, "estimation.track_iterations"),
-    ({"anchor_iterations": -1}, "estimation.anchor_iterations"),
-    ({"anchor_iterations": True}, "estimation.anchor_iterations"),
-    ({"normal_check": "yes"}, "estimation.normal_check"),
-    ({"init_yaw_offsets": []}, "estimation.init_yaw_offsets"),
-    ({"init_yaw_offsets": [0, float("nan")]}, "estimation.init_yaw_offsets"),
-    ({"init_pitches": [0, 60]}, "estimation.init_pitches"),
-    ({"arm_shrugs": [120]}, "estimation.arm_shrugs"),
-    ({"arm_shrugs": 25}, "estimation.arm_shrugs"),
-    ({"learning_rate": float("inf")}, "estimation.learning_rate"),
-    ({"arm_sigma": 0}, "estimation.arm_sigma"),
-    ({"arm_back": -1}, "estimation.arm_back"),
-    ({"arm_starts": 1}, "estimation.arm_starts"),
-    ({"arm_inside": -0.5}, "estimation.arm_inside"),
-    ({"arm_keep": float("nan")}, "estimation.arm_keep"),
-    ({"carry_neighbours": 2.5}, "estimation.carry_neighbours"),
-    ({"carry_rigid": 0}, "estimation.carry_rigid"),
-    ({"weights": {"carry": -1}}, "estimation.weights"),
-    ({"frame0_learning_rate": "slow"}, "estimation.frame0_learning_rate"),
-    ({"arm_iterations": -5}, "estimation.arm_iterations"),
-    ({"track_learning_rate": "fast"}, "estimation.track_learning_rate"),
-    ({"smooth_learning_rate": -0.1}, "estimation.smooth_learning_rate"),
-    ({"weights": {"outside": -1}}, "estimation.weights"),
-    ({"leg_starts": "yes"}, "estimation.leg_starts"),
+    ({"track_iterations": True}, "estimation.track_iterations"),
+    ({"refine_iterations": -1}, "estimation.refine_iterations"),
+    ({"refine_iterations": "60"}, "estimation.refine_iterations"),
+    ({"threads": 0}, "estimation.threads"),
+    ({"margin": -0.001}, "estimation.margin"),
+    ({"margin": float("inf")}, "estimation.margin"),
+    ({"margin": "thick"}, "estimation.margin"),
+    ({"hand_weight": float("nan")}, "estimation.hand_weight"),
+    ({"hand_weight": -1}, "estimation.hand_weight"),
+    ({"hand_weight": True}, "estimation.hand_weight"),
     ({"lowpass_frames": -3}, "estimation.lowpass_frames"),
     ({"lowpass_frames": 4.5}, "estimation.lowpass_frames"),
-    ({"contain_temporal_scale": -1.0}, "estimation.contain_temporal_scale"),
     ({"bogus": 1}, "estimation.bogus"),
+    # constants of the estimation, no longer options: refused by name
+    ({"weights": {"outside": 40}}, "estimation.weights"),
+    ({"learning_rate": 0.01}, "estimation.learning_rate"),
+    ({"nn_every": 1}, "estimation.nn_every"),
+    ({"key_frames": 8}, "estimation.key_frames"),
+    ({"chunk": 24}, "estimation.chunk"),
+    ({"anchor_iterations": 0}, "estimation.anchor_iterations"),
+    ({"arm_iterations": 0}, "estimation.arm_iterations"),
+    ({"contain_iterations": 0}, "estimation.contain_iterations"),
+    ({"carry_neighbours": 0}, "estimation.carry_neighbours"),
+    ({"leg_starts": False}, "estimation.leg_starts"),
+    ({"normal_check": False}, "estimation.normal_check"),
+    ({"winding_inside": 0}, "estimation.winding_inside"),
+    ({"init_yaw_offsets": [0]}, "estimation.init_yaw_offsets"),
+    ({"extent_gap": 0.05}, "estimation.extent_gap"),
+    ({"smooth_learning_rate": 0.02}, "estimation.smooth_learning_rate"),
 ])
 def test_bad_options_are_refused_by_name(values: dict[str, Any], field: str) -> None:
     with pytest.raises(ValidationError) as info:

@@ -69,14 +69,14 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     facing = [re.match(r"init: facing (\S+) deg, pitch (\S+) deg -> loss (\S+)", line)
               for line in lines if line.startswith("init: facing")]
     yaw_, pitch_, loss_ = (np.array([float(m[g]) for m in facing if m]) for g in (1, 2, 3))
-    n_off, pitches = len(EstimationOptions().init_yaw_offsets), EstimationOptions().init_pitches
+    from clothlayer.estimation.start import _LEG_STARTS, INIT_PITCHES, INIT_YAW_OFFSETS
+
+    n_off, pitches = len(INIT_YAW_OFFSETS), INIT_PITCHES
     assert len(yaw_) == 2 * n_off + n_off * (len(pitches) - 1)
     upright = pitch_ == pitches[0]
     won = yaw_[upright][np.argmin(loss_[upright])]
     assert (np.abs(np.angle(np.exp(1j * np.radians(yaw_[~upright] - won)))) < np.pi / 2).all()
     # every leg start refits the winner; frame 0's fit runs from one that scores lower too
-    from clothlayer.estimation.options import _LEG_STARTS
-
     legs = [re.match(r"init: legs (.+) -> loss (\S+)", line)
             for line in lines if line.startswith("init: legs")]
     assert [m[1] for m in legs if m] == list(_LEG_STARTS)
@@ -87,8 +87,10 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     # ... on every frame: the containment pass pulls the frames the tracker let drift back in
     # (under the skirt the last frames reached 2.3-2.8 % before it: head and feet)
     assert (est.outside_fraction <= 0.02).all(), est.outside_fraction
+    from clothlayer.estimation.containment import CONTAIN_TARGET
+
     assert any(line.startswith("containment") for line in lines) or \
-        est.outside_fraction.max() <= EstimationOptions().contain_target
+        est.outside_fraction.max() <= CONTAIN_TARGET
     # the initialisation's stages are kept for diagnosis, and the stage clock covers the fit
     assert list(est.frame0_stages) == ["facing", "arms placed", "frame 0 fitted"]
     assert all(v.shape == est.vertices[0].shape for v in est.frame0_stages.values())
@@ -182,11 +184,11 @@ def test_joint_limits_admit_the_cmu_clips(small_body, shared_dir) -> None:  # ty
 
 
 def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore[no-untyped-def]
-    """The pose prior weighs the legs' twist ``leg_twist_prior`` times a bend of the same
+    """The pose prior weighs the legs' twist ``LEG_TWIST_PRIOR`` times a bend of the same
     angle (a leg's silhouette does not show its twist); an arm's twist it weighs alike."""
     import torch
 
-    from clothlayer.estimation.objective import _hand_weight, _Objective
+    from clothlayer.estimation.objective import LEG_TWIST_PRIOR, _hand_weight, _Objective
 
     rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
     normals = vertex_normals(rest_v, small_body.faces)
@@ -200,13 +202,14 @@ def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore
         pose[0, fitted.index(bone), axis] = 0.3
         return float(obj._frame_terms(np.array([0]), pose, trans, rest)["prior"][0])
 
-    for factor in (1.0, 50.0):
-        options = EstimationOptions(leg_twist_prior=factor)
-        obj = _Objective(small_body, rest_v, normals, options,
-                         _hand_weight(small_body, options.hand_weight))
-        for leg in ("upperleg01.L", "lowerleg01.R", "foot.L"):
-            assert prior(obj, leg, 2) == pytest.approx(factor * prior(obj, leg, 0))
-        assert prior(obj, "upperarm01.L", 2) == pytest.approx(prior(obj, "upperarm01.L", 0))
+    assert LEG_TWIST_PRIOR > 1
+    options = EstimationOptions()
+    obj = _Objective(small_body, rest_v, normals, options,
+                     _hand_weight(small_body, options.hand_weight))
+    for leg in ("upperleg01.L", "lowerleg01.R", "foot.L"):
+        assert prior(obj, leg, 0) > 0
+        assert prior(obj, leg, 2) == pytest.approx(LEG_TWIST_PRIOR * prior(obj, leg, 0))
+    assert prior(obj, "upperarm01.L", 2) == pytest.approx(prior(obj, "upperarm01.L", 0))
 
 
 def test_adam_never_ends_above_its_start(small_body) -> None:  # type: ignore[no-untyped-def]
@@ -238,9 +241,8 @@ def test_arm_starts_point_the_arms_as_asked(small_body) -> None:  # type: ignore
     with a shrug the clavicles first lift the shoulder joints by that angle."""
     import torch
 
-    from clothlayer.estimation.arms import _ARM_BONES, _arm_start
+    from clothlayer.estimation.arms import _ARM_BONES, _ARM_STARTS, _arm_start
     from clothlayer.estimation.objective import _hand_weight, _Objective
-    from clothlayer.estimation.options import _ARM_STARTS
 
     rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
     options = EstimationOptions()
@@ -291,8 +293,7 @@ def test_leg_starts_swing_and_bend_the_legs_as_named(small_body) -> None:  # typ
     import torch
 
     from clothlayer.estimation.objective import _hand_weight, _Objective
-    from clothlayer.estimation.options import _LEG_STARTS
-    from clothlayer.estimation.start import _bend_legs
+    from clothlayer.estimation.start import _LEG_STARTS, _bend_legs
 
     rest_v = small_body.posed_vertices({}, *small_body.zero_pose(1))
     options = EstimationOptions()
@@ -353,10 +354,9 @@ def _small_capture(small_body, garment: str = "shirt", frames: int = 4):  # type
     return dressed_capture(ds.sequences[0], small_body)
 
 
-#: A short schedule: the tests below check wiring, not accuracy.
-_SHORT = EstimationOptions(init_iterations=8, track_iterations=4, refine_iterations=4,
-                           anchor_iterations=2, arm_iterations=4, contain_iterations=2,
-                           init_yaw_offsets=(0.0,), init_pitches=(0.0,), leg_starts=False)
+#: A short schedule: the tests below check wiring, not accuracy (the stages' own iterations,
+#: the arm placement's and the containment's, are constants and run in full).
+_SHORT = EstimationOptions(init_iterations=8, track_iterations=4, refine_iterations=4)
 
 
 def test_fits_on_the_small_topology_and_poses_the_result_on_the_callers(small_body) -> None:  # type: ignore[no-untyped-def]
