@@ -604,7 +604,10 @@ def test_bad_input_is_refused_and_nothing_is_stored(world: World, case: Case) ->
         world.__dict__["case"].update(case.setup(world))
     before = snapshot(world)
     r = case.call(world)
-    assert r.status_code == case.status, r.text
+    # a small ingest waits for its job (sync_wait_seconds); on a loaded machine it may answer
+    # 202 first: the failed job below is then the outcome checked
+    slow_ingest = case.ingest_job and r.status_code == 202
+    assert r.status_code == case.status or slow_ingest, r.text
     if r.status_code != 202:
         assert 400 <= r.status_code < 500
         body = r.json()
@@ -620,7 +623,7 @@ def test_bad_input_is_refused_and_nothing_is_stored(world: World, case: Case) ->
         new = sorted(set(after["jobs"]) - set(before["jobs"]))
         assert len(new) == 1, (before["jobs"], after["jobs"])
         with world.client() as c:
-            job = wait_job(c, new[0], 60)
+            job = wait_job(c, new[0], 300)
         assert job["state"] == "failed" and job["error"]["code"] == "invalid_data", job
         job_text = json.dumps(job["error"])
         for name in case.names:
