@@ -91,3 +91,15 @@ def test_migrations_match_the_models() -> None:
             diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
         engine.dispose()
     assert diff == []
+
+
+def test_training_config_schema_lists_every_training_option() -> None:
+    """The API's typed training config (with its ranges) and the core's TrainingConfig agree:
+    a new core option must get its documented range in app/schemas.py."""
+    import dataclasses
+
+    from app.schemas import TrainingConfigIn
+    from clothlayer.training import TrainingConfig
+
+    assert set(TrainingConfigIn.model_fields) == {f.name for f in dataclasses.fields(
+        TrainingConfig)}
