@@ -7,6 +7,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 
+from clothlayer.estimation.winding import SequenceWinding
 from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 #: A body vertex further than this outside the clothing counts as "outside" in the report.
@@ -66,10 +67,11 @@ def winding_inside(clothing: FloatArray, faces: IntArray, points: FloatArray,
                    threshold: float = WINDING_INSIDE) -> BoolArray:
     """Which points the clothing mesh encloses, by its generalized winding number.
 
-    libigl's fast winding number (Barill et al. 2018) works on open and overlapping
-    surfaces: about 1 inside a closed surface, 0 outside, in between near a hole (inside a
-    skirt's bell, open at the hem, 0.4-0.8 on the known-truth capture), 2 where two closed
-    surfaces overlap.
+    The fast winding number (Barill et al. 2018) works on open and overlapping surfaces:
+    about 1 inside a closed surface, 0 outside, in between near a hole (inside a skirt's
+    bell, open at the hem, 0.4-0.8 on the known-truth capture), 2 where two closed surfaces
+    overlap. One frame; :class:`~clothlayer.estimation.winding.SequenceWinding` keeps each
+    frame's hierarchy for repeated queries.
 
     Parameters
     ----------
@@ -84,18 +86,14 @@ def winding_inside(clothing: FloatArray, faces: IntArray, points: FloatArray,
     (m,) bool
         Winding number above ``threshold``.
     """
-    import igl
-
-    w = igl.fast_winding_number(np.ascontiguousarray(clothing, dtype=np.float64),
-                                np.ascontiguousarray(faces, dtype=np.int64),
-                                np.ascontiguousarray(points, dtype=np.float64))
-    return np.asarray(w > threshold)
+    return SequenceWinding(np.asarray(clothing)[None], faces, threshold).inside(0, points)
 
 
 def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: FloatArray,
                    threshold: float = OUTSIDE_REPORT_M, mask: BoolArray | None = None,
                    body_normals: FloatArray | None = None, faces: IntArray | None = None,
-                   winding: float = WINDING_INSIDE) -> tuple[FloatArray, FloatArray]:
+                   winding: float = WINDING_INSIDE, inside: SequenceWinding | None = None,
+                   ) -> tuple[FloatArray, FloatArray]:
     """How far the body pokes out of the clothing, per frame.
 
     The signed distance of a body vertex is its offset from the nearest clothing vertex
@@ -121,6 +119,9 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
         The clothing's triangles, for the winding check (default: no check).
     winding : float
         Its threshold (0: no check).
+    inside : SequenceWinding, optional
+        The clothing's winding tests, already built (the objective's); default: built here
+        from ``faces`` and ``winding``.
 
     Returns
     -------
@@ -131,6 +132,8 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
     """
     from scipy.spatial import cKDTree
 
+    if inside is None and faces is not None and winding > 0:
+        inside = SequenceWinding(clothing, faces, winding)
     frac = np.empty(len(body_vertices))
     worst = np.empty(len(body_vertices))
     for k in range(len(body_vertices)):  # one KD-tree per frame
@@ -139,9 +142,9 @@ def outside_report(body_vertices: FloatArray, clothing: FloatArray, normals: Flo
         if body_normals is not None:
             agree = np.einsum("vk,vk->v", body_normals[k], normals[k][idx]) > 0
             s = np.where(agree, s, -np.inf)
-        if faces is not None and winding > 0:
-            s = np.where(winding_inside(clothing[k], faces, body_vertices[k], winding),
-                         -np.inf, s)
+        if inside is not None:  # only a vertex outside by its normal can be enclosed after all
+            out = np.flatnonzero(s > 0)
+            s[out[inside.inside(k, body_vertices[k][out])]] = -np.inf
         if mask is not None:
             s = s[np.asarray(mask, dtype=bool)]
         frac[k] = float((s > threshold).mean())

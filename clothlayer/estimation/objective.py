@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 
 from clothlayer.body.anny_model import AnnyBody
-from clothlayer.estimation.geometry import WINDING_INSIDE, vertex_normals, winding_inside
+from clothlayer.estimation.geometry import WINDING_INSIDE, vertex_normals
 from clothlayer.estimation.options import EstimationOptions
+from clothlayer.estimation.winding import SequenceWinding
 from clothlayer.typed import FloatArray, IntArray
 
 #: Bones fitted (the rest keep Anny's standard pose): the ones that move a body's silhouette.
@@ -122,9 +123,10 @@ class _Objective:
         self.options = options
         from scipy.spatial import cKDTree
 
-        #: The clothing's triangles, for the winding check (:data:`WINDING_INSIDE`); None: off.
-        self.cloth_faces = (np.ascontiguousarray(faces, dtype=np.int64)
-                            if faces is not None else None)
+        #: The clothing's winding tests (:data:`WINDING_INSIDE`), one hierarchy per frame,
+        #: built on its first query; None without faces (no check).
+        self.winding = (SequenceWinding(clothing, faces, WINDING_INSIDE)
+                        if faces is not None else None)
         self.cloth_np = np.ascontiguousarray(clothing, dtype=np.float64)
         self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
         self.trees = [cKDTree(c) for c in self.cloth_np]
@@ -250,18 +252,27 @@ class _Objective:
         """Nearest clothing vertex of each body vertex and nearest body vertex of each
         clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once),
         and whether each body vertex may count as outside, ``(B, V)`` (False where its
-        winding number says it is inside the clothing, :data:`WINDING_INSIDE`)."""
+        winding number says it is inside the clothing, :data:`WINDING_INSIDE`).
+
+        The winding number is asked only of the vertices the outside term sees at this
+        refresh (outside their nearest clothing vertex's tangent plane, less the margin): it
+        changes nothing for the others, and it cost as much as the rest of an iteration.
+        """
         from scipy.spatial import cKDTree
 
         nb = np.empty(verts.shape[:2], dtype=np.int64)
         nc = np.empty((len(frames), self.cloth.shape[1]), dtype=np.int64)
         may_out = np.ones(verts.shape[:2])
+        normals = self.normals.numpy()
         for i, k in enumerate(frames):  # frames of the batch: a handful of tree queries
-            nb[i] = self.trees[int(k)].query(verts[i])[1]
-            nc[i] = cKDTree(verts[i]).query(self.cloth_np[int(k)])[1]
-            if self.cloth_faces is not None:
-                may_out[i] = ~winding_inside(self.cloth_np[int(k)], self.cloth_faces,
-                                             verts[i], WINDING_INSIDE)
+            k = int(k)
+            nb[i] = self.trees[k].query(verts[i])[1]
+            nc[i] = cKDTree(verts[i]).query(self.cloth_np[k])[1]
+            if self.winding is not None:
+                signed = np.einsum("vk,vk->v", verts[i] - self.cloth_np[k][nb[i]],
+                                   normals[k][nb[i]])
+                seen = np.flatnonzero(signed + self.options.margin > 0)
+                may_out[i, seen] = ~self.winding.inside(k, verts[i][seen])
         return (self.torch.from_numpy(nb), self.torch.from_numpy(nc),
                 self.torch.from_numpy(may_out))
 

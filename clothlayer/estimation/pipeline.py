@@ -12,7 +12,7 @@ from clothlayer.body.anny_model import AnnyBody, load_body_model
 from clothlayer.errors import ValidationError
 from clothlayer.estimation.arms import _arm_columns, _arm_sides, _dominant_bones, _place_arms
 from clothlayer.estimation.containment import contain
-from clothlayer.estimation.geometry import WINDING_INSIDE, outside_report, vertex_normals
+from clothlayer.estimation.geometry import outside_report, vertex_normals
 from clothlayer.estimation.objective import LEARNING_RATE, _adam, _hand_weight, _Objective
 from clothlayer.estimation.options import EstimationOptions
 from clothlayer.estimation.result import BodyEstimate, _StageClock
@@ -191,8 +191,7 @@ def estimate_body(
         def report() -> tuple[FloatArray, FloatArray, FloatArray]:
             full[:, obj.bones] = pose_all
             v = body.posed_vertices(shape, full, trans)
-            return (v, *outside_report(v, cloth, normals, mask=not_hand, faces=clothing.faces,
-                                       winding=WINDING_INSIDE))
+            return (v, *outside_report(v, cloth, normals, mask=not_hand, inside=obj.winding))
 
         # 5. containment: chunks whose worst frame pokes out get a stronger outside penalty
         verts, frac, worst = contain(obj, pose_all, trans, logits, report, say)
@@ -201,7 +200,7 @@ def estimate_body(
             not_hand = _hand_weight(result_body, 0.0) > 0
             verts = result_body.posed_vertices(shape, full, trans)
             frac, worst = outside_report(verts, cloth, normals, mask=not_hand,
-                                         faces=clothing.faces, winding=WINDING_INSIDE)
+                                         inside=obj.winding)
             say(f"result: posed on {result_body.name} ({result_body.n_vertices} vertices), "
                 f"fitted on {body.name} ({body.n_vertices})")
             clock.lap("result")
