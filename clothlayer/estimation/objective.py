@@ -27,30 +27,33 @@ FITTED_BONES = (
 #: Rotation-vector component bounds (radians) per bone: (low xyz, high xyz). Read off Anny's
 #: local-ref axes (world-aligned): X bends in the sagittal plane (negative swings a thigh
 #: forward, positive bends a knee), Y rolls about the forward axis, Z twists about the vertical.
-#: They admit every frame of the CMU clips in ``../shared/data/motion`` retargeted onto Anny
-#: (tested): real motion reaches clavicles at ±0.59 rad (the clips' rest offset) and forearm
-#: rolls past ±1.2 rad.
+#: They admit every frame of the motion library in ``../shared/data/motion`` (the two CMU
+#: walks and the ten Character Creator clips: run, jump, bend and lift, dance, dribbles)
+#: retargeted onto Anny, with 0.05 rad to spare, left and right mirrored (tested). The walks
+#: alone had set them tighter: the dance (005_02) arches the spine back to -0.74 rad at
+#: spine03 on 90 % of its frames and rolls both upper arms past 1.8 rad, and a fit held
+#: inside the walks' bounds cannot follow it.
 JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "spine05": ((-0.5, -0.3, -0.4), (0.75, 0.3, 0.4)),
-    "spine03": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
+    "spine03": ((-0.8, -0.35, -0.4), (0.4, 0.35, 0.4)),
     "spine01": ((-0.5, -0.3, -0.4), (0.4, 0.3, 0.4)),
-    "neck01": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
-    "neck02": ((-0.9, -0.4, -0.8), (0.9, 0.4, 0.8)),
+    "neck01": ((-0.6, -0.5, -0.8), (0.65, 0.5, 0.8)),
+    "neck02": ((-0.9, -0.65, -0.8), (0.9, 0.65, 0.8)),
     "head": ((-0.6, -0.4, -0.8), (0.6, 0.4, 0.8)),
     "upperleg01.L": ((-2.0, -0.65, -0.7), (0.8, 0.9, 0.7)),
     "upperleg01.R": ((-2.0, -0.9, -0.7), (0.8, 0.65, 0.7)),
     "lowerleg01.L": ((-0.2, -0.15, -0.3), (2.5, 0.15, 0.3)),
     "lowerleg01.R": ((-0.2, -0.15, -0.3), (2.5, 0.15, 0.3)),
-    "foot.L": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.7)),
-    "foot.R": ((-1.1, -0.6, -1.1), (0.9, 0.6, 0.7)),
-    "clavicle.L": ((-0.4, -0.75, -0.4), (0.4, 0.4, 0.4)),
-    "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.75, 0.4)),
-    "upperarm01.L": ((-2.0, -1.5, -1.7), (2.0, 1.75, 1.5)),
-    "upperarm01.R": ((-2.0, -1.75, -1.5), (2.0, 1.5, 1.7)),
+    "foot.L": ((-1.15, -0.6, -1.15), (0.95, 0.6, 1.1)),
+    "foot.R": ((-1.15, -0.6, -1.1), (0.95, 0.6, 1.15)),
+    "clavicle.L": ((-0.4, -0.8, -0.4), (0.4, 0.4, 0.4)),
+    "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.8, 0.4)),
+    "upperarm01.L": ((-2.0, -1.5, -2.25), (2.0, 1.9, 1.8)),
+    "upperarm01.R": ((-2.0, -1.9, -1.8), (2.0, 1.5, 2.25)),
     "lowerarm01.L": ((-2.5, -1.5, -1.5), (0.6, 0.6, 1.5)),
     "lowerarm01.R": ((-2.5, -0.6, -1.5), (0.6, 1.5, 1.5)),
-    "wrist.L": ((-1.4, -1.4, -1.4), (1.4, 1.4, 1.4)),
-    "wrist.R": ((-1.4, -1.4, -1.4), (1.4, 1.4, 1.4)),
+    "wrist.L": ((-1.4, -1.5, -1.9), (1.45, 1.4, 1.5)),
+    "wrist.R": ((-1.4, -1.4, -1.5), (1.45, 1.5, 1.9)),
 }
 
 #: Weights of the objective's terms (see the package docstring). ``outside`` is strong and

@@ -169,10 +169,19 @@ def test_root_start_tilts_the_body_forward_along_its_facing(small_body, yaw_deg:
     assert move[2] < 0  # the top comes down as it leans
 
 
-def test_joint_limits_admit_the_cmu_clips(small_body, shared_dir) -> None:  # type: ignore[no-untyped-def]
-    """Real motion, retargeted onto Anny, lies inside the bounds the estimation imposes."""
+def test_joint_limits_admit_the_motion_library(small_body, shared_dir) -> None:  # type: ignore[no-untyped-def]
+    """Real motion, retargeted onto Anny, lies inside the bounds the estimation imposes: the
+    whole motion library, both rigs (walks, run, jump, bend and lift, dance, dribbles)."""
     names = small_body.joint_names
-    for path in sorted((shared_dir / "data/motion/cmu").glob("*.bvh")):
+    # left and right mirror each other: (x, y, z) -> (x, -y, -z) swaps the bounds of y and z
+    for bone, (low, high) in JOINT_LIMITS.items():
+        if bone.endswith(".L"):
+            m_low, m_high = JOINT_LIMITS[bone[:-1] + "R"]
+            assert m_low == (low[0], -high[1], -high[2]), bone
+            assert m_high == (high[0], -low[1], -low[2]), bone
+    clips = sorted((shared_dir / "data/motion").glob("*/*.bvh"))
+    assert {p.parent.name for p in clips} >= {"cmu", "cmu-cc"}
+    for path in clips:
         pose = read_bvh(path, body=small_body).pose
         for bone in FITTED_BONES:
             if bone not in JOINT_LIMITS:
