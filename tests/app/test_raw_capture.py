@@ -23,8 +23,7 @@ TOPOLOGY = "notoes_collapse10pc"
 BODY_MODEL = f"anny:{TOPOLOGY}"
 #: Few iterations: the point is the wiring, not the fit (tests/clothlayer/test_estimation.py
 #: checks the fit's accuracy).
-ESTIMATION = {"init_iterations": 20, "track_iterations": 6, "refine_iterations": 10,
-              "key_frames": 4, "arm_iterations": 10}
+ESTIMATION = {"init_iterations": 20, "track_iterations": 6, "refine_iterations": 10}
 CONFIG = {"n_components": 4, "max_iterations": 50}
 
 
@@ -118,11 +117,10 @@ def test_unknown_estimation_options_are_refused_before_queueing(
         for extra, field in (
             ({"estimation": {"init_iterationz": 3}}, "estimation.init_iterationz"),
             ({"estimation": {"track_iterations": 0}}, "estimation.track_iterations"),
-            ({"estimation": {"weights": {"outsidee": 1.0}}}, "estimation.weights"),
-            ({"estimation": {"normal_check": 1}}, "estimation.normal_check"),
-            ({"estimation": {"init_yaw_offsets": [0, 400]}}, "estimation.init_yaw_offsets"),
-            ({"estimation": {"smooth_learning_rate": "fast"}},
-             "estimation.smooth_learning_rate"),
+            ({"estimation": {"weights": {"outside": 1.0}}}, "estimation.weights"),
+            ({"estimation": {"margin": -0.01}}, "estimation.margin"),
+            ({"estimation": {"lowpass_frames": 2.5}}, "estimation.lowpass_frames"),
+            ({"estimation": {"hand_weight": "fast"}}, "estimation.hand_weight"),
             ({"body_model": "smpl:neutral"}, "body_model"),
         ):
             r = c.post(f"/v1/datasets/{ds['id']}/sequences",
