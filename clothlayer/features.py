@@ -126,7 +126,12 @@ class MotionFeatures:
 
 
 def moving_average(values: FloatArray, window: int) -> FloatArray:
-    """Centred moving average over the first axis; the ends average the frames available.
+    """Centred moving average over the first axis; near the ends the window shrinks and stays
+    centred (the first and last frames are kept as they are).
+
+    An end frame averaged with its neighbours on one side only lags the motion: the last
+    frame of a body turning or stepping moves back toward the frames before it (the body's
+    low-pass then pushed the last frame of a tracked shirt 4 % out of the clothing).
 
     Parameters
     ----------
@@ -142,8 +147,10 @@ def moving_average(values: FloatArray, window: int) -> FloatArray:
     csum = np.concatenate([np.zeros((1, *v.shape[1:])), np.cumsum(v, axis=0)])
     half = window // 2
     idx = np.arange(len(v))
-    lo = np.maximum(idx - half, 0)
-    hi = np.minimum(idx - half + window, len(v))
+    reach = np.minimum(np.minimum(idx, len(v) - 1 - idx), half)
+    lo = idx - reach
+    # a full even window ends one frame early (centred one frame late); shrunk ones are odd
+    hi = idx + reach + 1 - ((window % 2 == 0) & (reach == half))
     shape = (-1,) + (1,) * (v.ndim - 1)
     return np.asarray((csum[hi] - csum[lo]) / (hi - lo).reshape(shape))
 

@@ -20,8 +20,19 @@ def test_moving_average_is_centred_and_keeps_the_ends() -> None:
     x = np.arange(10.0)[:, None] ** 2
     out = moving_average(x, 3)
     assert_allclose(out[1:-1, 0], (x[:-2, 0] + x[1:-1, 0] + x[2:, 0]) / 3)
-    assert out[0, 0] == pytest.approx((0 + 1) / 2) and out[-1, 0] == pytest.approx((64 + 81) / 2)
+    # the ends are not averaged with one side only: that would lag the motion
+    assert out[0, 0] == x[0, 0] and out[-1, 0] == x[-1, 0]
+    five = moving_average(x, 5)
+    assert five[1, 0] == pytest.approx(x[:3, 0].mean()) and five[-2, 0] == pytest.approx(
+        x[-3:, 0].mean())
+    assert five[4, 0] == pytest.approx(x[2:7, 0].mean())
+    # linear motion passes through an odd window unchanged, ends included (no lag)
+    line = np.linspace(0.0, 2.0, 9)[:, None] * np.array([[1.0, -3.0]])
+    assert_allclose(moving_average(line, 5), line, atol=1e-12)
     assert_allclose(moving_average(x, 1), x)
+    # an even window is centred one frame late inside, odd and centred at the ends
+    four = moving_average(x, 4)
+    assert four[5, 0] == pytest.approx(x[3:7, 0].mean()) and four[0, 0] == x[0, 0]
 
 
 def test_smoothing_reduces_jitter_and_round_trips_through_the_model(tmp_path: Path) -> None:
