@@ -18,10 +18,13 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("CLOTHLAYER_SHARED_DIR", REPO.parent / "shared"))
 
 
-#: The modules whose code decides a body estimate (part of the estimation caches' keys).
+#: The modules whose code decides a body estimate (part of the estimation caches' keys): the
+#: package, the body model, and the modules it calls into (the low-pass is
+#: ``features.moving_average``: a change there once reused a stale crane estimate).
 ESTIMATION_SOURCES = (*sorted(f"clothlayer/estimation/{p.name}"
                              for p in (REPO / "clothlayer/estimation").glob("*.py")),
-                      "clothlayer/body/anny_model.py")
+                      "clothlayer/body/anny_model.py", "clothlayer/body/skinning.py",
+                      "clothlayer/features.py")
 
 
 @functools.cache
