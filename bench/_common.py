@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import os
@@ -69,6 +70,9 @@ def option_setting(defaults: Any, text: str) -> tuple[str, Any]:
     """``name=value`` (``--set``) typed by the option's default: a bool takes 1 or true, a
     tuple comma-separated numbers (empty for none)."""
     name, _, value = text.partition("=")
+    if not hasattr(defaults, name):
+        known = sorted(f.name for f in dataclasses.fields(defaults))
+        raise SystemExit(f"--set {text}: {name!r} is not an option; options: {known}")
     default = getattr(defaults, name)
     if isinstance(default, bool):
         return name, value in ("1", "true", "True")
