@@ -79,6 +79,7 @@ def estimate(clothing: Any, topology: str, options: Any, cache: Path) -> dict[st
     meta = {"frames": clothing.n_frames, "options": repr(options),
             "code": source_digest(*ESTIMATION_SOURCES), "seconds": est.seconds,
             "shape": est.body.shape, "yaw": est.yaw, "log": est.log, "topology": topology,
+            "stage_seconds": {k: round(v, 1) for k, v in est.stage_seconds.items()},
             "load_average": [round(load_before, 2), round(os.getloadavg()[0], 2)]}
     assert est.body.pose is not None and est.body.translation is not None
     cache.parent.mkdir(parents=True, exist_ok=True)
@@ -501,6 +502,8 @@ def report(args: argparse.Namespace, clothing: Any, units_message: str, read_s: 
         f"| body estimation, whole sequence | {est['seconds']:.0f} |",
         f"| body estimation per frame ({clothing.n_vertices} clothing vertices,"
         f" {body.n_vertices} body vertices) | {per_frame_est:.2f} |",
+        *(f"| &nbsp;&nbsp;estimation stage: {stage} | {sec:.1f} |"
+          for stage, sec in est.get("stage_seconds", {}).items()),
         f"| training (association, offsets, PCA, MLP, evaluation) | {train_s:.1f} |",
         f"| end to end, raw zip to trained model | {end_to_end:.0f} |",
         f"| raw-vertex PCA + MLP comparison | {raw_s:.1f} |",
