@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
+from clothlayer.capture_surface import triangle_pixels
 from clothlayer.metrics import ERROR_COLOR_MAX_MM, error_colors
 from clothlayer.typed import FloatArray, IntArray
 
@@ -76,30 +77,7 @@ def rasterise(meshes: Sequence[DrawMesh], view: str, centre: FloatArray, half_ex
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     shade = 0.3 + 0.7 * np.abs(normal @ towards)
 
-    x, y = px[faces], py[faces]  # (F, 3)
-    x0 = np.clip(np.floor(x.min(1)), 0, size_px - 1).astype(np.int64)
-    x1 = np.clip(np.ceil(x.max(1)), 0, size_px - 1).astype(np.int64)
-    y0 = np.clip(np.floor(y.min(1)), 0, size_px - 1).astype(np.int64)
-    y1 = np.clip(np.ceil(y.max(1)), 0, size_px - 1).astype(np.int64)
-    w, h = x1 - x0 + 1, y1 - y0 + 1
-    counts = w * h
-    face = np.repeat(np.arange(len(faces)), counts)
-    local = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
-    cx = x0[face] + local % w[face]
-    cy = y0[face] + local // w[face]
-    # barycentric coordinates of the pixel centres
-    sx, sy = cx + 0.5, cy + 0.5
-    xa, xb, xc = x[face, 0], x[face, 1], x[face, 2]
-    ya, yb, yc = y[face, 0], y[face, 1], y[face, 2]
-    det = (yb - yc) * (xa - xc) + (xc - xb) * (ya - yc)
-    ok = np.abs(det) > 1e-12
-    det = np.where(ok, det, 1.0)
-    l0 = ((yb - yc) * (sx - xc) + (xc - xb) * (sy - yc)) / det
-    l1 = ((yc - ya) * (sx - xc) + (xa - xc) * (sy - yc)) / det
-    l2 = 1.0 - l0 - l1
-    inside = ok & (l0 >= -1e-9) & (l1 >= -1e-9) & (l2 >= -1e-9)
-    face, cx, cy = face[inside], cx[inside], cy[inside]
-    bary = np.stack([l0[inside], l1[inside], l2[inside]], axis=1)  # (S, 3)
+    face, cx, cy, bary = triangle_pixels(px[faces], py[faces], size_px, size_px, 1e-9)
     corners = faces[face]
     z = (bary * depth[corners]).sum(1)
     colour = np.einsum("sk,skc->sc", bary, cols[corners]) * shade[face, None]

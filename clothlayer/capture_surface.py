@@ -136,24 +136,37 @@ def stage_cameras(lower: FloatArray, upper: FloatArray, pixel_m: float) -> list[
     return out
 
 
-def silhouette(camera: Camera, vertices: FloatArray, faces: IntArray) -> np.ndarray:
-    """The pixels a mesh covers in a camera's image, ``(height, width)`` bool.
+def triangle_pixels(x: FloatArray, y: FloatArray, width: int, height: int,
+                    tolerance: float = 0.0) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """The pixels whose centre lies in a triangle, for every triangle at once.
 
-    Every triangle's bounding-box pixels are enumerated at once (ragged, by ``np.repeat``)
-    and kept where the pixel centre lies in the triangle; the mask is then grown by one
-    pixel, so a sliver thinner than a pixel still shows (a silhouette errs on the side of
-    covering: the hull must hold the actor).
+    Every triangle's bounding-box pixels are enumerated together (ragged, by ``np.repeat``)
+    and kept where the pixel centre's barycentric coordinates are all at least
+    ``-tolerance``; degenerate triangles cover nothing.
+
+    Parameters
+    ----------
+    x, y : (F, 3) float
+        The corners' pixel coordinates (column, row; pixel ``(i, j)`` spans ``[i, i + 1)``).
+    width, height : int
+        The image's size; pixels outside it are not enumerated.
+    tolerance : float
+        Slack on the barycentric test (a renderer keeps pixels on shared edges).
+
+    Returns
+    -------
+    face, column, row : (S,) int
+        One entry per covered pixel of each triangle.
+    barycentric : (S, 3) float
+        The pixel centre's coordinates in its triangle.
     """
-    w, h = camera.size_px
-    px = camera.project(vertices)
-    x, y = px[faces, 0], px[faces, 1]  # (F, 3)
-    x0 = np.clip(np.floor(x.min(1)), 0, w - 1).astype(np.int64)
-    x1 = np.clip(np.ceil(x.max(1)), 0, w - 1).astype(np.int64)
-    y0 = np.clip(np.floor(y.min(1)), 0, h - 1).astype(np.int64)
-    y1 = np.clip(np.ceil(y.max(1)), 0, h - 1).astype(np.int64)
+    x0 = np.clip(np.floor(x.min(1)), 0, width - 1).astype(np.int64)
+    x1 = np.clip(np.ceil(x.max(1)), 0, width - 1).astype(np.int64)
+    y0 = np.clip(np.floor(y.min(1)), 0, height - 1).astype(np.int64)
+    y1 = np.clip(np.ceil(y.max(1)), 0, height - 1).astype(np.int64)
     bw, bh = x1 - x0 + 1, y1 - y0 + 1
     counts = bw * bh
-    face = np.repeat(np.arange(len(faces)), counts)
+    face = np.repeat(np.arange(len(x)), counts)
     local = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
     cx = x0[face] + local % bw[face]
     cy = y0[face] + local // bw[face]
@@ -166,9 +179,23 @@ def silhouette(camera: Camera, vertices: FloatArray, faces: IntArray) -> np.ndar
     l0 = ((yb - yc) * (sx - xc) + (xc - xb) * (sy - yc)) / det
     l1 = ((yc - ya) * (sx - xc) + (xa - xc) * (sy - yc)) / det
     l2 = 1.0 - l0 - l1
-    inside = ok & (l0 >= 0) & (l1 >= 0) & (l2 >= 0)
+    inside = ok & (l0 >= -tolerance) & (l1 >= -tolerance) & (l2 >= -tolerance)
+    return (face[inside], cx[inside], cy[inside],
+            np.stack([l0[inside], l1[inside], l2[inside]], axis=1))
+
+
+def silhouette(camera: Camera, vertices: FloatArray, faces: IntArray) -> np.ndarray:
+    """The pixels a mesh covers in a camera's image, ``(height, width)`` bool.
+
+    The pixels whose centre lies in a triangle (:func:`triangle_pixels`) and those holding a
+    vertex, grown by one pixel, so a sliver thinner than a pixel still shows (a silhouette
+    errs on the side of covering: the hull must hold the actor).
+    """
+    w, h = camera.size_px
+    px = camera.project(vertices)
+    _, cx, cy, _ = triangle_pixels(px[faces, 0], px[faces, 1], w, h)
     mask = np.zeros((h, w), dtype=bool)
-    mask[cy[inside], cx[inside]] = True
+    mask[cy, cx] = True
     # vertices too: a triangle seen edge-on covers no pixel centre
     vx = np.clip(px[:, 0].astype(np.int64), 0, w - 1)
     vy = np.clip(px[:, 1].astype(np.int64), 0, h - 1)
