@@ -21,8 +21,8 @@ import httpx
 import numpy as np
 import pytest
 from service_env import ServiceEnv, service_env, wait_job
+from test_flow import TUS, raw_upload
 
-TUS = {"Tus-Resumable": "1.0.0"}
 FRAMES = 6
 
 
@@ -149,19 +149,6 @@ class World:
     def upload(self, name: str, data: bytes, key: str | None = None) -> str:
         with self.client(key) as c:
             return raw_upload(c, name, data)
-
-
-def raw_upload(c: httpx.Client, name: str, data: bytes) -> str:
-    meta = f"filename {base64.b64encode(name.encode()).decode()}"
-    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data)),
-                                       "Upload-Metadata": meta})
-    assert r.status_code == 201, r.text
-    uid = r.headers["Location"].rsplit("/", 1)[1]
-    if data:
-        r = c.patch(f"/v1/uploads/{uid}", content=data, headers={
-            **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
-        assert r.status_code == 204, r.text
-    return uid
 
 
 @pytest.fixture(scope="module", params=["postgres", "sqlite"])
