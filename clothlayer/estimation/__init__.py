@@ -21,8 +21,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
     clothing vertex along its outward normal, with a margin (strong, quadratic); a body
     vertex whose normal disagrees with that clothing vertex's has found the wrong surface
     and is left out of this term and the next, and one the clothing encloses by its
-    generalized winding number (libigl) is never outside (under a wide skirt the nearest
-    capture vertex can be the hand beside it);
+    generalized winding number (warp, :mod:`~clothlayer.estimation.winding`) is never
+    outside (under a wide skirt the nearest capture vertex can be the hand beside it);
   * *tight*: a saturating (Geman-McClure, σ = 1.5 cm) pull of every body vertex onto the
     nearest clothing point — it touches where the clothing is tight and saturates, so gives
     nothing, under wide clothing;
