@@ -76,7 +76,8 @@ def test_chunks_with_checksums_interruption_and_resume(env: ServiceEnv) -> None:
         assert r.json()["error"] == "conflict"
         # A corrupted chunk is refused with 460 and discarded; what came before is kept.
         second = data[100_000:200_000]
-        r = _patch(c, uid, 100_000, b"x" + second[1:], hashlib.sha256(second).digest())
+        corrupted = bytes([second[0] ^ 0xFF]) + second[1:]  # never equal to second
+        r = _patch(c, uid, 100_000, corrupted, hashlib.sha256(second).digest())
         assert r.status_code == 460, r.text
         assert r.json()["error"] == "checksum_mismatch"
         assert c.head(f"/v1/uploads/{uid}", headers=TUS).headers["Upload-Offset"] == "100000"
