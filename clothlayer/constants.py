@@ -26,3 +26,35 @@ VALIDATION_FRACTION = 0.2
 # --- Numerics ------------------------------------------------------------------------------
 #: Unpose followed by repose must return every vertex within this distance (float64 round-off).
 SKINNING_ROUNDTRIP_TOL_M = 1e-5
+
+# --- Synthesis (clothlayer.synthesis) -------------------------------------------------------
+#: Bounded extrapolation saturates a PCA coefficient softly beyond its training range, within
+#: this share of the range (the inputs saturate within the range warnings' tolerance).
+COEFFICIENT_SOFTNESS = 0.05
+#: Garment vertices found inside the body are moved out to this distance above its surface:
+#: a few millimetres, the order of a cloth simulation's collision thickness, so that a
+#: renderer's smooth shading does not show skin through the cloth.
+COLLISION_MARGIN_M = 0.003
+#: The push of a vertex moved out of the body fades to zero over this many rings of its
+#: garment neighbours, so a fold follows it instead of tearing (edge length ratio ~ 1 + depth /
+#: (rings x edge length)).
+COLLISION_RINGS = 4
+#: Rounds of inside tests and pushes: a vertex pushed out of one limb can land in another.
+COLLISION_ROUNDS = 3
+
+# --- Quality report (clothlayer.synthesis.quality) ------------------------------------------
+#: A garment vertex deeper than this inside the body is counted (issue 20's limit: 2 mm).
+PENETRATION_COUNT_MM = 2.0
+#: Edge length over the training garment's: above the first a warning, above the second poor
+#: (issue 20's quality limit for the simulations themselves is 1.5x).
+STRETCH_WARNING = 1.2
+STRETCH_POOR = 1.5
+#: ...but a model cannot be held to less than its training data: warning above the training
+#: data's own longest edge, poor above this multiple of it.
+STRETCH_OVER_TRAINING_POOR = 1.25
+#: Synthesized jitter over the training data's: above the first a warning, the second poor.
+JITTER_WARNING = 1.0
+JITTER_POOR = 2.0
+#: Fastest synthesized vertex over the training data's fastest: above 1 a warning, above this
+#: poor.
+SPEED_POOR = 1.5

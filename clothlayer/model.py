@@ -20,6 +20,7 @@ from scipy import sparse
 
 from clothlayer import __version__
 from clothlayer.body.anny_model import load_body_model
+from clothlayer.envelope import TrainingEnvelope, derived_envelope
 from clothlayer.errors import ModelIntegrityError
 from clothlayer.features import MotionFeatures
 from clothlayer.offsets import OffsetLayer
@@ -65,7 +66,12 @@ class ClothingModel:
     parameter_reduction : dict
         Per parameter name, ``(mean (P,), components (r, P))`` when it was reduced by PCA.
     input_ranges : dict
-        ``column -> [min, max]`` over the training frames, for out-of-range warnings.
+        ``column -> [min, max]`` over the training frames, for out-of-range warnings and the
+        input saturation of bounded synthesis.
+    envelope : TrainingEnvelope or None
+        The training data's coefficient ranges, fastest vertex, jitter and edge lengths
+        (:mod:`clothlayer.envelope`); None for a model saved before they were recorded (see
+        :meth:`training_envelope`).
     manifest : dict
         Configuration, metrics and provenance (see module docstring).
     """
@@ -84,6 +90,7 @@ class ClothingModel:
     uvs: FloatArray | None = None
     face_uvs: IntArray | None = None
     fps: float = 30.0
+    envelope: TrainingEnvelope | None = None
     manifest: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -95,6 +102,13 @@ class ClothingModel:
     def parameter_ranges(self) -> dict[str, list[float]]:
         """Training range of every input column, ``column -> [min, max]``."""
         return self.input_ranges
+
+    def training_envelope(self) -> TrainingEnvelope:
+        """The stored envelope, or for an older model what its PCA gives (no speed, jitter or
+        edge figures)."""
+        if self.envelope is not None:
+            return self.envelope
+        return derived_envelope(self.pca, self.fps)
 
     def offset_layer(self) -> OffsetLayer:
         """The association bound to the body model's skinning weights."""
@@ -123,6 +137,8 @@ class ClothingModel:
         for name, (mean, comps) in self.parameter_reduction.items():
             arrays[f"paramred_mean__{name}"] = mean
             arrays[f"paramred_comp__{name}"] = comps
+        if self.envelope is not None:
+            arrays.update(self.envelope.to_arrays())
         return arrays
 
     def save(self, directory: str | os.PathLike[str]) -> dict[str, Any]:
@@ -157,6 +173,7 @@ class ClothingModel:
             "input_columns": self.input_columns,
             "input_ranges": self.input_ranges,
             "n_components": int(self.pca.n_components_),
+            **({"envelope": self.envelope.to_manifest()} if self.envelope is not None else {}),
             "files": {ARRAYS_FILE: sha256_file(out / ARRAYS_FILE)},
         })
         tmp_manifest = out / (MANIFEST_FILE + ".tmp")
@@ -216,5 +233,6 @@ class ClothingModel:
             input_ranges={k: list(v) for k, v in manifest["input_ranges"].items()},
             parameter_reduction=reduction,
             uvs=arrays.get("uvs"), face_uvs=arrays.get("face_uvs"),
-            fps=float(manifest.get("fps", 30.0)), manifest=manifest,
+            fps=float(manifest.get("fps", 30.0)),
+            envelope=TrainingEnvelope.from_saved(arrays, manifest), manifest=manifest,
         )

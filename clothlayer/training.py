@@ -22,6 +22,7 @@ from clothlayer.association import associate
 from clothlayer.body.anny_model import AnnyBody, load_body_model
 from clothlayer.body.skinning import skin
 from clothlayer.constants import DEFAULT_N_FUZZY, HIDDEN_UNITS, VALIDATION_FRACTION
+from clothlayer.envelope import measure_envelope
 from clothlayer.errors import ClothlayerError, ValidationError
 from clothlayer.features import (
     MotionFeatures,
@@ -34,6 +35,7 @@ from clothlayer.model import ClothingModel
 from clothlayer.offsets import OffsetLayer
 from clothlayer.regression import ClothingRegressor
 from clothlayer.sequence import Dataset, Sequence
+from clothlayer.simulation import unique_edges
 from clothlayer.subspace import OffsetPCA
 from clothlayer.typed import BoolArray, FloatArray
 
@@ -422,11 +424,15 @@ def train_model(
               zip(columns, x_all.min(axis=0), x_all.max(axis=0), strict=True)}
     metrics["train_seconds"] = time.perf_counter() - started
     first = dataset.sequences[0].clothing
+    # what bounded synthesis and its quality report compare against (clothlayer.envelope)
+    envelope = measure_envelope(a_train, [s.clothing.vertices for s in dataset.sequences],
+                                [s.clothing.fps for s in dataset.sequences],
+                                unique_edges(first.faces), first.fps)
     model = ClothingModel(
         body_model=body.name, indices=layer.indices, weights=layer.weights, faces=first.faces,
         pca=pca, regressor=regressor, features=features, parameter_names=names,
         input_columns=columns, input_ranges=ranges, parameter_reduction=reduction,
-        uvs=first.uvs, face_uvs=first.face_uvs, fps=first.fps,
+        uvs=first.uvs, face_uvs=first.face_uvs, fps=first.fps, envelope=envelope,
         manifest={
             "config": config.to_dict(),
             "metrics": metrics,
