@@ -215,3 +215,91 @@ def test_body_without_pose_is_refused_with_a_clear_error(walk_dataset: Dataset) 
     ds = Dataset((Sequence("x", seq.clothing, meshes_only),))
     with pytest.raises(ValidationError, match="no pose"):
         train_model(ds)
+
+
+# --- issue 20: bounded extrapolation, collisions, quality --------------------------------------
+
+#: A turning, twisting walk the four training walks never made (six input columns leave their
+#: range): the bare network moves the skirt 3.8 m/s, faster than any training vertex (2.7 m/s).
+TURNING_WALK = WalkParameters(speed=0.5, cadence=0.6, twist=0.5, turn_rate=1.0)
+
+
+def test_bounded_extrapolation_moves_no_vertex_faster_than_training(
+    walk_model: ClothingModel,
+) -> None:
+    body = load_body_model(BODY)
+    pose, translation = walk(body.joint_names, 40, 30.0, TURNING_WALK)
+    envelope = walk_model.training_envelope()
+    assert envelope.stored and envelope.max_vertex_speed is not None
+    free = synthesize(walk_model, pose=pose, translation=translation, extrapolation="free")
+    bounded = synthesize(walk_model, pose=pose, translation=translation)
+    assert free.quality is not None and bounded.quality is not None
+    assert free.quality.max_vertex_speed > envelope.max_vertex_speed, free.quality
+    assert bounded.quality.max_vertex_speed <= envelope.max_vertex_speed, bounded.quality
+    # the coefficients stay inside the training range (plus the soft margin)
+    span = envelope.coef_max - envelope.coef_min
+    assert (bounded.coefficients >= envelope.coef_min - 0.051 * span).all()
+    assert (bounded.coefficients <= envelope.coef_max + 0.051 * span).all()
+    # the range warnings stay, and the report names the same columns
+    assert bounded.warnings and len(bounded.warnings) == len(bounded.quality.inputs_out_of_range)
+    assert bounded.quality.verdict in ("warning", "poor")
+    with pytest.raises(ValidationError, match="extrapolation"):
+        synthesize(walk_model, pose=pose, translation=translation, extrapolation="wild")  # type: ignore[arg-type]
+
+
+def test_inside_the_training_range_bounding_changes_nothing(
+    walk_model: ClothingModel, walk_dataset: Dataset,
+) -> None:
+    seq = walk_dataset.sequences[2]
+    assert seq.body.pose is not None and seq.body.translation is not None
+    free = synthesize(walk_model, pose=seq.body.pose, translation=seq.body.translation,
+                      extrapolation="free", resolve_collisions=False)
+    bounded = synthesize(walk_model, pose=seq.body.pose, translation=seq.body.translation,
+                         resolve_collisions=False)
+    assert not bounded.warnings
+    # under a millimetre: only the network's guesses of the smallest components (noise, ranges
+    # of 1e-3) pass their training range, and are pulled back
+    np.testing.assert_allclose(bounded.clothing.vertices, free.clothing.vertices, atol=1e-3)
+    q = synthesize(walk_model, pose=seq.body.pose, translation=seq.body.translation).quality
+    assert q is not None and q.verdict == "ok", q
+    assert q.penetration_max_mm == 0.0 and not q.inputs_out_of_range
+    assert q.training_jitter_mm is not None and q.jitter_mm <= 1.5 * q.training_jitter_mm
+    assert 0.9 < q.stretch_mean < 1.1
+    assert json.dumps(q.to_dict())
+
+
+def _strip_envelope(folder) -> None:  # type: ignore[no-untyped-def]
+    """Make a saved model look like one saved before the training envelope existed."""
+    from clothlayer.model import sha256_file
+
+    arrays_path, manifest_path = folder / "arrays.npz", folder / "manifest.json"
+    with np.load(arrays_path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if not k.startswith("envelope_")}
+    with open(arrays_path, "wb") as fh:
+        np.savez(fh, allow_pickle=False, **arrays)
+    manifest = json.loads(manifest_path.read_text())
+    manifest.pop("envelope")
+    manifest["files"]["arrays.npz"] = sha256_file(arrays_path)
+    manifest_path.write_text(json.dumps(manifest))
+
+
+def test_a_model_saved_without_the_envelope_still_synthesizes_bounded(
+    walk_model: ClothingModel, tmp_path,
+) -> None:  # type: ignore[no-untyped-def]
+    walk_model.save(tmp_path / "m")
+    loaded = ClothingModel.load(tmp_path / "m")
+    assert loaded.envelope is not None
+    np.testing.assert_array_equal(loaded.envelope.coef_max, walk_model.training_envelope().coef_max)
+    _strip_envelope(tmp_path / "m")
+    old = ClothingModel.load(tmp_path / "m")
+    assert old.envelope is None and not old.training_envelope().stored
+    body = load_body_model(BODY)
+    pose, translation = walk(body.joint_names, 40, 30.0, TURNING_WALK)
+    free = synthesize(old, pose=pose, translation=translation, extrapolation="free")
+    result = synthesize(old, pose=pose, translation=translation)
+    assert result.quality is not None and free.quality is not None
+    assert result.quality.training_jitter_mm is None
+    assert result.quality.training_max_vertex_speed is None
+    assert any("saved before" in r for r in result.quality.reasons)
+    # the bounds derived from the PCA (3 sigma) still tame the network
+    assert result.quality.max_vertex_speed < free.quality.max_vertex_speed

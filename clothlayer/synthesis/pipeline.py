@@ -1,8 +1,10 @@
 """From a trained model to a new clothing sequence (paper §5).
 
 New body shape, new motion and new semantic parameters -> γ per frame -> PCA coefficients
-(regression) -> offsets -> added to the new body's associated rest vertices -> reposed with the
-blended transforms of the new pose (Eq. 3–4 inverted). Every step is batched over frames.
+(regression, bounded to the training data: :mod:`.bounds`) -> offsets -> added to the new
+body's associated rest vertices -> reposed with the blended transforms of the new pose (Eq. 3–4
+inverted) -> garment vertices inside the body moved out (:mod:`.collision`) -> measured
+(:mod:`.quality`). Every step is batched over frames.
 """
 
 from __future__ import annotations
@@ -15,11 +17,21 @@ import numpy as np
 
 from clothlayer.body.anny_model import load_body_model
 from clothlayer.body.skinning import skin
+from clothlayer.envelope import edge_lengths
 from clothlayer.errors import ValidationError
 from clothlayer.model import ClothingModel
 from clothlayer.sequence import MeshSequence
+from clothlayer.simulation import unique_edges
+from clothlayer.synthesis.bounds import Extrapolation, predict_coefficients
+from clothlayer.synthesis.collision import BodySurface, push_out
+from clothlayer.synthesis.quality import (
+    QualityReport,
+    out_of_range,
+    outside_range,
+    quality_report,
+)
 from clothlayer.training import model_inputs
-from clothlayer.typed import FloatArray
+from clothlayer.typed import BoolArray, FloatArray
 
 #: A column may leave its training range by this share of the range before a warning.
 RANGE_TOLERANCE = 0.05
@@ -38,35 +50,42 @@ class SynthesisResult:
     warnings : list of str
         Inputs that left the range seen in training, by name.
     coefficients : (T, K) float64
-        The predicted PCA coefficients.
+        The PCA coefficients used (bounded, unless ``extrapolation="free"``).
+    quality : QualityReport or None
+        Penetration, stretch, jitter, speed, inputs out of range and the verdict.
     """
 
     clothing: MeshSequence
     body: MeshSequence | None
     warnings: list[str] = field(default_factory=list)
     coefficients: FloatArray | None = None
+    quality: QualityReport | None = None
 
 
-def range_warnings(model: ClothingModel, inputs: FloatArray) -> list[str]:
+def range_warnings(model: ClothingModel, inputs: FloatArray,
+                   outside: BoolArray | None = None) -> list[str]:
     """Name every input column whose values leave the training range.
 
     Parameters
     ----------
     inputs : (T, P) float
         γ per frame, in the model's column order.
+    outside : (T, P) bool, optional
+        :func:`~clothlayer.synthesis.quality.outside_range` of ``inputs``, if known.
     """
+    if outside is None:
+        outside = outside_range(inputs, model.input_columns, model.input_ranges,
+                                RANGE_TOLERANCE)
     out = []
-    for col, name in enumerate(model.input_columns):
+    for col in np.flatnonzero(outside.any(axis=0)):
+        name = model.input_columns[col]
         lo, hi = model.input_ranges[name]
-        slack = RANGE_TOLERANCE * max(hi - lo, 1e-9)
         values = inputs[:, col]
-        below, above = values < lo - slack, values > hi + slack
-        if below.any() or above.any():
-            n = int((below | above).sum())
-            out.append(
-                f"{name} leaves the training range [{lo:.4g}, {hi:.4g}] on {n} of "
-                f"{len(values)} frames (seen {values.min():.4g} to {values.max():.4g})"
-            )
+        out.append(
+            f"{name} leaves the training range [{lo:.4g}, {hi:.4g}] on "
+            f"{int(outside[:, col].sum())} of {len(values)} frames (seen {values.min():.4g} to "
+            f"{values.max():.4g})"
+        )
     return out
 
 
@@ -79,6 +98,8 @@ def synthesize(
     parameters: Mapping[str, Any] | None = None,
     fps: float = 30.0,
     include_body: bool = False,
+    extrapolation: Extrapolation = "bounded",
+    resolve_collisions: bool = True,
 ) -> SynthesisResult:
     """Synthesize the garment for a body shape, a motion and semantic parameters.
 
@@ -97,6 +118,12 @@ def synthesize(
         Frame rate of the motion (speeds depend on it).
     include_body : bool
         Also return the posed body.
+    extrapolation : {"bounded", "free"}
+        ``"bounded"`` saturates the inputs and the predicted coefficients softly at their
+        training ranges (:mod:`clothlayer.synthesis.bounds`); ``"free"`` is the bare network.
+    resolve_collisions : bool
+        Move garment vertices inside the body out, with their neighbours
+        (:mod:`clothlayer.synthesis.collision`).
 
     Returns
     -------
@@ -117,19 +144,35 @@ def synthesize(
         raise ValidationError("pose and translation must be finite", field="pose")
     body = load_body_model(model.body_model)
     inputs = model_inputs(model, pose, translation, fps, dict(parameters or {}))
-    warnings = range_warnings(model, inputs)
-    coefficients = model.regressor.predict(inputs)
+    outside = outside_range(inputs, model.input_columns, model.input_ranges, RANGE_TOLERANCE)
+    warnings = range_warnings(model, inputs, outside)
+    coefficients = predict_coefficients(model, inputs, extrapolation, RANGE_TOLERANCE)
     offsets = model.pca.inverse_transform(coefficients).reshape(len(pose), model.n_vertices, 3)
     transforms = body.joint_transforms(shape, pose, translation)
     rest = body.rest_vertices(shape)
     layer = model.offset_layer()
     clothing = layer.repose(offsets, transforms, rest, cloth_weights=model.cloth_weights())
+    body_vertices = skin(body.skinning_weights, transforms, rest)
+    surface = BodySurface(body_vertices, body.faces)
+    query = surface.query(clothing)
+    before = None
+    if resolve_collisions:
+        before = query.depth_mm
+        clothing, query = push_out(clothing, model.faces, surface, query=query)
+    envelope = model.training_envelope()
+    reference = envelope.edge_lengths
+    if reference is None:  # an older model: the mean offsets in the synthesized poses
+        mean = np.broadcast_to(model.pca.mean_.reshape(model.n_vertices, 3), offsets.shape)
+        mean_garment = layer.repose(mean, transforms, rest, cloth_weights=model.cloth_weights())
+        reference = np.median(edge_lengths(mean_garment, unique_edges(model.faces)), axis=0)
+    per_column, frames_out = out_of_range(outside, model.input_columns)
+    quality = quality_report(clothing, model.faces, query.depth_mm, fps, envelope, reference,
+                             per_column, frames_out, resolved_depth_mm=before)
     body_seq = None
     if include_body:
-        body_seq = MeshSequence(skin(body.skinning_weights, transforms, rest), body.faces,
-                                fps=fps, source=body.name)
+        body_seq = MeshSequence(body_vertices, body.faces, fps=fps, source=body.name)
     return SynthesisResult(
         clothing=MeshSequence(clothing, model.faces, fps=fps, uvs=model.uvs,
                               face_uvs=model.face_uvs, source="synthesis"),
-        body=body_seq, warnings=warnings, coefficients=coefficients,
+        body=body_seq, warnings=warnings, coefficients=coefficients, quality=quality,
     )

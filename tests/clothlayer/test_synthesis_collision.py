@@ -1,0 +1,81 @@
+"""Garment vertices inside the body are moved out, with their neighbours (issue 20, item 3)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from clothlayer.association import vertex_normals
+from clothlayer.body.skinning import skin
+from clothlayer.constants import COLLISION_MARGIN_M
+from clothlayer.envelope import edge_lengths
+from clothlayer.simulation import unique_edges
+from clothlayer.synthesis.bounds import soft_clamp
+from clothlayer.synthesis.collision import BodySurface, push_out
+
+
+def _shell(small_body, frames: int = 3):  # type: ignore[no-untyped-def]
+    """The posed body and a garment made of the body's own mesh 1 cm above it, with a patch of
+    the belly sunk 2 cm below the skin: 3 cm of push over a few rings."""
+    rng = np.random.default_rng(0)
+    pose = rng.normal(0.0, 0.05, (frames, small_body.n_joints, 3))
+    transforms = small_body.joint_transforms({}, pose, np.zeros((frames, 3)))
+    body = skin(small_body.skinning_weights, transforms, small_body.rest_vertices({}))
+    normals = np.stack([vertex_normals(b, small_body.faces) for b in body])
+    front = body[0] @ np.array([0.0, 1.0, 0.0])  # a patch: the vertices furthest forward ...
+    centre = body[0][np.argmax(front)]
+    patch = np.linalg.norm(body[0] - centre, axis=1) < 0.06  # ... and 6 cm around
+    lift = np.where(patch, -0.02, 0.01)
+    return body, body + lift[None, :, None] * normals, patch, body + 0.01 * normals
+
+
+def test_a_garment_pushed_into_the_body_comes_out_without_tearing(small_body) -> None:  # type: ignore[no-untyped-def]
+    body, garment, patch, rest = _shell(small_body)
+    surface = BodySurface(body, small_body.faces)
+    before = surface.query(garment)
+    assert before.depth_mm.max() > 15.0 and (before.depth_mm[:, patch] > 0).mean() > 0.9
+    out, after = push_out(garment, small_body.faces, surface)
+    assert after.depth_mm.max() <= 0.05  # float32 queries
+    # the sunk patch sits at the margin above the body
+    np.testing.assert_allclose(after.signed_distance[:, patch].mean(), COLLISION_MARGIN_M,
+                               atol=2e-3)
+    # vertices far from any that was inside do not move (the 1 cm shell is inside the body
+    # here and there too: between fingers, at the crotch); the neighbours follow smoothly
+    moved = np.linalg.norm(out - garment, axis=-1)
+    for t in range(len(body)):
+        was_inside = garment[t][before.depth_mm[t] > 0]
+        gap = np.linalg.norm(garment[t][:, None] - was_inside[None], axis=-1).min(axis=1)
+        assert moved[t, gap > 0.3].max() < 5e-4  # 4 rings of this coarse mesh: ~16 cm
+        assert moved[t, patch].min() > 0.02
+    # against the garment before it sank (the 1 cm shell), the edges in and around the patch are
+    # back near their length
+    edges = unique_edges(small_body.faces)
+    around = patch[edges].any(axis=1)
+    ratio = (edge_lengths(out, edges) / edge_lengths(rest, edges))[:, around]
+    assert ratio.max() < 1.3 and ratio.min() > 0.6, (ratio.min(), ratio.max())
+
+
+def test_a_garment_outside_is_left_alone(small_body) -> None:  # type: ignore[no-untyped-def]
+    """The patch lifted back to 1 cm: it is not touched."""
+    body, garment, patch, _ = _shell(small_body, frames=2)
+    lifted = garment.copy()
+    normals = np.stack([vertex_normals(b, small_body.faces) for b in body])
+    lifted[:, patch] = body[:, patch] + 0.01 * normals[:, patch]
+    surface = BodySurface(body, small_body.faces)
+    inside = surface.query(lifted).depth_mm > 0
+    out, after = push_out(lifted, small_body.faces, surface)
+    assert after.depth_mm.max() <= 0.05
+    np.testing.assert_array_equal(out[:, patch], lifted[:, patch])
+    assert inside.mean() < 0.05  # a few shell vertices between fingers, at the crotch
+
+
+def test_soft_clamp_is_the_identity_inside_and_bounded_outside() -> None:
+    x = np.linspace(-10.0, 10.0, 2001)[:, None]
+    y = soft_clamp(x, np.array([-1.0]), np.array([2.0]), np.array([0.3]))
+    inside = (x >= -1.0) & (x <= 2.0)
+    np.testing.assert_array_equal(y[inside], x[inside])
+    assert y.min() >= -1.3 and y.max() <= 2.3
+    assert (np.diff(y[:, 0]) >= 0).all()  # monotone
+    eps = 1e-6  # no kink at the edges: the slope is 1 on both sides
+    edges = np.array([[-1.0 - eps], [-1.0 + eps], [2.0 - eps], [2.0 + eps]])
+    y_edges = soft_clamp(edges, np.array([-1.0]), np.array([2.0]), np.array([0.3]))
+    np.testing.assert_allclose(y_edges - edges, 0.0, atol=1e-12)
