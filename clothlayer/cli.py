@@ -160,6 +160,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                                                               truth.clothing.vertices),
         "synthesis_seconds": synth_seconds,
         "synthesis_warnings": result.warnings,
+        "synthesis_quality": result.quality.to_dict() if result.quality is not None else None,
         "total_seconds": time.perf_counter() - started,
         "files": sorted(p.name for p in out.iterdir()),
     }
@@ -215,15 +216,41 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         result = synthesize(model, pose=pose, translation=translation,
                             shape=_parse_assignments(args.shape, "shape"),
                             parameters=_parse_assignments(args.param, "parameters"), fps=fps,
-                            include_body=args.with_body)
+                            include_body=args.with_body, extrapolation=args.extrapolation,
+                            resolve_collisions=not args.keep_collisions)
         progress("writing", 0.8)
         write_sequence(args.out, result.clothing, result.body)
         progress("done", 1.0)
     for warning in result.warnings:
         print(f"warning: {warning}", file=sys.stderr)
+    quality = result.quality.to_dict() if result.quality is not None else None
+    if quality is not None:
+        print(_quality_lines(quality), file=sys.stderr)
     print(json.dumps({"out": str(args.out), "frames": result.clothing.n_frames,
-                      "warnings": result.warnings}))
+                      "warnings": result.warnings, "quality": quality}))
     return 0
+
+
+def _quality_lines(quality: dict[str, Any]) -> str:
+    """The quality report, for a person reading the terminal."""
+    def against(value: float, trained: float | None, unit: str) -> str:
+        if trained is None:
+            return f"{value:.2f} {unit} (no training figure)"
+        return f"{value:.2f} {unit} (training {trained:.2f})"
+
+    lines = [
+        f"quality: {quality['verdict']}",
+        f"  penetration: max {quality['penetration_max_mm']:.1f} mm, "
+        f"{100 * quality['penetration_share']:.2f} % of vertices deeper than 2 mm",
+        f"  edge stretch: {quality['stretch_min']:.2f} / {quality['stretch_mean']:.2f} / "
+        f"{quality['stretch_max']:.2f} (min / mean / max)",
+        f"  jitter: {against(quality['jitter_mm'], quality['training_jitter_mm'], 'mm')}",
+        "  fastest vertex: "
+        + against(quality["max_vertex_speed"], quality["training_max_vertex_speed"], "m/s"),
+        f"  inputs out of range: {100 * quality['frames_out_of_range']:.0f} % of frames",
+    ]
+    lines += [f"  - {reason}" for reason in quality["reasons"]]
+    return "\n".join(lines)
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -309,6 +336,11 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--param", nargs="*", metavar="NAME=VALUE",
                        help="semantic parameters, e.g. fit=1.1 material=0.1,0.3")
     synth.add_argument("--with-body", action="store_true", help="also write the body")
+    synth.add_argument("--extrapolation", choices=["bounded", "free"], default="bounded",
+                       help="bounded (default): inputs and PCA coefficients saturate softly at "
+                       "their training ranges; free: the bare regression")
+    synth.add_argument("--keep-collisions", action="store_true",
+                       help="leave garment vertices inside the body where the model put them")
     synth.set_defaults(func=cmd_synthesize)
 
     evaluate = sub.add_parser("evaluate", help="JSON errors of a model on a dataset")

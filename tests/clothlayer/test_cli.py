@@ -45,7 +45,11 @@ def test_train_synthesize_evaluate(bundle: Path, tmp_path: Path, capsys) -> None
     assert read_glb_sequence(glb).n_frames == 12
     npz = tmp_path / "walk.npz"
     assert main(["synthesize", str(model), "--frames", "5", "--out", str(npz)]) == 0
-    assert json.loads(capsys.readouterr().out)["out"] == str(npz)
+    captured = capsys.readouterr()
+    printed = json.loads(captured.out)
+    assert printed["out"] == str(npz)
+    assert printed["quality"]["verdict"] in ("ok", "warning", "poor")
+    assert "quality: " in captured.err and "penetration: max" in captured.err
     assert read_mesh_sequence(npz).n_frames == 5
 
     bvh = SHARED / "data/motion/cmu/scaled_131_01.bvh"
