@@ -692,6 +692,105 @@ components:
           title: Sequence Id
       title: MotionInput
       type: object
+    QualityRead:
+      description: The core's quality report of a synthesized sequence (clothlayer.synthesis.quality).
+      properties:
+        frames_out_of_range:
+          title: Frames Out Of Range
+          type: number
+        inputs_out_of_range:
+          additionalProperties:
+            type: number
+          description: per input column that left its training range, the share of frames
+          title: Inputs Out Of Range
+          type: object
+        jitter_mm:
+          description: mean second difference of the vertices, mm/frame²
+          title: Jitter Mm
+          type: number
+        max_vertex_speed:
+          description: fastest vertex between two frames, m/s
+          title: Max Vertex Speed
+          type: number
+        penetration_max_mm:
+          description: deepest garment vertex inside the body
+          title: Penetration Max Mm
+          type: number
+        penetration_share:
+          description: share of garment vertices (all frames) more than 2 mm inside the body
+          title: Penetration Share
+          type: number
+        penetration_share_worst_frame:
+          title: Penetration Share Worst Frame
+          type: number
+        reasons:
+          items:
+            type: string
+          title: Reasons
+          type: array
+        resolved_max_mm:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'deepest vertex inside the body before the collision pass (None: off)'
+          title: Resolved Max Mm
+        resolved_share:
+          description: share of garment vertices the collision pass moved out of the body
+          title: Resolved Share
+          type: number
+        stretch_max:
+          title: Stretch Max
+          type: number
+        stretch_mean:
+          title: Stretch Mean
+          type: number
+        stretch_min:
+          description: edge length over the training garment's
+          title: Stretch Min
+          type: number
+        training_jitter_mm:
+          anyOf:
+          - type: number
+          - type: 'null'
+          description: 'the training data''s, at the synthesis frame rate (None: not stored)'
+          title: Training Jitter Mm
+        training_max_vertex_speed:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Training Max Vertex Speed
+        training_stretch_max:
+          anyOf:
+          - type: number
+          - type: 'null'
+          title: Training Stretch Max
+        verdict:
+          enum:
+          - ok
+          - warning
+          - poor
+          title: Verdict
+          type: string
+      required:
+      - penetration_max_mm
+      - penetration_share
+      - penetration_share_worst_frame
+      - stretch_min
+      - stretch_mean
+      - stretch_max
+      - training_stretch_max
+      - jitter_mm
+      - training_jitter_mm
+      - max_vertex_speed
+      - training_max_vertex_speed
+      - inputs_out_of_range
+      - frames_out_of_range
+      - resolved_max_mm
+      - resolved_share
+      - verdict
+      - reasons
+      title: QualityRead
+      type: object
     ResultRead:
       properties:
         created_at:
@@ -715,6 +814,11 @@ components:
         n_vertices:
           title: N Vertices
           type: integer
+        quality:
+          anyOf:
+          - $ref: '#/components/schemas/QualityRead'
+          - type: 'null'
+          description: quality report and verdict (None for results made before it existed)
         version:
           title: Version
           type: integer
@@ -1053,6 +1157,15 @@ components:
     SynthesisCreate:
       additionalProperties: false
       properties:
+        extrapolation:
+          default: bounded
+          description: 'bounded: inputs and PCA coefficients saturate softly at their training ranges;
+            free: the bare regression'
+          enum:
+          - bounded
+          - free
+          title: Extrapolation
+          type: string
         include_body:
           default: false
           title: Include Body
@@ -1075,6 +1188,11 @@ components:
             of at most 64)
           title: Parameters
           type: object
+        resolve_collisions:
+          default: true
+          description: move garment vertices inside the body out, with their neighbours
+          title: Resolve Collisions
+          type: boolean
         shape:
           additionalProperties:
             maximum: 1.0

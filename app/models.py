@@ -167,6 +167,8 @@ class SynthesisResultRecord(Base):
     n_frames: Mapped[int] = mapped_column(Integer)
     n_vertices: Mapped[int] = mapped_column(Integer)
     warnings: Mapped[list[str]] = mapped_column(JSON, default=list)
+    #: The core's quality report (clothlayer.synthesis.quality); None for older results.
+    quality: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 

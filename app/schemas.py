@@ -448,6 +448,39 @@ class SynthesisCreate(Strict):
         "(numbers in [-1e6, 1e6] or lists of at most 64)"
     )
     include_body: bool = False
+    extrapolation: Literal["bounded", "free"] = Field(
+        default="bounded", description="bounded: inputs and PCA coefficients saturate softly "
+        "at their training ranges; free: the bare regression")
+    resolve_collisions: bool = Field(
+        default=True, description="move garment vertices inside the body out, with their "
+        "neighbours")
+
+
+class QualityRead(BaseModel):
+    """The core's quality report of a synthesized sequence (clothlayer.synthesis.quality)."""
+
+    penetration_max_mm: float = Field(description="deepest garment vertex inside the body")
+    penetration_share: float = Field(
+        description="share of garment vertices (all frames) more than 2 mm inside the body")
+    penetration_share_worst_frame: float
+    stretch_min: float = Field(description="edge length over the training garment's")
+    stretch_mean: float
+    stretch_max: float
+    training_stretch_max: float | None
+    jitter_mm: float = Field(description="mean second difference of the vertices, mm/frame²")
+    training_jitter_mm: float | None = Field(
+        description="the training data's, at the synthesis frame rate (None: not stored)")
+    max_vertex_speed: float = Field(description="fastest vertex between two frames, m/s")
+    training_max_vertex_speed: float | None
+    inputs_out_of_range: dict[str, float] = Field(
+        description="per input column that left its training range, the share of frames")
+    frames_out_of_range: float
+    resolved_max_mm: float | None = Field(
+        description="deepest vertex inside the body before the collision pass (None: off)")
+    resolved_share: float = Field(
+        description="share of garment vertices the collision pass moved out of the body")
+    verdict: Literal["ok", "warning", "poor"]
+    reasons: list[str]
 
 
 class ResultRead(BaseModel):
@@ -457,6 +490,9 @@ class ResultRead(BaseModel):
     n_frames: int
     n_vertices: int
     warnings: list[str]
+    quality: QualityRead | None = Field(
+        default=None, description="quality report and verdict (None for results made before "
+        "it existed)")
     created_at: datetime
     downloads: dict[str, str]
 

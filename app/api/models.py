@@ -19,6 +19,7 @@ from app.schemas import (
     JobRead,
     ModelList,
     ModelRead,
+    QualityRead,
     ResultRead,
     SynthesisAccepted,
     SynthesisCreate,
@@ -101,7 +102,9 @@ def _result(session: SessionDep, result: SynthesisResultRecord) -> ResultRead:
     record, version = synthesis.result_version(session, result)
     return ResultRead(
         id=result.id, model=record.name, version=version.number, n_frames=result.n_frames,
-        n_vertices=result.n_vertices, warnings=result.warnings, created_at=result.created_at,
+        n_vertices=result.n_vertices, warnings=result.warnings,
+        quality=QualityRead.model_validate(result.quality) if result.quality else None,
+        created_at=result.created_at,
         downloads={fmt: f"/v1/results/{result.id}/files/{fmt}" for fmt in results.FORMATS},
     )
 

@@ -169,7 +169,8 @@ def synthesize(ctx: JobContext) -> Recorder:
     with ctx.reading() as session:
         existing = repo.result_for_job(session, ctx.job_id)
         if existing is not None:
-            done = {"result_id": existing.id, "warnings": existing.warnings}
+            done = {"result_id": existing.id, "warnings": existing.warnings,
+                    "quality": existing.quality}
             return lambda _session: done
         version = repo.get_version_by_id(session, ctx.params["version_id"])
         if version is None:
@@ -185,11 +186,16 @@ def synthesize(ctx: JobContext) -> Recorder:
     ctx.progress("synthesizing", 0.3)
     out = core_synthesize(model, pose=pose, translation=translation, shape=request["shape"],
                           parameters=request["parameters"], fps=fps,
-                          include_body=request.get("include_body", False))
+                          include_body=request.get("include_body", False),
+                          extrapolation=request.get("extrapolation", "bounded"),
+                          resolve_collisions=request.get("resolve_collisions", True))
+    quality = out.quality.to_dict() if out.quality is not None else None
+    if quality is not None:
+        ctx.log(f"quality: {quality['verdict']}" + "".join(f"; {r}" for r in quality["reasons"]))
     result = SynthesisResultRecord(
         id=new_id(), studio_id=ctx.studio_id, model_version_id=version_id, job_id=ctx.job_id,
         n_frames=int(out.clothing.n_frames), n_vertices=int(out.clothing.n_vertices),
-        warnings=list(out.warnings),
+        warnings=list(out.warnings), quality=quality,
     )
     directory = result_dir(ctx.settings, result)
     directory.mkdir(parents=True, exist_ok=True)
@@ -200,7 +206,7 @@ def synthesize(ctx: JobContext) -> Recorder:
 
     def record(session: Session) -> dict[str, Any]:
         repo.add_result(session, result)
-        return {"result_id": result.id, "warnings": list(out.warnings)}
+        return {"result_id": result.id, "warnings": list(out.warnings), "quality": quality}
 
     return record
 

@@ -169,6 +169,15 @@ def test_full_flow(fenv: ServiceEnv, data: dict[str, Any]) -> None:
         served = formats.read_mesh_sequence(npz_path)
         assert_allclose(served.vertices, direct.clothing.vertices, atol=1e-6)
         assert result["warnings"] == direct.warnings
+        # with the core's quality report, in the result and in the job that made it
+        assert direct.quality is not None
+        assert result["quality"]["verdict"] == direct.quality.verdict
+        assert result["quality"]["reasons"] == direct.quality.reasons
+        assert_allclose(result["quality"]["penetration_max_mm"],
+                        direct.quality.penetration_max_mm, atol=1e-6)
+        synth_jobs = [j for j in a.get("/v1/jobs").json()["items"] if j["kind"] == "synthesize"]
+        made = [j for j in synth_jobs if (j["result"] or {}).get("result_id") == result["id"]]
+        assert made and made[0]["result"]["quality"] == result["quality"]
 
         # Synthesis by a stored sequence's motion, too.
         seq_id = body["dataset"]["sequences"][0]["id"]
