@@ -712,6 +712,14 @@ components:
           description: fastest vertex between two frames, m/s
           title: Max Vertex Speed
           type: number
+        motion_jitter_mm:
+          description: the mean garment's carried by the body through the same frames
+          title: Motion Jitter Mm
+          type: number
+        motion_stretch_max:
+          description: the mean garment's carried by the body through the same frames
+          title: Motion Stretch Max
+          type: number
         penetration_max_mm:
           description: deepest garment vertex inside the body
           title: Penetration Max Mm
@@ -779,8 +787,10 @@ components:
       - stretch_mean
       - stretch_max
       - training_stretch_max
+      - motion_stretch_max
       - jitter_mm
       - training_jitter_mm
+      - motion_jitter_mm
       - max_vertex_speed
       - training_max_vertex_speed
       - inputs_out_of_range

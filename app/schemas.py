@@ -467,9 +467,13 @@ class QualityRead(BaseModel):
     stretch_mean: float
     stretch_max: float
     training_stretch_max: float | None
+    motion_stretch_max: float = Field(
+        description="the mean garment's carried by the body through the same frames")
     jitter_mm: float = Field(description="mean second difference of the vertices, mm/frame²")
     training_jitter_mm: float | None = Field(
         description="the training data's, at the synthesis frame rate (None: not stored)")
+    motion_jitter_mm: float = Field(
+        description="the mean garment's carried by the body through the same frames")
     max_vertex_speed: float = Field(description="fastest vertex between two frames, m/s")
     training_max_vertex_speed: float | None
     inputs_out_of_range: dict[str, float] = Field(

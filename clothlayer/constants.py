@@ -52,8 +52,10 @@ STRETCH_POOR = 1.5
 #: ...but a model cannot be held to less than its training data: warning above the training
 #: data's own longest edge, poor above this multiple of it.
 STRETCH_OVER_TRAINING_POOR = 1.25
-#: Synthesized jitter over the training data's: above the first a warning, the second poor.
-JITTER_WARNING = 1.0
+#: Synthesized jitter over the training data's (its frame-weighted mean): above the first a
+#: warning, the second poor. Not 1.0: the training walks' own jitter spans 1.6-3.6 mm around a
+#: mean of 2.5, and a new walk like them lands at 1.05x.
+JITTER_WARNING = 1.25
 JITTER_POOR = 2.0
 #: Fastest synthesized vertex over the training data's fastest: above 1 a warning, above this
 #: poor.

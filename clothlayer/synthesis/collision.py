@@ -3,7 +3,8 @@
 **Inside test.** For every garment vertex of every frame, the closest point on that frame's body
 surface and the sign of the offset from the angle-weighted pseudo-normal there (warp's
 ``mesh_query_point_sign_normal``: exact for a closed, well-shaped mesh such as Anny's, and
-cheap). One warp mesh per frame, one kernel launch for all frames and vertices.
+cheap). One warp mesh refitted to each frame, one kernel launch for all of a frame's vertices;
+after a push only the frames that had a vertex inside are queried again.
 
 **Push.** A vertex inside moves to ``margin`` above its closest body point, along the outward
 direction there (from the vertex to the closest point). Its garment neighbours follow, the push
@@ -44,16 +45,15 @@ def _closest_kernel() -> Any:
 
     @wp.kernel
     def closest(  # type: ignore[no-untyped-def]
-        meshes: wp.array(dtype=wp.uint64),  # type: ignore[valid-type]
+        mesh: wp.uint64,  # type: ignore[name-defined]
         points: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
-        n_points: int,
+        offset: int,
         max_dist: float,
         nearest: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
         normal: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
         sign: wp.array(dtype=float),  # type: ignore[valid-type]
     ):
-        tid = wp.tid()
-        mesh = meshes[tid // n_points]  # type: ignore[operator]
+        tid = wp.tid() + offset  # type: ignore[operator]
         p = points[tid]
         q = wp.mesh_query_point_sign_normal(mesh, p, max_dist)
         if q.result:  # type: ignore[attr-defined]
@@ -95,6 +95,9 @@ class SurfaceQuery:
 class BodySurface:
     """The posed body of every frame, for closest-point and inside queries.
 
+    One warp mesh, its hierarchy built on the first frame and refitted to each frame queried
+    (on Anny's 27,000 triangles a build costs 14 ms, a refit 0.5 ms).
+
     Parameters
     ----------
     vertices : (T, V, 3) float
@@ -107,46 +110,56 @@ class BodySurface:
         configure_caches()
         import warp as wp
 
-        v = np.ascontiguousarray(vertices, dtype=np.float32)
+        self._vertices = np.ascontiguousarray(vertices, dtype=np.float32)
         f = np.asarray(faces, dtype=np.int32)
-        tri = v[0][f].astype(np.float64)
+        tri = self._vertices[0][f].astype(np.float64)
         if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) < 0:
             f = f[:, ::-1]
-        indices: Any = wp.array(np.ascontiguousarray(f.ravel()), dtype=wp.int32, device="cpu")
-        self.n_frames = len(v)
-        # the meshes own their points; the list keeps them alive while their ids are used
-        self._meshes = [wp.Mesh(points=wp.array(v[t], dtype=wp.vec3, device="cpu"),
-                                indices=indices) for t in range(len(v))]
-        self._ids: Any = wp.array(np.array([m.id for m in self._meshes], dtype=np.uint64),
-                             dtype=wp.uint64, device="cpu")
+        self.n_frames = len(self._vertices)
+        self._mesh = wp.Mesh(points=wp.array(self._vertices[0], dtype=wp.vec3, device="cpu"),
+                             indices=wp.array(np.ascontiguousarray(f.ravel()), dtype=wp.int32,
+                                              device="cpu"))
+        self._frame = 0
 
-    def query(self, points: FloatArray) -> SurfaceQuery:
+    def _at(self, frame: int) -> Any:
+        if frame != self._frame:
+            self._mesh.points.assign(self._vertices[frame])
+            self._mesh.refit()
+            self._frame = frame
+        return self._mesh.id
+
+    def query(self, points: FloatArray, frames: IntArray | None = None) -> SurfaceQuery:
         """Closest point, outward direction and signed distance of garment vertices.
 
         Parameters
         ----------
-        points : (T, n, 3) float
-            One set of points per body frame.
+        points : (m, n, 3) float
+            One set of points per body frame queried.
+        frames : (m,) int, optional
+            The frames (default all, ``m = T``).
 
         Returns
         -------
         SurfaceQuery
+            Of shape ``(m, n)``.
         """
         import warp as wp
 
         p = np.asarray(points, dtype=np.float64)
+        which = np.arange(self.n_frames) if frames is None else np.asarray(frames)
         t, n = p.shape[:2]
-        if t != self.n_frames:
-            raise ValueError(f"points have {t} frames, the body {self.n_frames}")
+        if t != len(which):
+            raise ValueError(f"points have {t} frames, {len(which)} were named")
         total = t * n
         pts: Any = wp.array(np.ascontiguousarray(p.reshape(-1, 3), dtype=np.float32),
-                       dtype=wp.vec3, device="cpu")
+                            dtype=wp.vec3, device="cpu")
         nearest: Any = wp.zeros(total, dtype=wp.vec3, device="cpu")
         normal: Any = wp.zeros(total, dtype=wp.vec3, device="cpu")
         sign: Any = wp.zeros(total, dtype=float, device="cpu")
-        wp.launch(_closest_kernel(), dim=total,
-                  inputs=[self._ids, pts, n, _QUERY_DISTANCE_M, nearest, normal, sign],
-                  device="cpu")
+        kernel = _closest_kernel()
+        for i, frame in enumerate(which):  # each launch: all the frame's vertices at once
+            wp.launch(kernel, dim=n, device="cpu", inputs=[
+                self._at(int(frame)), pts, i * n, _QUERY_DISTANCE_M, nearest, normal, sign])
         c = nearest.numpy().astype(np.float64).reshape(t, n, 3)
         face_normal = normal.numpy().astype(np.float64).reshape(t, n, 3)
         s = sign.numpy().astype(np.float64).reshape(t, n)
@@ -157,6 +170,18 @@ class BodySurface:
         outward = np.where((dist > _DIRECTION_EPS_M)[..., None], along, face_normal)
         return SurfaceQuery(signed_distance=np.where(s < 0, -dist, dist), nearest=c,
                             outward=outward)
+
+    def requery(self, previous: SurfaceQuery, points: FloatArray, frames: IntArray
+                ) -> SurfaceQuery:
+        """``previous`` with the given frames of ``points`` ``(T, n, 3)`` queried again."""
+        sub = self.query(points[frames], frames)
+        merged = []
+        for old, new in ((previous.signed_distance, sub.signed_distance),
+                         (previous.nearest, sub.nearest), (previous.outward, sub.outward)):
+            out = old.copy()
+            out[frames] = new
+            merged.append(out)
+        return SurfaceQuery(*merged)
 
 
 def garment_adjacency(faces: IntArray, n_vertices: int) -> sparse.csr_matrix:
@@ -243,11 +268,11 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
             return out, query
         push = query.nearest + margin * query.outward - out
         out += spread_push(push, inside, adjacency, rings)
-        query = surface.query(out)
+        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)))
     for _ in range(rounds):  # the stragglers, alone: being outside matters more than smoothness
         inside = query.signed_distance < 0
         if not inside.any():
             break
         out[inside] = query.nearest[inside] + margin * query.outward[inside]
-        query = surface.query(out)
+        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)))
     return out, query

@@ -160,14 +160,16 @@ def synthesize(
         before = query.depth_mm
         clothing, query = push_out(clothing, model.faces, surface, query=query)
     envelope = model.training_envelope()
+    # the mean garment carried by the body: what the motion alone does to it
+    mean = np.broadcast_to(model.pca.mean_.reshape(model.n_vertices, 3), offsets.shape)
+    mean_garment = layer.repose(mean, transforms, rest, cloth_weights=model.cloth_weights())
     reference = envelope.edge_lengths
-    if reference is None:  # an older model: the mean offsets in the synthesized poses
-        mean = np.broadcast_to(model.pca.mean_.reshape(model.n_vertices, 3), offsets.shape)
-        mean_garment = layer.repose(mean, transforms, rest, cloth_weights=model.cloth_weights())
+    if reference is None:  # an older model: the mean garment's, over the synthesized poses
         reference = np.median(edge_lengths(mean_garment, unique_edges(model.faces)), axis=0)
     per_column, frames_out = out_of_range(outside, model.input_columns)
     quality = quality_report(clothing, model.faces, query.depth_mm, fps, envelope, reference,
-                             per_column, frames_out, resolved_depth_mm=before)
+                             mean_garment, per_column, frames_out,
+                             resolved_depth_mm=before)
     body_seq = None
     if include_body:
         body_seq = MeshSequence(body_vertices, body.faces, fps=fps, source=body.name)

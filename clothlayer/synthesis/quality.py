@@ -6,11 +6,15 @@ Five measures, each against a limit named in :mod:`clothlayer.constants`:
   more than ``PENETRATION_COUNT_MM`` inside (over all frames, and on the worst frame);
 - **edge stretch**: garment edge lengths over the training garment's (the per-edge median over
   the training frames, :class:`~clothlayer.envelope.TrainingEnvelope`), min / mean / max,
-  judged against the training data's own maximum (a skinned or simulated garment stretches
-  some edges well past 1.5x its median: the procedural walks 2.1-2.7x) and issue 20's 1.5x;
+  judged against the largest of issue 20's 1.5x, the training data's own maximum and the
+  mean garment's carried through the same frames (a skinned or simulated skirt stretches some
+  edges between the legs well past 1.5x their median: the procedural walks 2.1-2.7x, and more
+  under a motion that spreads the legs further);
 - **jitter**: mean second difference of the vertices (mm per frame²,
   :func:`~clothlayer.metrics.temporal_jitter_mm`) against the training data's at the same
-  frame rate;
+  frame rate, or against the motion's own where that is larger (the mean garment carried by
+  the body through the same frames: a CMU clip's body accelerates 2.8x as much as the training
+  walks, and a garment on it cannot be smoother than that);
 - **speed**: the fastest vertex between two frames against the training data's fastest;
 - **inputs out of range**: per γ column, the share of frames beyond the training range (with the
   range warnings' tolerance).
@@ -63,10 +67,15 @@ class QualityReport:
         Edge length over the training garment's.
     training_stretch_max : float or None
         The training data's own ``stretch_max``.
+    motion_stretch_max : float
+        The mean garment's carried by the body through the same frames.
     jitter_mm : float
         Mean second difference of the vertices, mm per frame².
     training_jitter_mm : float or None
         The training data's, at the synthesis frame rate.
+    motion_jitter_mm : float
+        The mean garment's carried by the body through the same frames (what the motion alone
+        gives).
     max_vertex_speed : float
         Fastest vertex between two frames, m/s.
     training_max_vertex_speed : float or None
@@ -89,8 +98,10 @@ class QualityReport:
     stretch_mean: float
     stretch_max: float
     training_stretch_max: float | None
+    motion_stretch_max: float
     jitter_mm: float
     training_jitter_mm: float | None
+    motion_jitter_mm: float
     max_vertex_speed: float
     training_max_vertex_speed: float | None
     inputs_out_of_range: dict[str, float] = field(default_factory=dict)
@@ -173,16 +184,24 @@ def _judge(report: dict[str, Any], envelope: TrainingEnvelope) -> tuple[Verdict,
         checks.append(("poor", f"garment up to {depth:.1f} mm inside the body "
                                f"({100 * report['penetration_share']:.2f} % of vertices deeper "
                                f"than {PENETRATION_COUNT_MM:g} mm)"))
-    stretch, trained = report["stretch_max"], report["training_stretch_max"] or 0.0
+    stretch = report["stretch_max"]
+    trained = max(report["training_stretch_max"] or 0.0, report["motion_stretch_max"])
     poor = max(STRETCH_POOR, STRETCH_OVER_TRAINING_POOR * trained)
     warn = max(STRETCH_WARNING, trained)
     if stretch > poor:
         checks.append(("poor", f"an edge stretched {stretch:.2f}x (limit {poor:.2f}x)"))
     elif stretch > warn:
         checks.append(("warning", f"an edge stretched {stretch:.2f}x (over {warn:.2f}x)"))
-    checks += _against_training(report["jitter_mm"], report["training_jitter_mm"],
-                                JITTER_WARNING, JITTER_POOR, "jitter {:.2f}x the training data's",
-                                "no training jitter stored (model saved before it was)")
+    train_jitter = report["training_jitter_mm"]
+    if train_jitter is not None and report["motion_jitter_mm"] > train_jitter:
+        checks += _against_training(report["jitter_mm"], report["motion_jitter_mm"],
+                                    JITTER_WARNING, JITTER_POOR,
+                                    "jitter {:.2f}x the motion's own (itself over the training "
+                                    "data's)", "")
+    else:
+        checks += _against_training(report["jitter_mm"], train_jitter, JITTER_WARNING,
+                                    JITTER_POOR, "jitter {:.2f}x the training data's",
+                                    "no training jitter stored (model saved before it was)")
     checks += _against_training(report["max_vertex_speed"], report["training_max_vertex_speed"],
                                 1.0, SPEED_POOR, "a vertex moves {:.2f}x faster than any in "
                                 "training", "no training speed stored (model saved before it was)")
@@ -202,6 +221,7 @@ def _judge(report: dict[str, Any], envelope: TrainingEnvelope) -> tuple[Verdict,
 
 def quality_report(clothing: FloatArray, faces: IntArray, depth_mm: FloatArray, fps: float,
                    envelope: TrainingEnvelope, reference_lengths: FloatArray,
+                   carried: FloatArray,
                    inputs_out_of_range: dict[str, float], frames_out_of_range: float,
                    resolved_depth_mm: FloatArray | None = None) -> QualityReport:
     """Measure a synthesized garment and give the verdict.
@@ -217,6 +237,9 @@ def quality_report(clothing: FloatArray, faces: IntArray, depth_mm: FloatArray, 
     envelope : TrainingEnvelope
     reference_lengths : (E,) float
         The training garment's edge lengths (:func:`clothlayer.simulation.unique_edges` order).
+    carried : (T, n, 3) float
+        The mean garment carried by the body through the same frames (what the motion alone
+        does to it).
     inputs_out_of_range : dict of str to float
     frames_out_of_range : float
         From :func:`out_of_range`.
@@ -228,7 +251,8 @@ def quality_report(clothing: FloatArray, faces: IntArray, depth_mm: FloatArray, 
     QualityReport
     """
     v = np.asarray(clothing, dtype=np.float64)
-    stretch = stretch_stats(v, unique_edges(faces), np.maximum(reference_lengths, 1e-12))
+    edges, lengths = unique_edges(faces), np.maximum(reference_lengths, 1e-12)
+    stretch = stretch_stats(v, edges, lengths)
     counted = np.asarray(depth_mm) > PENETRATION_COUNT_MM
     values: dict[str, Any] = {
         "penetration_max_mm": float(np.max(depth_mm)) if np.size(depth_mm) else 0.0,
@@ -236,7 +260,9 @@ def quality_report(clothing: FloatArray, faces: IntArray, depth_mm: FloatArray, 
         "penetration_share_worst_frame": float(counted.mean(axis=1).max()),
         "stretch_min": float(stretch[:, 0].min()), "stretch_mean": float(stretch[:, 1].mean()),
         "stretch_max": float(stretch[:, 2].max()), "training_stretch_max": envelope.stretch_max,
+        "motion_stretch_max": float(stretch_stats(np.asarray(carried), edges, lengths)[:, 2].max()),
         "jitter_mm": temporal_jitter_mm(v), "training_jitter_mm": envelope.jitter_at(fps),
+        "motion_jitter_mm": temporal_jitter_mm(carried),
         "max_vertex_speed": max_vertex_speed(v, fps),
         "training_max_vertex_speed": envelope.max_vertex_speed,
         "inputs_out_of_range": dict(inputs_out_of_range),
