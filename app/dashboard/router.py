@@ -259,12 +259,16 @@ def model_page(request: Request, model_id: str, session: SessionDep, store: Stor
 
 
 @pages.get("/preview/{source}/{item_id}", response_class=HTMLResponse)
-def preview_page(request: Request, source: str, item_id: str, user: UserDep) -> HTMLResponse:
+def preview_page(request: Request, source: str, item_id: str, session: SessionDep,
+                 user: UserDep) -> HTMLResponse:
     if source not in ("results", "sequences"):
         raise NotFound(f"nothing to preview at {source!r}")
+    quality = (svc.result_quality(session, user.principal.scope, item_id)
+               if source == "results" else None)
     vendored = (STATIC / "vendor" / "three.module.js").is_file()
     return _page(request, "preview.html", user, source=source, item_id=item_id,
-                 vendored=vendored, data_url=f"/dashboard/mesh/{source}/{item_id}")
+                 vendored=vendored, data_url=f"/dashboard/mesh/{source}/{item_id}",
+                 quality=quality)
 
 
 @pages.get("/mesh/{source}/{item_id}")

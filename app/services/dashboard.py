@@ -350,6 +350,11 @@ def _u32(a: Any) -> Any:
     return np.ascontiguousarray(a, dtype=np.uint32)
 
 
+def result_quality(session: Session, scope: Scope, result_id: str) -> dict[str, Any] | None:
+    """The quality report of a synthesized result (None for results made before it existed)."""
+    return synthesis.get_result(session, scope, result_id).quality
+
+
 def result_preview(session: Session, settings: Settings, scope: Scope, result_id: str
                    ) -> PreviewData:
     """A synthesized sequence, its body when it was requested, and the per-vertex error against

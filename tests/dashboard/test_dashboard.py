@@ -186,6 +186,10 @@ def test_preview_draws_the_mesh(browser: Any, denv: ServiceEnv, world: dict[str,
     assert page.evaluate("() => window.__viewer.error") is None, errors
     assert page.evaluate("() => window.__viewer.frames") == 40
     assert page.is_enabled("#show-error") and page.is_visible("#legend")
+    # the result's quality report, beside the viewer
+    verdict = page.text_content("#quality .verdict")
+    assert verdict in ("ok", "warning", "poor"), verdict
+    assert "penetration" in (page.text_content("#quality table") or "")
     page.click("#play")  # pause, then scrub
     page.eval_on_selector(
         "#scrub", "s => { s.value = '20'; s.dispatchEvent(new Event('input')); }")
