@@ -163,6 +163,38 @@ class _Objective:
         #: Scales the temporal term (the containment pass, ``CONTAIN_TEMPORAL_SCALE``).
         self.temporal_scale = 1.0
         self.bone_index = torch.tensor(self.bones)
+        parents = body.joint_parents
+        fitted_at = {j: k for k, j in enumerate(self.bones)}
+
+        def fitted_ancestor(j: int, strict: bool) -> int:
+            j = int(parents[j]) if strict else j
+            while j not in fitted_at:
+                j = int(parents[j])
+            return fitted_at[j]
+
+        #: Per joint, the fitted bone it moves with (itself or its nearest fitted ancestor),
+        #: as indices ``(J,)`` and one-hot ``(J, J')`` (:meth:`_collapse`).
+        self.owner = torch.tensor([fitted_ancestor(j, False) for j in range(body.n_joints)])
+        self.owner_onehot = torch.nn.functional.one_hot(self.owner, len(self.bones)).to(
+            torch.float64)
+        #: Per fitted bone, its nearest fitted strict ancestor (-1 for the root), and the
+        #: fitted bones by depth below the root.
+        self.fitted_parent = torch.tensor([-1] + [fitted_ancestor(j, True)
+                                                  for j in self.bones[1:]])
+        depth = [0] * len(self.bones)
+        for k in range(1, len(self.bones)):  # parents come before children in FITTED_BONES
+            depth[k] = depth[int(self.fitted_parent[k])] + 1
+        self.fitted_levels = [torch.tensor([k for k in range(len(self.bones)) if depth[k] == d])
+                              for d in range(1, max(depth) + 1)]
+        if self.model.pose_parameterization != "local-ref":
+            raise ValueError("the estimation poses Anny in its 'local-ref' parameterization, "
+                             f"not {self.model.pose_parameterization!r}")
+        #: Reference bone orientations ``(J, 3, 3)``, the axes of each bone's local rotation
+        #: (None: the rest orientations, which depend on the shape).
+        ref = self.model.reference_bone_orientations
+        self.reference = None if ref is None else ref.to(torch.float64)
+        #: The last rest shape's :meth:`_collapse`, reused while the shape is fixed.
+        self._collapsed: tuple[tuple[Any, Any], tuple[Any, Any, Any]] | None = None
         self.root_index = torch.tensor([0])
         self.dense_weights = torch.from_numpy(body.skinning_weights.toarray())
         self.faces = torch.from_numpy(np.asarray(body.faces, dtype=np.int64))
@@ -180,7 +212,7 @@ class _Objective:
         #: (:func:`carry_targets`), else None.
         self.carry: tuple[Any, Any] | None = None
         #: Cached correspondences ``(frames key, uses, result)``; reset by each optimiser run.
-        self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any, Any]] | None = None
+        self.nn_cache: tuple[tuple[int, ...], int, tuple[Any, Any, Any, Any]] | None = None
         #: Called every :data:`CHECK_EVERY_S` seconds from inside every stage (each posing
         #: goes through :meth:`bone_transforms`); it raises to stop the estimation.
         self.check: Callable[[], None] | None = None
@@ -218,19 +250,27 @@ class _Objective:
         out = m.get_rest_model(coeffs)
         return out["rest_vertices"], out["rest_bone_poses"]
 
-    def bone_transforms(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> tuple[Any, Any]:
-        """Skinning transforms and posed bone frames, ``(B, J, 4, 4)`` each, for fitted-bone
-        rotation vectors ``(B, J', 3)`` and root translations ``(B, 3)``."""
-        import roma
-
+    def _tick(self) -> None:
+        """Call the cancellation check if :data:`CHECK_EVERY_S` has passed since the last."""
         if self.check is not None and time.monotonic() - self._checked > CHECK_EVERY_S:
             self._checked = time.monotonic()
             self.check()
+
+    def _local_rotations(self, pose: Any) -> Any:
+        """Rotation matrices ``(B, J', 3, 3)`` of fitted-bone rotation vectors ``(B, J', 3)``."""
+        import roma
+
+        return roma.rotvec_to_rotmat(pose)
+
+    def bone_transforms(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> tuple[Any, Any]:
+        """Skinning transforms and posed bone frames, ``(B, J, 4, 4)`` each, of every joint for
+        fitted-bone rotation vectors ``(B, J', 3)`` and root translations ``(B, 3)`` (Anny's
+        own forward kinematics; the objective's posing goes through :meth:`vertices`)."""
+        self._tick()
         torch = self.torch
         b = pose.shape[0]
-        full = torch.zeros((b, self.n_joints, 3), dtype=torch.float64)
-        full = full.index_copy(1, self.bone_index, pose)
-        rot = roma.rotvec_to_rotmat(full)
+        rot = torch.eye(3, dtype=torch.float64).repeat(b, self.n_joints, 1, 1)
+        rot = rot.index_copy(1, self.bone_index, self._local_rotations(pose))
         col = torch.zeros((b, self.n_joints, 3, 1), dtype=torch.float64)
         col = col.index_copy(1, self.root_index, trans[:, None, :, None])
         bottom = torch.zeros((b, self.n_joints, 1, 4), dtype=torch.float64)
@@ -238,18 +278,88 @@ class _Objective:
         mats = torch.cat([torch.cat([rot, col], -1), bottom], -2)
         return self.model.get_bone_transforms(mats, rest[1])  # type: ignore[no-any-return]
 
-    def vertices(self, pose: Any, trans: Any, rest: tuple[Any, Any]) -> Any:
-        """Posed body vertices ``(B, V, 3)`` for fitted-bone rotation vectors ``(B, J', 3)``.
+    def _collapse(self, rest: tuple[Any, Any]) -> tuple[Any, Any, Any]:
+        """Linear blend skinning collapsed onto the fitted bones, for one rest shape.
 
-        Linear blend skinning as one product with the dense (V, J) weights (FACTS: 75x
-        faster than a gather of per-vertex transforms).
+        Every other joint keeps its rest rotation, so its posed frame is its nearest fitted
+        ancestor's times a constant (Anny's chain ``W_c = W_p K_c`` with ``K_c`` fixed when
+        the joint's delta is the identity), and a vertex's blend of all ``J`` joints is a
+        blend of the ``J'`` fitted bones' frames applied to per-bone points that depend on the
+        rest shape alone: ``v = sum_a W_a q_va``. Posing then costs a chain of the fitted
+        bones (a few levels) and a ``(V, J')`` blend instead of Anny's ``J``-joint chain
+        (17 levels) and ``(V, J)`` blend; the result is the same to rounding (tested).
+
+        Returns
+        -------
+        bind : (J', 4, 4)
+            Each fitted bone's frame relative to its fitted parent's at the zero pose, times
+            the turn into its reference axes (``E_f`` of :meth:`vertices`).
+        points : (V, J', 4)
+            ``q_va``: the vertex in the fitted bone's posed frame, weighted.
+        axes : (J', 3, 3)
+            ``U_f``: the reference axes of each fitted bone's local rotation.
         """
+        if self._collapsed is not None and self._collapsed[0] is rest:
+            return self._collapsed[1]
+        torch = self.torch
+        b0 = torch.zeros((1, len(self.bones), 3), dtype=torch.float64)
+        transforms, poses = self.bone_transforms(b0, torch.zeros((1, 3), dtype=torch.float64),
+                                                 rest)
+        transforms, poses = transforms[0], poses[0]  # (J, 4, 4): T0 and W0
+        inv_w = torch.linalg.inv(poses[self.bone_index])  # (J', 4, 4)
+        # q_va = sum over joints c collapsed onto a of w_vc W0_a^-1 T0_c r_v
+        skin = inv_w[self.owner] @ transforms  # (J, 4, 4)
+        rest_h = torch.cat([rest[0][0], torch.ones_like(rest[0][0][:, :1])], 1)  # (V, 4)
+        per_joint = self.dense_weights[:, :, None] * torch.einsum("cij,vj->vci", skin, rest_h)
+        points = torch.einsum("vci,ca->vai", per_joint, self.owner_onehot)
+        # E_f = W0_g^-1 W0_f [U_f | 0]: the fitted parent g's frame to f's, then f's local
+        # rotation is applied in f's reference axes ([U_f^T D_f U_f | 0], 'local-ref')
+        parent_w = inv_w[self.fitted_parent.clamp_min(0)]
+        rel = parent_w @ poses[self.bone_index]
+        rel[0] = torch.eye(4, dtype=torch.float64)  # the root's frame is its own delta's
+        axes = (self.reference if self.reference is not None
+                else rest[1][0, :, :3, :3])[self.bone_index]
+        u = torch.zeros((len(self.bones), 4, 4), dtype=torch.float64)
+        u[:, :3, :3] = axes
+        u[:, 3, 3] = 1.0
+        bind = rel @ u.transpose(-1, -2)
+        self._collapsed = (rest, (bind, points, axes))
+        return bind, points, axes
+
+    def vertices(self, pose: Any, trans: Any, rest: tuple[Any, Any],
+                 subset: Any = None) -> Any:
+        """Posed body vertices ``(B, V, 3)`` (or of the vertex indices ``subset``, ``(B, A, 3)``)
+        for fitted-bone rotation vectors ``(B, J', 3)`` and root translations ``(B, 3)``.
+
+        Linear blend skinning collapsed onto the fitted bones (:meth:`_collapse`): each fitted
+        bone's frame is ``W_f = W_g E_f [D_f U_f | 0]`` from its fitted parent's ``W_g`` (the
+        root's ``[U_0^T D_0 U_0 | U_0^T d_0]``), one batched product per level of the fitted
+        skeleton, and the vertices are ``sum_a W_a q_va``.
+        """
+        self._tick()
+        torch = self.torch
+        bind, points, u = self._collapse(rest)
+        if subset is not None:
+            points = points[subset]
         b = pose.shape[0]
-        transforms, _ = self.bone_transforms(pose, trans, rest)
-        rest_v = rest[0]
-        blended = (self.dense_weights @ transforms[..., :3, :].reshape(b, self.n_joints, 12))
-        blended = blended.reshape(b, -1, 3, 4)
-        return (blended[..., :3] @ rest_v[0][None, :, :, None])[..., 0] + blended[..., 3]
+        rot = self._local_rotations(pose)  # (B, J', 3, 3): D_f
+        local = torch.zeros((b, len(self.bones), 4, 4), dtype=torch.float64)
+        local[..., :3, :3] = rot @ u
+        local[..., 3, 3] = 1.0
+        frames: list[Any] = [None] * len(self.bones)
+        # the root: [U_0^T D_0 U_0 | U_0^T d_0]
+        root = torch.zeros((b, 4, 4), dtype=torch.float64)
+        root[:, :3, :3] = u[0].T @ rot[:, 0] @ u[0]
+        root[:, :3, 3] = trans @ u[0]
+        root[:, 3, 3] = 1.0
+        frames[0] = root
+        for level in self.fitted_levels:  # the fitted skeleton's depth: a handful of levels
+            parents = torch.stack([frames[int(g)] for g in self.fitted_parent[level]], 1)
+            posed = parents @ bind[level] @ local[:, level]
+            for i, k in enumerate(level.tolist()):
+                frames[k] = posed[:, i]
+        w = torch.stack(frames, 1)[..., :3, :]  # (B, J', 3, 4)
+        return torch.einsum("baij,vaj->bvi", w, points)
 
     def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any, Any]:
         """Nearest clothing vertex of each body vertex and nearest body vertex of each
@@ -290,22 +400,23 @@ class _Objective:
         key = tuple(int(k) for k in frames)
         if (self.nn_cache is not None and self.nn_cache[0] == key
                 and self.nn_cache[1] < NN_EVERY):
-            nn_body, nn_cloth, may_out = self.nn_cache[2]
+            nn_body, nn_cloth, may_out, agree = self.nn_cache[2]
             self.nn_cache = (key, self.nn_cache[1] + 1, self.nn_cache[2])
         else:
             nn_body, nn_cloth, may_out = self._nearest(frames, verts.detach().numpy())
-            self.nn_cache = (key, 1, (nn_body, nn_cloth, may_out))
+            # a body vertex whose nearest clothing point faces the other way has found the
+            # wrong surface (a chest vertex under a forearm held across it, the inner side of
+            # the forearm): it neither counts as outside nor pulls. Refreshed with the
+            # correspondences it is read from.
+            n_near = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
+            agree = ((self.body_normals(verts) * n_near).sum(-1) > 0).to(verts.dtype)
+            self.nn_cache = (key, 1, (nn_body, nn_cloth, may_out, agree))
         c_at = torch.gather(cloth, 1, nn_body[..., None].expand(-1, -1, 3))
         n_at = torch.gather(normals, 1, nn_body[..., None].expand(-1, -1, 3))
         signed = ((verts - c_at) * n_at).sum(-1)  # > 0 outside
         outside = torch.relu(signed + o.margin) / 0.01
         d_b = ((verts - c_at) ** 2).sum(-1)
-        body_w = self.vertex_weight
-        # a body vertex whose nearest clothing point faces the other way has found the wrong
-        # surface (a chest vertex under a forearm held across it, the inner side of the
-        # forearm): it neither counts as outside nor pulls
-        agree = (self.body_normals(verts) * n_at).sum(-1) > 0
-        body_w = body_w * agree.to(verts.dtype)
+        body_w = self.vertex_weight * agree
         b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
         d_c = ((cloth - b_at) ** 2).sum(-1)
         terms = {

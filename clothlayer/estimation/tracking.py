@@ -59,19 +59,15 @@ def _carry_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: A
     import torch
 
     w = WEIGHTS
-    sub_w = objective.dense_weights[torch.from_numpy(vertex)]
-    rest_v = rest[0][0][torch.from_numpy(vertex)]
+    subset = torch.from_numpy(vertex)
     p = torch.tensor(pose[None], dtype=torch.float64, requires_grad=True)
     t = torch.tensor(trans[None], dtype=torch.float64, requires_grad=True)
     opt = torch.optim.LBFGS([p, t], lr=1.0, max_iter=iterations,
                             line_search_fn="strong_wolfe")
-    n_j = objective.n_joints
 
     def closure() -> Any:
         opt.zero_grad()
-        transforms, _ = objective.bone_transforms(p, t, rest)
-        blended = (sub_w @ transforms[0, :, :3, :].reshape(n_j, 12)).reshape(-1, 3, 4)
-        verts = (blended[..., :3] @ rest_v[:, :, None])[..., 0] + blended[..., 3]
+        verts = objective.vertices(p, t, rest, subset)[0]
         e_anchor = (weight * ((verts - target) ** 2).sum(-1)).sum() / weight.sum() / 0.01**2
         e_prior = (objective.prior[None] * p**2).sum()
         e_lim = ((torch.relu(p - objective.high) + torch.relu(objective.low - p)) ** 2).sum()

@@ -410,3 +410,30 @@ def test_cancellation_stops_inside_a_stage(small_body) -> None:  # type: ignore[
     # before any candidate was scored (each logs its loss when it ends)
     assert len(calls) == 1
     assert not any(line.startswith("init: facing") for line in lines)
+
+
+def test_collapsed_skinning_poses_the_body_as_anny_does(small_body) -> None:  # type: ignore[no-untyped-def]
+    """The objective's posing (the blend collapsed onto the fitted bones) against Anny's own
+    forward kinematics and skinning, on random poses, translations and a random shape."""
+    import torch
+
+    from clothlayer.estimation.objective import _hand_weight, _Objective
+
+    rng = np.random.default_rng(3)
+    cloth = rng.normal(size=(1, 40, 3))
+    obj = _Objective(small_body, cloth, cloth, EstimationOptions(), _hand_weight(small_body),
+                     None)
+    logits = rng.normal(size=len(small_body.shape_names))
+    pose = rng.normal(scale=0.5, size=(4, len(obj.bones), 3))
+    trans = rng.normal(size=(4, 3))
+    with torch.no_grad():
+        rest = obj.rest(torch.from_numpy(logits))
+        got = obj.vertices(torch.from_numpy(pose), torch.from_numpy(trans), rest).numpy()
+        some = obj.vertices(torch.from_numpy(pose), torch.from_numpy(trans), rest,
+                            torch.tensor([0, 7, 500])).numpy()
+    full = np.zeros((4, small_body.n_joints, 3))
+    full[:, obj.bones] = pose
+    shape = dict(zip(small_body.shape_names, 1 / (1 + np.exp(-logits)), strict=True))
+    want = small_body.posed_vertices(shape, full, trans)
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    np.testing.assert_allclose(some, want[:, [0, 7, 500]], atol=1e-9)
