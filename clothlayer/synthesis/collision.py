@@ -266,9 +266,10 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
         inside = query.signed_distance < 0
         if not inside.any():
             return out, query
-        push = query.nearest + margin * query.outward - out
-        out += spread_push(push, inside, adjacency, rings)
-        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)))
+        active = np.flatnonzero(inside.any(axis=1))  # the frames with something to push
+        push = query.nearest[active] + margin * query.outward[active] - out[active]
+        out[active] += spread_push(push, inside[active], adjacency, rings)
+        query = surface.requery(query, out, active)
     for _ in range(rounds):  # the stragglers, alone: being outside matters more than smoothness
         inside = query.signed_distance < 0
         if not inside.any():
