@@ -1,7 +1,8 @@
 """Synthesis throughput for a 10k-vertex garment with 100 components, after loading.
 
 Prints frames per second of :func:`clothlayer.synthesis.synthesize` (γ -> coefficients ->
-offsets -> reposed garment) and, measured in the same run, of the bound: one matrix product of
+offsets -> reposed garment -> collision pass -> quality report), without the collision pass,
+and, measured in the same run, of the bound: one matrix product of
 the same shape as the PCA decoding, ``(T, 100) @ (100, 3 n_C)``. Encoding (training) is
 excluded. Run: ``.venv/bin/python bench/bench_synthesis.py``.
 """
@@ -37,6 +38,8 @@ def main() -> None:
     pose, translation = walk(body.joint_names, n_frames, 30.0, WalkParameters(speed=1.2))
     synthesize(model, pose=pose[:10], translation=translation[:10])  # warm caches
     t_synth = best_of(lambda: synthesize(model, pose=pose, translation=translation))
+    t_no_push = best_of(lambda: synthesize(model, pose=pose, translation=translation,
+                                           resolve_collisions=False))
     t_fk = best_of(lambda: body.joint_transforms({}, pose, translation))
     coeffs = np.random.default_rng(0).normal(size=(n_frames, k))
     comps = model.pca.components_
@@ -44,6 +47,8 @@ def main() -> None:
     print(f"garment: {model.n_vertices} vertices, {k} components, {n_frames} frames")
     print(f"{'step':<40}{'seconds':>10}{'frames/s':>12}")
     print(f"{'synthesize (all steps)':<40}{t_synth:>10.3f}{n_frames / t_synth:>12.0f}")
+    print(f"{'  without the collision pass':<40}{t_no_push:>10.3f}"
+          f"{n_frames / t_no_push:>12.0f}")
     print(f"{'  of which body kinematics (anny FK)':<40}{t_fk:>10.3f}{n_frames / t_fk:>12.0f}")
     garment = t_synth - t_fk
     print(f"{'  garment (gamma->coeffs->offsets->LBS)':<40}{garment:>10.3f}"
