@@ -70,7 +70,8 @@ def main() -> int:
             pose = torch.from_numpy(rng.normal(scale=0.4, size=(frames, len(obj.bones), 3)))
             pose.requires_grad_()
             trans = torch.from_numpy(rng.normal(size=(frames, 3)))
-            diff = float((anny(pose, trans) - collapsed(pose, trans)).abs().max())
+            with torch.no_grad():
+                diff = float((anny(pose, trans) - collapsed(pose, trans)).abs().max())
             a, c = [], []
             for _ in range(REPEATS):
                 a.append(timed(anny, pose, trans))
