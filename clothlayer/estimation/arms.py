@@ -30,13 +30,15 @@ _ARM_STARTS: dict[str, tuple[tuple[float, float, float], ...] | None] = {
     "reaching": ((0.0, 1.0, 0.0), (0.0, 1.0, 0.0)),
     "out": ((1.0, 0.0, 0.3), (1.0, 0.0, 0.3)),
 }
-#: Adam steps of the arm placement from each start. The facing candidates are fitted without
-#: the arm vertices in the body-side terms, then both arms are moved together to cover the
-#: clothing the rest of the body leaves unexplained: from the rest pose's A the outside penalty
-#: pushes hanging or bent arms into the torso, where nothing sees them (known-truth report, the
-#: shirt under CMU clip 131_01: 82.8 mm before the placement and the capture fix that came with
-#: it, 29.9 with one arm per side of the body, 16.5 with both arms together, 9.6 from several
-#: starts with :data:`ARM_INSIDE` and :data:`~clothlayer.estimation.objective.ARM_KEEP`).
+#: Adam steps of the arm placement from each start at the default ``init_iterations`` (in
+#: proportion otherwise, :meth:`~clothlayer.estimation.options.EstimationOptions.scaled`). The
+#: facing candidates are fitted without the arm vertices in the body-side terms, then both arms are
+#: moved together to cover the clothing the rest of the body leaves unexplained: from the rest
+#: pose's A the outside penalty pushes hanging or bent arms into the torso, where nothing sees them
+#: (known-truth report, the shirt under CMU clip 131_01: 82.8 mm before the placement and the
+#: capture fix that came with it, 29.9 with one arm per side of the body, 16.5 with both arms
+#: together, 9.6 from several starts with :data:`ARM_INSIDE` and
+#: :data:`~clothlayer.estimation.objective.ARM_KEEP`).
 ARM_ITERATIONS = 100
 #: Weight of the placement's pull of every arm vertex towards the clothing it is placed on
 #: (without it the arm only has to reach that clothing).

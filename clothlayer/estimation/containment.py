@@ -12,11 +12,12 @@ from clothlayer.estimation.objective import _Objective
 from clothlayer.estimation.smoothing import CHUNK_FRAMES, refit_chunks
 from clothlayer.typed import FloatArray
 
-#: Adam steps of each containment refit: after smoothing, every chunk holding a frame with more
-#: than :data:`CONTAIN_TARGET` of its body outside is refitted with the outside penalty
-#: :data:`CONTAIN_SCALE` times stronger (the temporal term kept), for up to
-#: :data:`CONTAIN_ROUNDS` rounds. Tracking drifts a little over a sequence (the head and the
-#: feet under a skirt); this pulls the worst frames back in.
+#: Adam steps of each containment refit at the default ``refine_iterations`` (in proportion
+#: otherwise, :meth:`EstimationOptions.scaled`): after smoothing, every chunk holding a frame with
+#: more than :data:`CONTAIN_TARGET` of its body outside is refitted with the outside penalty
+#: :data:`CONTAIN_SCALE` times stronger (the temporal term kept), for up to :data:`CONTAIN_ROUNDS`
+#: rounds. Tracking drifts a little over a sequence (the head and the feet under a skirt); this
+#: pulls the worst frames back in.
 CONTAIN_ITERATIONS = 40
 #: Fraction of non-hand body vertices more than 5 mm outside that triggers the pass.
 CONTAIN_TARGET = 0.01
@@ -71,7 +72,8 @@ def contain(objective: _Objective, pose: FloatArray, trans: FloatArray, logits: 
             break
         obj.outside_scale = CONTAIN_SCALE
         obj.temporal_scale = CONTAIN_TEMPORAL_SCALE
-        refit_chunks(obj, pose, trans, logits, starts, CONTAIN_ITERATIONS)
+        refit_chunks(obj, pose, trans, logits, starts,
+                     obj.options.scaled(CONTAIN_ITERATIONS, "refine_iterations"))
         obj.outside_scale = obj.temporal_scale = 1.0
         worst_before = float(frac.max())
         verts, frac, worst = report()

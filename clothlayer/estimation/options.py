@@ -22,17 +22,26 @@ class EstimationOptions:
     ----------
     init_iterations : int
         Adam steps on frame 0 per facing candidate (half the root alone, half the pose),
-        and again for frame 0's full fit (half the pose, half with the shape freed). More
-        is slower and finds the start more surely.
+        and again for frame 0's full fit (half the pose, half with the shape freed); the arm
+        placement's steps scale with it (:meth:`scaled`). More is slower and finds the start
+        more surely.
     track_iterations : int
-        Adam steps per tracked frame (after the L-BFGS step onto the carried body).
+        Adam steps per tracked frame (after the L-BFGS step onto the carried body, whose
+        steps scale with it).
     refine_iterations : int
-        Adam steps of the key-frame shape fit and of each smoothing chunk.
+        Adam steps of the key-frame shape fit and of each smoothing chunk; the containment
+        refits' steps scale with it.
     margin : float
         Metres the body keeps inside the clothing: more for thick clothing (a coat, a
         padded suit), whose inside surface lies that far under the captured one.
     threads : int
-        torch threads (the machines are shared).
+        torch threads. One by default: the estimation's tensors are small (1,229 body
+        vertices), so a second thread gains nothing on an idle machine (the known-truth
+        skirt of 8 frames: 29.6 s with one thread and with two), and on a busy one each
+        parallel step waits for the thread that lost its core: posing forward and backward
+        took 3-6 times as long with two threads as with one at load 5
+        (``bench/bench_estimation_posing.py``), and crane's tracking went from 0.5 to 3 s per
+        frame when another job took a core.
     hand_weight : float
         Weight of hand vertices in the body-side terms: captured hands are blobs that
         Anny's spread fingers poke out of (FACTS), so they count 10 % by default; 1 for
@@ -56,6 +65,32 @@ class EstimationOptions:
     track_iterations: int = 20
     refine_iterations: int = 60
     margin: float = 0.003
-    threads: int = 2
+    threads: int = 1
     hand_weight: float = 0.1
     lowpass_frames: int = 5
+
+    def scaled(self, steps: int, option: str) -> int:
+        """A stage's step count that follows one option's effort.
+
+        The stages without an option of their own (the arm placement, the tracking's L-BFGS
+        step, the containment refits) belong to a phase that has one; ``steps``, their count
+        at the defaults, is scaled by that option's value over its default, so asking for
+        less (or more) effort asks it of the whole phase. At the defaults it is ``steps``.
+
+        Parameters
+        ----------
+        steps : int
+            The stage's steps at the default options.
+        option : str
+            ``init_iterations``, ``track_iterations`` or ``refine_iterations``.
+
+        Returns
+        -------
+        int
+            At least 1.
+        """
+        default = getattr(_DEFAULTS, option)
+        return max(1, round(steps * getattr(self, option) / default))
+
+
+_DEFAULTS = EstimationOptions()

@@ -10,7 +10,13 @@ import numpy as np
 
 from clothlayer.body.anny_model import AnnyBody, load_body_model
 from clothlayer.errors import ValidationError
-from clothlayer.estimation.arms import _arm_columns, _arm_sides, _dominant_bones, _place_arms
+from clothlayer.estimation.arms import (
+    ARM_ITERATIONS,
+    _arm_columns,
+    _arm_sides,
+    _dominant_bones,
+    _place_arms,
+)
 from clothlayer.estimation.containment import contain
 from clothlayer.estimation.geometry import outside_report, vertex_normals
 from clothlayer.estimation.objective import LEARNING_RATE, _adam, _hand_weight, _Objective
@@ -132,7 +138,8 @@ def estimate_body(
         snapshot("facing", p0, t0, logits)
         clock.lap("init")
         obj.vertex_weight = all_weights
-        p0, line, targets = _place_arms(obj, p0, t0, logits, dominant)
+        p0, line, targets = _place_arms(obj, p0, t0, logits, dominant,
+                                        o.scaled(ARM_ITERATIONS, "init_iterations"))
         if len(targets):
             obj.arm_targets = (torch.from_numpy(targets), torch.from_numpy(arm_vertices))
         say(line)

@@ -30,7 +30,8 @@ CARRY_SIGMA = 0.04
 #: Metres: ... and as ``exp(-(r / CARRY_RIGID)^2)`` with the RMS residual r of its neighbours'
 #: rigid fit on that frame (fabric that folds or slides carries nothing).
 CARRY_RIGID = 0.01
-#: L-BFGS steps per tracked frame before the Adam steps, onto the carried body. The capture
+#: L-BFGS steps per tracked frame before the Adam steps, onto the carried body, at the default
+#: ``track_iterations`` (in proportion otherwise, :meth:`EstimationOptions.scaled`). The capture
 #: keeps the same vertices on the same fabric, so the carried body follows fast limbs that Adam
 #: alone loses (FACTS: crane's knee lift).
 CARRY_LBFGS_ITERATIONS = 20
@@ -187,7 +188,8 @@ def track(objective: _Objective, cloth: FloatArray, centre: FloatArray,
         move = centre[k] - centre[k - 1]
         guess_t = trans[k - 1] + np.array([move[0], move[1], 0.0])
         guess_p, guess_t = _carry_lbfgs(obj, *_carried_targets(carry, k), guess_p, guess_t,
-                                        rest_fixed, CARRY_LBFGS_ITERATIONS)
+                                        rest_fixed,
+                                        o.scaled(CARRY_LBFGS_ITERATIONS, "track_iterations"))
         before = (pose_all[max(k - 2, 0):k], trans[max(k - 2, 0):k]) if k >= 2 else None
         p, t, _, _ = _adam(obj, np.array([k]), guess_p[None], guess_t[None], logits,
                            o.track_iterations, fit_shape=False,

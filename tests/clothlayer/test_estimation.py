@@ -437,3 +437,17 @@ def test_collapsed_skinning_poses_the_body_as_anny_does(small_body) -> None:  # 
     want = small_body.posed_vertices(shape, full, trans)
     np.testing.assert_allclose(got, want, atol=1e-9)
     np.testing.assert_allclose(some, want[:, [0, 7, 500]], atol=1e-9)
+
+
+def test_stages_without_an_option_follow_their_phases_effort() -> None:
+    from clothlayer.estimation.arms import ARM_ITERATIONS
+    from clothlayer.estimation.containment import CONTAIN_ITERATIONS
+
+    default = EstimationOptions()
+    assert default.scaled(ARM_ITERATIONS, "init_iterations") == ARM_ITERATIONS
+    assert default.scaled(CONTAIN_ITERATIONS, "refine_iterations") == CONTAIN_ITERATIONS
+    quick = EstimationOptions(init_iterations=12, track_iterations=1, refine_iterations=600)
+    assert quick.scaled(ARM_ITERATIONS, "init_iterations") == ARM_ITERATIONS // 10
+    assert quick.scaled(20, "track_iterations") == 1
+    assert quick.scaled(CONTAIN_ITERATIONS, "refine_iterations") == 10 * CONTAIN_ITERATIONS
+    assert EstimationOptions(init_iterations=1).scaled(ARM_ITERATIONS, "init_iterations") == 1
