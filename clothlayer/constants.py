@@ -41,6 +41,12 @@ COLLISION_MARGIN_M = 0.003
 COLLISION_RINGS = 4
 #: Rounds of inside tests and pushes: a vertex pushed out of one limb can land in another.
 COLLISION_ROUNDS = 3
+#: The inside test's first pass finds the body surface only this close (metres) to each garment
+#: vertex: warp's closest-point query prunes its hierarchy to that radius, 20x cheaper than
+#: an unbounded one on Anny's body (2.3 against 52 ms for 10,000 vertices). Further vertices
+#: take their side from a garment neighbour (the reach is raised to more than half the
+#: garment's edge length so that neighbours both that far cannot have the surface between them).
+COLLISION_REACH_M = 0.01
 
 # --- Quality report (clothlayer.synthesis.quality) ------------------------------------------
 #: A garment vertex deeper than this inside the body is counted (issue 20's limit: 2 mm).

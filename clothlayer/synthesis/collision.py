@@ -2,9 +2,33 @@
 
 **Inside test.** For every garment vertex of every frame, the closest point on that frame's body
 surface and the sign of the offset from the angle-weighted pseudo-normal there (warp's
-``mesh_query_point_sign_normal``: exact for a closed, well-shaped mesh such as Anny's, and
-cheap). One warp mesh refitted to each frame, one kernel launch for all of a frame's vertices;
-after a push only the frames that had a vertex inside are queried again.
+``mesh_query_point_sign_normal``: exact for a closed, well-shaped mesh such as Anny's). One warp
+mesh refitted to each frame, one kernel launch per frame; after a push only the frames that had
+a vertex inside are queried again.
+
+An unbounded closest-point query costs 3-4 µs a vertex on Anny's 27,000 triangles (warp's CPU
+kernels run on one thread), so the test goes in two passes with the same answer:
+
+1. every vertex is queried with the search bounded to ``reach`` (``COLLISION_REACH_M``, raised
+   to half of nearly every garment edge): warp prunes its hierarchy to that radius, 20x cheaper. A
+   vertex with the body that close gets its exact closest point and sign; the others are
+   proved at least ``reach`` from the surface.
+2. The side of those others comes from the garment: the distance to the surface is
+   1-Lipschitz, so a garment edge whose two ends' distances add up to more than its length
+   cannot have the surface between them, and its ends are on the same side. The garment's
+   vertices joined by such edges form components (all frames in one graph, per frame
+   disconnected); a component takes the side of its vertices found in pass 1, or of one
+   vertex queried unbounded if none was (one such probe a frame goes with pass 1). Vertices
+   of a component found inside (or of one
+   whose pass-1 vertices disagree) are queried unbounded, for their depth and closest point.
+   A vertex proved outside keeps ``reach`` as its distance (a lower bound) and no closest
+   point (NaN).
+
+The side taken from a neighbour is the body's inside; the pseudo-normal sign is that too except
+where the body intersects itself (an arm pressed into the chest), where it already depends on
+which surface is nearest. Measured equal to the unbounded test on every vertex-frame of a walk
+and of CMU 131_01 (``tests/clothlayer/test_synthesis_collision.py``,
+``bench/bench_synthesis_quality.py``).
 
 **Push.** A vertex inside moves to ``margin`` above its closest body point, along the outward
 direction there (from the vertex to the closest point). Its garment neighbours follow, the push
@@ -23,9 +47,15 @@ from typing import Any
 
 import numpy as np
 from scipy import sparse
+from scipy.sparse import csgraph
 
 from clothlayer.body.anny_model import configure_caches
-from clothlayer.constants import COLLISION_MARGIN_M, COLLISION_RINGS, COLLISION_ROUNDS
+from clothlayer.constants import (
+    COLLISION_MARGIN_M,
+    COLLISION_REACH_M,
+    COLLISION_RINGS,
+    COLLISION_ROUNDS,
+)
 from clothlayer.simulation import unique_edges
 from clothlayer.typed import BoolArray, FloatArray, IntArray
 
@@ -33,11 +63,17 @@ from clothlayer.typed import BoolArray, FloatArray, IntArray
 _QUERY_DISTANCE_M = 1.0e3
 #: Below this distance to the surface the outward direction is the face normal.
 _DIRECTION_EPS_M = 1.0e-7
+#: An edge proves its ends on one side when their distances to the surface exceed its length by
+#: this much (metres): the queries are float32, a few 1e-7 m on a body 2 m tall.
+_SIDE_EPS_M = 1.0e-5
+#: The two-pass test holds this many vertex-frames or edge-frames at a time (memory).
+_PRETEST_CHUNK = 2_000_000
 
 
 @functools.lru_cache(maxsize=1)
 def _closest_kernel() -> Any:
-    """The warp kernel: closest body point, its face normal and the inside/outside sign."""
+    """The warp kernel: closest body point within each point's ``max_dist``, its face
+    normal, the inside/outside sign and whether a point was found."""
     configure_caches()
     import warp as wp
 
@@ -48,22 +84,25 @@ def _closest_kernel() -> Any:
         mesh: wp.uint64,  # type: ignore[name-defined]
         points: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
         offset: int,
-        max_dist: float,
+        max_dist: wp.array(dtype=float),  # type: ignore[valid-type]
         nearest: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
         normal: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
         sign: wp.array(dtype=float),  # type: ignore[valid-type]
+        hit: wp.array(dtype=wp.int32),  # type: ignore[valid-type]
     ):
         tid = wp.tid() + offset  # type: ignore[operator]
         p = points[tid]
-        q = wp.mesh_query_point_sign_normal(mesh, p, max_dist)
+        q = wp.mesh_query_point_sign_normal(mesh, p, max_dist[tid])
         if q.result:  # type: ignore[attr-defined]
             nearest[tid] = wp.mesh_eval_position(mesh, q.face, q.u, q.v)  # type: ignore[attr-defined]
             normal[tid] = wp.mesh_eval_face_normal(mesh, q.face)  # type: ignore[attr-defined]
             sign[tid] = q.sign  # type: ignore[attr-defined]
+            hit[tid] = 1
         else:
             nearest[tid] = p
             normal[tid] = wp.vec3(0.0, 0.0, 0.0)
             sign[tid] = 1.0
+            hit[tid] = 0
 
     return closest
 
@@ -75,16 +114,22 @@ class SurfaceQuery:
     Attributes
     ----------
     signed_distance : (T, n) float64
-        Metres, negative inside the body.
+        Metres, negative inside the body; for a vertex proved outside without its closest
+        point (:meth:`BodySurface.query` with ``edges``), a lower bound.
     nearest : (T, n, 3) float64
-        Closest body-surface point.
+        Closest body-surface point (NaN where not sought).
     outward : (T, n, 3) float64
-        Unit outward direction of the body at that point.
+        Unit outward direction of the body at that point (NaN where not sought).
     """
 
     signed_distance: FloatArray
     nearest: FloatArray
     outward: FloatArray
+
+    def reshaped(self, t: int, n: int) -> SurfaceQuery:
+        """The same query with its points laid out as ``(t, n)``."""
+        return SurfaceQuery(self.signed_distance.reshape(t, n), self.nearest.reshape(t, n, 3),
+                            self.outward.reshape(t, n, 3))
 
     @property
     def depth_mm(self) -> FloatArray:
@@ -128,7 +173,53 @@ class BodySurface:
             self._frame = frame
         return self._mesh.id
 
-    def query(self, points: FloatArray, frames: IntArray | None = None) -> SurfaceQuery:
+    def _closest(self, points: FloatArray, frames: IntArray, max_dist: float | FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """Closest body points within ``max_dist`` of points of several frames.
+
+        Parameters
+        ----------
+        points : (m, 3) float
+        frames : (m,) int
+            The body frame of each point, non-decreasing.
+        max_dist : float or (m,) float
+            Metres; beyond it nothing is found.
+
+        Returns
+        -------
+        nearest : (m, 3) float64
+            Closest body point (the point itself where nothing was found).
+        face_normal : (m, 3) float64
+            Normal of the face it lies on.
+        sign : (m,) float64
+            -1 inside the body, +1 outside or nothing found.
+        hit : (m,) bool
+            Whether the body surface lies within ``max_dist``.
+        """
+        import warp as wp
+
+        m = len(points)
+        if m == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=bool)
+        pts: Any = wp.array(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3,
+                            device="cpu")
+        nearest: Any = wp.zeros(m, dtype=wp.vec3, device="cpu")
+        normal: Any = wp.zeros(m, dtype=wp.vec3, device="cpu")
+        sign: Any = wp.zeros(m, dtype=float, device="cpu")
+        hit: Any = wp.zeros(m, dtype=wp.int32, device="cpu")
+        reach: Any = wp.array(np.broadcast_to(np.asarray(max_dist, dtype=np.float32), (m,)).copy(),
+                              dtype=float, device="cpu")
+        kernel = _closest_kernel()
+        starts = np.flatnonzero(np.r_[True, frames[1:] != frames[:-1]])
+        for start, stop in zip(starts, np.r_[starts[1:], m], strict=True):  # one launch a frame
+            wp.launch(kernel, dim=int(stop - start), device="cpu", inputs=[
+                self._at(int(frames[start])), pts, int(start), reach, nearest, normal, sign,
+                hit])
+        return (nearest.numpy().astype(np.float64), normal.numpy().astype(np.float64),
+                sign.numpy().astype(np.float64), hit.numpy().astype(bool))
+
+    def query(self, points: FloatArray, frames: IntArray | None = None,
+              edges: IntArray | None = None) -> SurfaceQuery:
         """Closest point, outward direction and signed distance of garment vertices.
 
         Parameters
@@ -137,44 +228,84 @@ class BodySurface:
             One set of points per body frame queried.
         frames : (m,) int, optional
             The frames (default all, ``m = T``).
+        edges : (E, 2) int, optional
+            The garment's edges (:func:`clothlayer.simulation.unique_edges`): with them, the
+            two-pass test of the module's docstring (the same vertices inside, with the same
+            depths and closest points; vertices proved outside get a lower bound of their
+            distance and no closest point); without, every vertex is queried unbounded.
 
         Returns
         -------
         SurfaceQuery
             Of shape ``(m, n)``.
         """
-        import warp as wp
-
         p = np.asarray(points, dtype=np.float64)
         which = np.arange(self.n_frames) if frames is None else np.asarray(frames)
         t, n = p.shape[:2]
         if t != len(which):
             raise ValueError(f"points have {t} frames, {len(which)} were named")
-        total = t * n
-        pts: Any = wp.array(np.ascontiguousarray(p.reshape(-1, 3), dtype=np.float32),
-                            dtype=wp.vec3, device="cpu")
-        nearest: Any = wp.zeros(total, dtype=wp.vec3, device="cpu")
-        normal: Any = wp.zeros(total, dtype=wp.vec3, device="cpu")
-        sign: Any = wp.zeros(total, dtype=float, device="cpu")
-        kernel = _closest_kernel()
-        for i, frame in enumerate(which):  # each launch: all the frame's vertices at once
-            wp.launch(kernel, dim=n, device="cpu", inputs=[
-                self._at(int(frame)), pts, i * n, _QUERY_DISTANCE_M, nearest, normal, sign])
-        c = nearest.numpy().astype(np.float64).reshape(t, n, 3)
-        face_normal = normal.numpy().astype(np.float64).reshape(t, n, 3)
-        s = sign.numpy().astype(np.float64).reshape(t, n)
-        gap = p - c  # from the surface to the point
-        dist = np.linalg.norm(gap, axis=-1)
-        # outward: along the gap outside, against it inside, the face normal on the surface
-        along = gap * (np.where(s < 0, -1.0, 1.0) / np.maximum(dist, _DIRECTION_EPS_M))[..., None]
-        outward = np.where((dist > _DIRECTION_EPS_M)[..., None], along, face_normal)
-        return SurfaceQuery(signed_distance=np.where(s < 0, -dist, dist), nearest=c,
-                            outward=outward)
+        if edges is None:
+            flat = p.reshape(-1, 3)
+            c, face_normal, s, _ = self._closest(flat, np.repeat(which, n), _QUERY_DISTANCE_M)
+            return _surface_query(flat, c, face_normal, s).reshaped(t, n)
+        e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        step = max(1, _PRETEST_CHUNK // max(len(e), n))  # frames at a time: bounded memory
+        parts = [self._pretested(p[i:i + step], which[i:i + step], e)
+                 for i in range(0, t, step)]
+        return SurfaceQuery(*(np.concatenate([getattr(q, name) for q in parts])
+                              for name in ("signed_distance", "nearest", "outward")))
 
-    def requery(self, previous: SurfaceQuery, points: FloatArray, frames: IntArray
-                ) -> SurfaceQuery:
-        """``previous`` with the given frames of ``points`` ``(T, n, 3)`` queried again."""
-        sub = self.query(points[frames], frames)
+    def _pretested(self, p: FloatArray, which: IntArray, edges: IntArray) -> SurfaceQuery:
+        """:meth:`query` in two passes on a few frames ``p`` ``(t, n, 3)``."""
+        t, n = p.shape[:2]
+        length = _edge_lengths(p, edges)
+        # more than half of nearly every edge: two ends both that far share a side
+        # (from a few frames: the reach only decides the cost, never the answer)
+        sample = length[::max(1, t // 4)]
+        reach = max(COLLISION_REACH_M, 0.5 * float(np.quantile(sample, 0.99)) + _SIDE_EPS_M)
+        flat, frame_of = p.reshape(-1, 3), np.repeat(which, n)
+        # one probe a frame queried unbounded with the rest, the garment's extreme vertex along
+        # x (outside on a skirt): the part it is in gets its side without a second refit
+        probe = np.arange(t) * n + np.argmax(p[..., 0], axis=1)
+        max_dist = np.full(t * n, reach)
+        max_dist[probe] = _QUERY_DISTANCE_M
+        c, face_normal, s, hit = self._closest(flat, frame_of, max_dist)
+        gap = flat - c
+        bound = np.where(hit, np.sqrt(np.einsum("ij,ij->i", gap, gap)), reach).reshape(t, n)
+        # an edge longer than its ends' distances together may cross the surface
+        safe = bound[:, edges[:, 0]] + bound[:, edges[:, 1]] > length + _SIDE_EPS_M
+        frame, edge = np.nonzero(safe)
+        base = frame * n
+        graph = sparse.coo_matrix((np.ones(len(edge), dtype=np.int8),
+                                   (base + edges[edge, 0], base + edges[edge, 1])),
+                                  shape=(t * n, t * n))
+        n_parts, part = csgraph.connected_components(graph, directed=False)
+        # a part with no vertex found near the body: one of its vertices queried unbounded
+        seen_in = np.bincount(part[hit & (s < 0)], minlength=n_parts) > 0
+        seen_out = np.bincount(part[hit & (s >= 0)], minlength=n_parts) > 0
+        _, first = np.unique(part, return_index=True)
+        lone = first[~(seen_in | seen_out)]
+        c[lone], face_normal[lone], s[lone], _ = self._closest(flat[lone], frame_of[lone],
+                                                              _QUERY_DISTANCE_M)
+        hit[lone] = True
+        seen_in[part[lone]] = s[lone] < 0
+        # inside (or not proved outside): the exact depth and closest point are needed
+        again = ~hit & seen_in[part]
+        c[again], face_normal[again], s[again], _ = self._closest(
+            flat[again], frame_of[again], _QUERY_DISTANCE_M)
+        exact = hit | again
+        q = _surface_query(flat[exact], c[exact], face_normal[exact], s[exact])
+        signed = np.full(t * n, reach)
+        nearest = np.full((t * n, 3), np.nan)
+        outward = np.full((t * n, 3), np.nan)
+        signed[exact], nearest[exact], outward[exact] = q.signed_distance, q.nearest, q.outward
+        return SurfaceQuery(signed, nearest, outward).reshaped(t, n)
+
+    def requery(self, previous: SurfaceQuery, points: FloatArray, frames: IntArray,
+                edges: IntArray | None = None) -> SurfaceQuery:
+        """``previous`` with the given frames of ``points`` ``(T, n, 3)`` queried again
+        (``edges`` as in :meth:`query`)."""
+        sub = self.query(points[frames], frames, edges)
         merged = []
         for old, new in ((previous.signed_distance, sub.signed_distance),
                          (previous.nearest, sub.nearest), (previous.outward, sub.outward)):
@@ -182,6 +313,32 @@ class BodySurface:
             out[frames] = new
             merged.append(out)
         return SurfaceQuery(*merged)
+
+
+def _edge_lengths(p: FloatArray, edges: IntArray) -> FloatArray:
+    """Lengths ``(t, E)`` of edges ``(E, 2)`` in every frame of ``p`` ``(t, n, 3)``: one sparse
+    difference product for all frames (a gather along the vertex axis costs 5x)."""
+    t, n = p.shape[:2]
+    m = len(edges)
+    rows = np.r_[np.arange(m), np.arange(m)]
+    difference = sparse.csr_matrix((np.r_[np.ones(m), -np.ones(m)],
+                                    (rows, np.r_[edges[:, 0], edges[:, 1]])), shape=(m, n))
+    d = (difference @ np.ascontiguousarray(p.transpose(1, 0, 2)).reshape(n, 3 * t))
+    d = d.reshape(m, t, 3)
+    return np.sqrt(np.einsum("etk,etk->te", d, d))
+
+
+def _surface_query(p: FloatArray, nearest: FloatArray, face_normal: FloatArray,
+                   sign: FloatArray) -> SurfaceQuery:
+    """Signed distances and outward directions of points ``(m, 3)`` from their closest body
+    points ``(m, 3)``, those points' face normals ``(m, 3)`` and signs ``(m,)``; shape ``(m,)``."""
+    gap = p - nearest  # from the surface to the point
+    dist = np.linalg.norm(gap, axis=-1)
+    # outward: along the gap outside, against it inside, the face normal on the surface
+    along = gap * (np.where(sign < 0, -1.0, 1.0) / np.maximum(dist, _DIRECTION_EPS_M))[..., None]
+    outward = np.where((dist > _DIRECTION_EPS_M)[..., None], along, face_normal)
+    return SurfaceQuery(signed_distance=np.where(sign < 0, -dist, dist), nearest=nearest,
+                        outward=outward)
 
 
 def garment_adjacency(faces: IntArray, n_vertices: int) -> sparse.csr_matrix:
@@ -235,8 +392,8 @@ def spread_push(push: FloatArray, pushed: BoolArray, adjacency: sparse.csr_matri
 
 def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
              margin: float = COLLISION_MARGIN_M, rings: int = COLLISION_RINGS,
-             rounds: int = COLLISION_ROUNDS, query: SurfaceQuery | None = None
-             ) -> tuple[FloatArray, SurfaceQuery]:
+             rounds: int = COLLISION_ROUNDS, query: SurfaceQuery | None = None,
+             pretest: bool = True) -> tuple[FloatArray, SurfaceQuery]:
     """Move garment vertices inside the body out to ``margin``, their neighbours with them.
 
     Parameters
@@ -250,7 +407,10 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
         Metres above the body surface a pushed vertex ends.
     rings, rounds : int
     query : SurfaceQuery, optional
-        ``surface.query(garment)``, when the caller has it already.
+        ``surface.query(garment, edges=unique_edges(faces))``, when the caller has it.
+    pretest : bool
+        The two-pass inside test (:meth:`BodySurface.query` with the garment's edges); False
+        queries every vertex unbounded, the reference it is checked against.
 
     Returns
     -------
@@ -261,7 +421,8 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
     """
     out = np.array(garment, dtype=np.float64, copy=True)
     adjacency = garment_adjacency(faces, out.shape[1])
-    query = surface.query(out) if query is None else query
+    edges = unique_edges(np.asarray(faces)) if pretest else None
+    query = surface.query(out, edges=edges) if query is None else query
     for _ in range(rounds):
         inside = query.signed_distance < 0
         if not inside.any():
@@ -269,11 +430,11 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
         active = np.flatnonzero(inside.any(axis=1))  # the frames with something to push
         push = query.nearest[active] + margin * query.outward[active] - out[active]
         out[active] += spread_push(push, inside[active], adjacency, rings)
-        query = surface.requery(query, out, active)
+        query = surface.requery(query, out, active, edges)
     for _ in range(rounds):  # the stragglers, alone: being outside matters more than smoothness
         inside = query.signed_distance < 0
         if not inside.any():
             break
         out[inside] = query.nearest[inside] + margin * query.outward[inside]
-        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)))
+        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)), edges)
     return out, query

@@ -154,7 +154,7 @@ def synthesize(
     clothing = layer.repose(offsets, transforms, rest, cloth_weights=model.cloth_weights())
     body_vertices = skin(body.skinning_weights, transforms, rest)
     surface = BodySurface(body_vertices, body.faces)
-    query = surface.query(clothing)
+    query = surface.query(clothing, edges=unique_edges(model.faces))
     before = None
     if resolve_collisions:
         before = query.depth_mm

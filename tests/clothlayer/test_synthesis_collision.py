@@ -2,15 +2,25 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from clothlayer.association import vertex_normals
+from clothlayer.body import load_body_model
 from clothlayer.body.skinning import skin
 from clothlayer.constants import COLLISION_MARGIN_M
 from clothlayer.envelope import edge_lengths
+from clothlayer.model import ClothingModel
+from clothlayer.motion import WalkParameters, read_bvh, resample_motion, walk
 from clothlayer.simulation import unique_edges
+from clothlayer.synthesis import synthesize
 from clothlayer.synthesis.bounds import soft_clamp
 from clothlayer.synthesis.collision import BodySurface, push_out
+from clothlayer.synthetic import generate_dataset
+from clothlayer.training import TrainingConfig, train_model
+from tests.conftest import SHARED, SMALL_TOPOLOGY
 
 
 def _shell(small_body, frames: int = 3):  # type: ignore[no-untyped-def]
@@ -79,3 +89,48 @@ def test_soft_clamp_is_the_identity_inside_and_bounded_outside() -> None:
     edges = np.array([[-1.0 - eps], [-1.0 + eps], [2.0 - eps], [2.0 + eps]])
     y_edges = soft_clamp(edges, np.array([-1.0]), np.array([2.0]), np.array([0.3]))
     np.testing.assert_allclose(y_edges - edges, 0.0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def skirt_model() -> ClothingModel:
+    """A skirt trained on four procedural walks (the quality bench's)."""
+    dataset = generate_dataset(n_sequences=4, n_frames=80, topology=SMALL_TOPOLOGY, seed=1)
+    return train_model(dataset, TrainingConfig(n_components=20))
+
+
+def _motions(body, shared: Path, frames: int = 60) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # type: ignore[no-untyped-def]
+    motions = {"walk": walk(body.joint_names, frames, 30.0, WalkParameters(speed=1.1, phase=1.0))}
+    clip = shared / "data/motion/cmu/scaled_131_01.bvh"
+    if clip.is_file():  # fast, and far from the training walks: the free network sinks the skirt
+        bvh = resample_motion(read_bvh(clip.read_bytes()), 30.0)
+        motions["CMU 131_01"] = (bvh.pose[:frames], bvh.translation[:frames])
+    return motions
+
+
+def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel) -> None:
+    """Same vertices inside, same depths, same closest points and the same push, on a walk and
+    on a CMU clip where many vertices penetrate; vertices left out are truly further than the
+    lower bound they get."""
+    body = load_body_model(skirt_model.body_model)
+    edges = unique_edges(skirt_model.faces)
+    for name, (pose, trans) in _motions(body, SHARED).items():
+        result = synthesize(skirt_model, pose=pose, translation=trans, extrapolation="free",
+                            resolve_collisions=False, include_body=True)
+        assert result.body is not None
+        garment = result.clothing.vertices
+        surface = BodySurface(result.body.vertices, body.faces)
+        full, fast = surface.query(garment), surface.query(garment, edges=edges)
+        inside = full.signed_distance < 0
+        if name != "walk":
+            assert inside.mean() > 0.01, inside.mean()  # a test with something to find
+        np.testing.assert_array_equal(fast.signed_distance < 0, inside, err_msg=name)
+        np.testing.assert_array_equal(fast.depth_mm, full.depth_mm, err_msg=name)
+        sought = ~np.isnan(fast.nearest[..., 0])
+        assert sought[inside].all() and sought.mean() < 0.5, (name, sought.mean())
+        np.testing.assert_array_equal(fast.nearest[sought], full.nearest[sought], err_msg=name)
+        np.testing.assert_array_equal(fast.outward[sought], full.outward[sought], err_msg=name)
+        assert (full.signed_distance[~sought] >= fast.signed_distance[~sought]).all(), name
+        out_full, after_full = push_out(garment, skirt_model.faces, surface, pretest=False)
+        out_fast, after_fast = push_out(garment, skirt_model.faces, surface)
+        np.testing.assert_array_equal(out_fast, out_full, err_msg=name)
+        np.testing.assert_array_equal(after_fast.depth_mm, after_full.depth_mm, err_msg=name)
