@@ -4,7 +4,10 @@ Prints frames per second of :func:`clothlayer.synthesis.synthesize` (γ -> coeff
 offsets -> reposed garment -> collision pass -> quality report), without the collision pass,
 and, measured in the same run, of the bound: one matrix product of
 the same shape as the PCA decoding, ``(T, 100) @ (100, 3 n_C)``. Encoding (training) is
-excluded. Run: ``.venv/bin/python bench/bench_synthesis.py``.
+excluded. Then the inside test alone on the synthesized garment's first frames, every vertex
+queried unbounded against the two-pass test the synthesis uses (``BodySurface.query`` with the
+garment's edges), and whether they find the same vertices inside at the same depths.
+Run: ``.venv/bin/python bench/bench_synthesis.py``.
 """
 
 from __future__ import annotations
@@ -15,7 +18,9 @@ from _common import best_of, dense_skirt
 from clothlayer.body import load_body_model
 from clothlayer.motion import WalkParameters, walk
 from clothlayer.sequence import Dataset
+from clothlayer.simulation import unique_edges
 from clothlayer.synthesis import synthesize
+from clothlayer.synthesis.collision import BodySurface
 from clothlayer.synthetic import generate_sequence, training_motions
 from clothlayer.training import TrainingConfig, train_model
 
@@ -56,6 +61,32 @@ def main() -> None:
     print(f"{'bound: one (T,k)@(k,3n) product':<40}{t_matmul:>10.3f}{n_frames / t_matmul:>12.0f}")
     print(f"ratio synthesis / bound: {t_synth / t_matmul:.1f}x the time of one product "
           f"(target: >= 1000 frames/s)")
+    inside_test(model, body, pose, translation)
+
+
+def inside_test(model, body, pose, translation, n_frames: int = 100) -> None:  # type: ignore[no-untyped-def]
+    """The inside test alone: unbounded on every vertex against the two-pass test."""
+    result = synthesize(model, pose=pose[:n_frames], translation=translation[:n_frames],
+                        resolve_collisions=False, include_body=True)
+    assert result.body is not None
+    garment = result.clothing.vertices
+    surface = BodySurface(result.body.vertices, body.faces)
+    edges = unique_edges(model.faces)
+    full = surface.query(garment)
+    fast = surface.query(garment, edges=edges)
+    t_full = best_of(lambda: surface.query(garment), repeat=1)  # the machine is shared
+    t_fast = best_of(lambda: surface.query(garment, edges=edges))
+    same = (np.array_equal(full.signed_distance < 0, fast.signed_distance < 0)
+            and np.array_equal(full.depth_mm, fast.depth_mm))
+    print(f"inside test, {n_frames} frames ({int((full.signed_distance < 0).sum())} vertex-frames "
+          f"inside):")
+    print(f"{'  full query (every vertex unbounded)':<40}{1000 * t_full / n_frames:>10.2f}"
+          " ms/frame")
+    print(f"{'  pre-tested (two passes)':<40}{1000 * t_fast / n_frames:>10.2f} ms/frame"
+          f"  ({t_full / t_fast:.1f}x faster; "
+          f"{100 * np.isnan(fast.nearest[..., 0]).mean():.2f} % of vertex-frames proved "
+          f"outside without their closest point)")
+    print(f"  same vertices inside at the same depths: {same}")
 
 
 if __name__ == "__main__":

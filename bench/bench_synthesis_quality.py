@@ -8,7 +8,10 @@ it never saw, and (when ``../shared`` holds it) CMU clip 131_01. For each, in th
 - jitter (mean second difference) against the training data's, and the motion's own (the mean
   garment carried by the body through the same frames);
 - time per frame of the synthesis with the collision pass and without it (the quality report's
-  inside test runs in both), and the ratio.
+  inside test runs in both), and the ratio;
+- the inside test alone on the free network's garment (the deepest): every vertex queried
+  unbounded against the two-pass test the synthesis uses, and whether they find the same
+  vertices inside at the same depths.
 
 Run: ``.venv/bin/python bench/bench_synthesis_quality.py [--topology anny]`` (default the
 1,229-vertex body the tests use).
@@ -20,12 +23,15 @@ import argparse
 import time
 from typing import Any
 
+import numpy as np
 from _common import SHARED
 
 from clothlayer.body import load_body_model
 from clothlayer.model import ClothingModel
 from clothlayer.motion import WalkParameters, read_bvh, resample_motion, walk
+from clothlayer.simulation import unique_edges
 from clothlayer.synthesis import SynthesisResult, synthesize
+from clothlayer.synthesis.collision import BodySurface
 from clothlayer.synthetic import generate_dataset
 from clothlayer.training import TrainingConfig, train_model
 from clothlayer.typed import FloatArray
@@ -41,6 +47,33 @@ def _timed(model: ClothingModel, pose: FloatArray, trans: FloatArray, options: d
         best = min(best, time.perf_counter() - started)
     assert result is not None
     return result, best
+
+
+def _inside_test(model: ClothingModel, pose: FloatArray, trans: FloatArray) -> str:
+    """Unbounded query of every vertex against the two-pass test, on the free network's
+    garment: ms/frame of each and whether they agree."""
+    result = synthesize(model, pose=pose, translation=trans, extrapolation="free",
+                        resolve_collisions=False, include_body=True)
+    assert result.body is not None
+    garment, edges = result.clothing.vertices, unique_edges(model.faces)
+    surface = BodySurface(result.body.vertices, result.body.faces)
+    seconds = {}
+    for mode, chosen in (("full", None), ("pre-tested", edges)):
+        best = float("inf")
+        for _ in range(3):
+            started = time.perf_counter()
+            query = surface.query(garment, edges=chosen)
+            best = min(best, time.perf_counter() - started)
+        seconds[mode] = best
+        if chosen is None:
+            full = query
+    same = (np.array_equal(full.signed_distance < 0, query.signed_distance < 0)
+            and np.array_equal(full.depth_mm, query.depth_mm))
+    per_frame = {k: 1000 * v / len(pose) for k, v in seconds.items()}
+    return (f"inside test (free): full query {per_frame['full']:.2f} ms/frame, pre-tested "
+            f"{per_frame['pre-tested']:.2f} ({seconds['full'] / seconds['pre-tested']:.1f}x); "
+            f"{100 * (full.signed_distance < 0).mean():.2f} % of vertex-frames inside, the same "
+            f"vertices at the same depths: {same}")
 
 
 def main() -> None:
@@ -90,6 +123,7 @@ def main() -> None:
         print(f"{'':<20}collision pass: {ratio:.2f}x the time of the synthesis without it "
               f"({1000 * (seconds['bounded + push'] - seconds['bounded, no push']) / len(pose):.1f}"
               f" ms/frame)")
+        print(f"{'':<20}{_inside_test(model, pose, trans)}")
 
 
 if __name__ == "__main__":
