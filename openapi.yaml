@@ -1011,7 +1011,7 @@ components:
       type: object
     SimulatedDatasetCreate:
       additionalProperties: false
-      description: 'A dataset of simulated garments: every material x size on one body walking.'
+      description: 'A dataset of simulated garments: every material x size x motion on one body.'
       properties:
         around:
           default: 48
@@ -1060,6 +1060,18 @@ components:
           type: array
         motion:
           $ref: '#/components/schemas/WalkMotion'
+          description: one motion (or give motions instead)
+        motions:
+          anyOf:
+          - items:
+              $ref: '#/components/schemas/WalkMotion'
+            maxItems: 16
+            minItems: 1
+            type: array
+          - type: 'null'
+          description: several motions, each simulated for every material x size, all at one fps; exclusive
+            with motion
+          title: Motions
         name:
           pattern: ^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$
           title: Name
@@ -1464,6 +1476,12 @@ components:
           minimum: 2.0
           title: Frames
           type: integer
+        mirror:
+          default: false
+          description: 'simulate the motion mirrored left-right (clothlayer.motion.mirror; augmentation:
+            list the motion twice for both)'
+          title: Mirror
+          type: boolean
         speed:
           default: 1.0
           description: 'procedural walk only: forward speed, m/s'

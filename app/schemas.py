@@ -261,10 +261,13 @@ class WalkMotion(Strict):
         description="BVH only: first frame of the window, at fps (default 0)")
     units: Literal["m", "cm", "mm"] | None = Field(
         default=None, description="BVH only: length unit of the file (default cm)")
+    mirror: bool = Field(
+        default=False, description="simulate the motion mirrored left-right "
+        "(clothlayer.motion.mirror; augmentation: list the motion twice for both)")
 
 
 class SimulatedDatasetCreate(Strict):
-    """A dataset of simulated garments: every material x size on one body walking."""
+    """A dataset of simulated garments: every material x size x motion on one body."""
 
     name: str = Field(pattern=NAME_PATTERN)
     description: str = Field(default="", max_length=5000)
@@ -280,7 +283,12 @@ class SimulatedDatasetCreate(Strict):
         default="skirt", description="procedural garment (clothlayer.garment_sizes)")
     sizes: list[GarmentSize] = Field(default_factory=lambda: [GarmentSize()], min_length=1,
                                      max_length=32)
-    motion: WalkMotion = Field(default_factory=WalkMotion)
+    motion: WalkMotion = Field(default_factory=WalkMotion,
+                               description="one motion (or give motions instead)")
+    motions: list[WalkMotion] | None = Field(
+        default=None, min_length=1, max_length=16,
+        description="several motions, each simulated for every material x size, all at one "
+        "fps; exclusive with motion")
     substeps: int = Field(default=10, ge=1, le=100)
     iterations: int = Field(default=5, ge=1, le=50)
     preroll_frames: int = Field(default=20, ge=0, le=300)

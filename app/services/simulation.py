@@ -70,9 +70,10 @@ def _sizes(garment: str, sizes: list[dict[str, Any]]) -> list[dict[str, float]]:
 
 
 def _check_window(n_frames: int, fps: float, start: int, frames: int, clip_frames: int,
-                  clip_fps: float, filename: str) -> None:
+                  clip_fps: float, filename: str, field: str = "motion") -> None:
     """Refuse a window ``[start, start + frames)`` beyond the resampled clip, naming
-    ``motion.start_frame`` or ``motion.frames`` and the clip's length."""
+    ``<field>.start_frame`` or ``<field>.frames`` (``motions[2].frames``) and the clip's
+    length."""
     from clothlayer.errors import ValidationError
 
     if start + frames <= n_frames:
@@ -81,27 +82,33 @@ def _check_window(n_frames: int, fps: float, start: int, frames: int, clip_frame
     raise ValidationError(
         f"the clip has {n_frames} frames at {fps:g} fps ({clip_frames} at its own "
         f"{clip_fps:g} fps): frames {start}-{start + frames - 1} do not fit",
-        file=filename, field=f"motion.{key}", value=value)
+        file=filename, field=f"{field}.{key}", value=value)
 
 
-def _motion_params(session: Session, scope: Scope, settings: Settings, motion: WalkMotion
-                   ) -> dict[str, Any]:
-    """The job's ``motion`` parameters; a BVH clip is checked first (upload, file, window)."""
+def _motion_params(session: Session, scope: Scope, settings: Settings, motion: WalkMotion,
+                   field: str = "motion") -> dict[str, Any]:
+    """The job's parameters of one motion; a BVH clip is checked first (upload, file, window).
+    Errors name ``field`` (``motion`` or ``motions[i]``)."""
     from clothlayer.bvh import parse_bvh, resampled_length
     from clothlayer.errors import ClothlayerError, ValidationError
 
+    # ``mirror`` is recorded when asked for (a ``motion`` without it stores what it did before)
+    mirror = {"mirror": True} if motion.mirror else {}
     bvh_only = [k for k in BVH_DEFAULTS if getattr(motion, k) is not None]
     if motion.bvh_upload_id is None:
         if bvh_only:
             raise ValidationError(f"{bvh_only[0]} is for a BVH clip: give bvh_upload_id too",
-                                  field=f"motion.{bvh_only[0]}",
+                                  field=f"{field}.{bvh_only[0]}",
                                   value=getattr(motion, bvh_only[0]))
-        return motion.model_dump(include={"frames", "fps", "speed"})  # as before BVH clips
+        # as before BVH clips
+        return {**motion.model_dump(include={"frames", "fps", "speed"}), **mirror}
     if "speed" in motion.model_fields_set:
         raise ValidationError("speed is for the procedural walk; a BVH clip moves at its own",
-                              field="motion.speed", value=motion.speed)
-    params = {**BVH_DEFAULTS, **motion.model_dump(exclude={"speed"}, exclude_none=True)}
-    data, filename = uploads.bvh_upload(session, scope, settings, motion.bvh_upload_id)
+                              field=f"{field}.speed", value=motion.speed)
+    params = {**BVH_DEFAULTS, **motion.model_dump(exclude={"speed", "mirror"},
+                                                  exclude_none=True), **mirror}
+    data, filename = uploads.bvh_upload(session, scope, settings, motion.bvh_upload_id,
+                                        field=f"{field}.bvh_upload_id")
     try:
         clip = parse_bvh(data)
     except ClothlayerError as exc:
@@ -109,8 +116,65 @@ def _motion_params(session: Session, scope: Scope, settings: Settings, motion: W
     n = clip.frames.shape[0]
     resampled = resampled_length(n, clip.fps, motion.fps)
     _check_window(resampled, motion.fps, params["start_frame"], motion.frames, n, clip.fps,
-                  filename)
+                  filename, field)
     return params
+
+
+#: Most frames one request may simulate: cases (materials x sizes) x the sum over motions of
+#: (frames + preroll_frames), the preroll being simulated too. The solver runs on one core
+#: (warp's CPU kernels are single-threaded): the default 16 x 48 = 768-vertex skirt on
+#: ``anny:anny`` at 10 substeps x 5 iterations took 0.37 s per frame here (20 frames, on 2
+#: cores under load 3.9), so 4000 frames is about 25 minutes of a worker: one request cannot
+#: hold it for hours (larger sets: several requests). More substeps or iterations, or a
+#: subdivided T-shirt, cost more per frame; the cap does not weigh them.
+MAX_SIMULATED_FRAMES = 4000
+
+
+def _motion_suffix(i: int, motion: dict[str, Any]) -> str:
+    """``_walk1``, ``_bvh2``, ``_bvh2_mirror``: the motion in a sequence's name (a BVH window
+    by its index in ``motions``)."""
+    kind = (f"walk{motion['speed']:g}" if motion.get("bvh_upload_id") is None
+            else f"bvh{i}")
+    return f"_{kind}" + ("_mirror" if motion.get("mirror") else "")
+
+
+def _request_motions(session: Session, scope: Scope, settings: Settings,
+                     data: SimulatedDatasetCreate) -> tuple[str, list[dict[str, Any]]]:
+    """The job's motion parameters, ``("motion", [one])`` or ``("motions", [...])``, each
+    checked; one fps for all, distinct sequence names, and the cost cap."""
+    from clothlayer.errors import ValidationError
+
+    if data.motions is None:
+        key, given = "motion", [data.motion]
+        fields = ["motion"]
+    else:
+        if "motion" in data.model_fields_set:
+            raise ValidationError("give either motion or motions, not both", field="motions")
+        key, given = "motions", data.motions
+        fields = [f"motions[{i}]" for i in range(len(given))]
+    # the sequences of one dataset share one frame rate (a BVH clip is resampled to it):
+    # a mix is refused rather than resampled behind the studio's back
+    for i, m in enumerate(given):
+        if m.fps != given[0].fps:
+            raise ValidationError(f"all motions share one fps; motions[0] has {given[0].fps:g}",
+                                  field=f"{fields[i]}.fps", value=m.fps)
+    total = len(data.materials) * len(data.sizes) * sum(m.frames + data.preroll_frames
+                                                        for m in given)
+    if total > MAX_SIMULATED_FRAMES:
+        raise ValidationError(
+            f"{len(data.materials)} material(s) x {len(data.sizes)} size(s) x the motions' "
+            f"frames (each with {data.preroll_frames} preroll frames) is {total} simulated "
+            f"frames; at most {MAX_SIMULATED_FRAMES} per request", field=key, value=total)
+    out = [_motion_params(session, scope, settings, m, f) for m, f in zip(given, fields,
+                                                                           strict=True)]
+    if key == "motions":  # a new field: each entry says whether it is mirrored
+        out = [{**m, "mirror": m.get("mirror", False)} for m in out]
+    suffixes = [_motion_suffix(i, m) for i, m in enumerate(out)]
+    for i, suffix in enumerate(suffixes):
+        if suffix in suffixes[:i]:
+            raise ValidationError(f"the same motion as motions[{suffixes.index(suffix)}]",
+                                  field=fields[i], value=suffix.lstrip("_"))
+    return key, out
 
 
 def create_simulated_dataset(
@@ -121,42 +185,52 @@ def create_simulated_dataset(
     _materials(data.materials)
     _sizes(data.garment, [s.model_dump() for s in data.sizes])
     datasets.check_body_model(data.body_model)
-    motion = _motion_params(session, scope, settings, data.motion)
+    key, motions = _request_motions(session, scope, settings, data)
     dataset = datasets.create_dataset(session, scope, DatasetCreate(
         name=data.name, description=data.description))
     job = jobs.create_job(session, queue, studio_id=dataset.studio_id, kind="simulate", params={
         "dataset_id": dataset.id,
-        **data.model_dump(exclude={"name", "description", "motion"}), "motion": motion,
+        **data.model_dump(exclude={"name", "description", "motion", "motions"}),
+        # one motion as before (the job names its sequences as before); several: a list
+        key: motions[0] if key == "motion" else motions,
     })
     return dataset, job
 
 
-def _job_motion(ctx: JobContext, body: Any, motion: dict[str, Any]) -> tuple[Any, Any, str]:
-    """Pose ``(T, J, 3)``, translation ``(T, 3)`` and a description of the job's motion."""
-    from clothlayer.motion import WalkParameters, walk
+def _job_motion(ctx: JobContext, body: Any, motion: dict[str, Any], field: str = "motion"
+                ) -> tuple[Any, Any, str]:
+    """Pose ``(T, J, 3)``, translation ``(T, 3)`` and a description of one motion of the job,
+    mirrored left-right when asked (``clothlayer.motion.mirror``, as the CLI's ``--mirror``)."""
+    from clothlayer.motion import WalkParameters, mirror, walk
 
     frames, fps = motion["frames"], motion["fps"]
     if motion.get("bvh_upload_id") is None:
         pose, translation = walk(body.joint_names, frames, fps,
                                  WalkParameters(speed=motion["speed"]))
-        return pose, translation, f"a {motion['speed']:g} m/s walk"
-    from clothlayer.bvh import read_bvh, resample_motion
-    from clothlayer.errors import ClothlayerError
+        moving = f"a {motion['speed']:g} m/s walk"
+    else:
+        from clothlayer.bvh import read_bvh, resample_motion
+        from clothlayer.errors import ClothlayerError
 
-    upload_id, start = motion["bvh_upload_id"], motion["start_frame"]
-    with ctx.reading() as session:
-        data, filename = uploads.bvh_upload(session, Scope(ctx.studio_id), ctx.settings,
-                                            upload_id)
-    try:
-        raw = read_bvh(data, body=body, units=motion["units"])
-        # mocap is recorded at 120 fps: resampled to the dataset's rate, then the window
-        clip = resample_motion(raw, fps)
-    except ClothlayerError as exc:  # e.g. joints Anny cannot be driven by
-        raise uploads.named_after_upload(exc, filename) from None
-    _check_window(clip.n_frames, fps, start, frames, raw.n_frames, raw.fps, filename)
-    window = slice(start, start + frames)
-    return (clip.pose[window], clip.translation[window],
-            f"BVH clip {filename!r} from frame {start}")
+        upload_id, start = motion["bvh_upload_id"], motion["start_frame"]
+        with ctx.reading() as session:
+            data, filename = uploads.bvh_upload(session, Scope(ctx.studio_id), ctx.settings,
+                                                upload_id)
+        try:
+            raw = read_bvh(data, body=body, units=motion["units"])
+            # mocap is recorded at 120 fps: resampled to the dataset's rate, then the window
+            clip = resample_motion(raw, fps)
+        except ClothlayerError as exc:  # e.g. joints Anny cannot be driven by
+            raise uploads.named_after_upload(exc, filename) from None
+        _check_window(clip.n_frames, fps, start, frames, raw.n_frames, raw.fps, filename,
+                      field)
+        window = slice(start, start + frames)
+        pose, translation = clip.pose[window], clip.translation[window]
+        moving = f"BVH clip {filename!r} from frame {start}"
+    if motion.get("mirror"):
+        pose, translation = mirror(body.joint_names, pose, translation)
+        moving += ", mirrored left-right"
+    return pose, translation, moving
 
 
 def _case_name(garment: str, mi: int, size: dict[str, float]) -> str:
@@ -181,8 +255,20 @@ def simulate(ctx: JobContext) -> Recorder:
     body = load_body_model(p["body_model"])
     shape = dict(p.get("shape") or {})
     body.shape_vector(shape)  # unknown names, values outside [0, 1]: the job fails naming them
-    motion = p["motion"]
-    pose, translation, moving = _job_motion(ctx, body, motion)
+    # a job of one ``motion`` (and those queued before ``motions``) keeps its sequence names
+    several = "motions" in p
+    motions: list[dict[str, Any]] = p["motions"] if several else [p["motion"]]
+    moves = []
+    for i, motion in enumerate(motions):
+        pose, translation, moving = _job_motion(ctx, body, motion,
+                                                f"motions[{i}]" if several else "motion")
+        # (one ``motion`` could not be mirrored before: a mirrored one says so)
+        suffix = (_motion_suffix(i, motion) if several
+                  else "_mirror" if motion.get("mirror") else "")
+        moves.append((suffix, motion, pose, translation))
+        if several:
+            ctx.log(f"motion {i} ({suffix.lstrip('_')}): {motion['frames']} frames of "
+                    f"{moving}")
     rest = body.rest_vertices(shape)
     kind = p.get("garment", "skirt")  # jobs queued before garments had a choice: skirts
     sizes = _sizes(kind, p["sizes"])
@@ -191,11 +277,17 @@ def simulate(ctx: JobContext) -> Recorder:
         binding = sized_garment(kind, body, rest, size, n_rings=p["rings"],
                                 n_around=p["around"], subdivisions=p.get("subdivisions", 0))
         built.append((size, binding, garment_fit(kind, binding, body, rest, p["around"])))
-    cases = [SimulationCase(_case_name(kind, mi, size), binding, mat, fit=fit)
-             for (mi, mat), (size, binding, fit) in itertools.product(enumerate(materials),
-                                                                      built)]
-    ctx.log(f"simulating {len(cases)} sequence(s) of {motion['frames']} frames of "
-            f"{moving} on {body.name} ({cases[0].garment.n_vertices} cloth vertices)")
+    cases, case_motion = [], {}
+    for (suffix, motion, pose, translation), (mi, mat), (size, binding, fit) in (
+            itertools.product(moves, enumerate(materials), built)):
+        case = SimulationCase(_case_name(kind, mi, size) + suffix, binding, mat, fit=fit,
+                              pose=pose, translation=translation)
+        cases.append(case)
+        case_motion[case.name] = motion
+    what = (f"{motions[0]['frames']} frames of {moving}" if not several
+            else f"{len(motions)} motions")
+    ctx.log(f"simulating {len(cases)} sequence(s) of {what} on {body.name} "
+            f"({cases[0].garment.n_vertices} cloth vertices)")
 
     def progress(case: str, fraction: float) -> None:
         ctx.check()
@@ -215,7 +307,7 @@ def simulate(ctx: JobContext) -> Recorder:
     groups = [g for g, n in (("material", len(materials)), ("fit", len(sizes))) if n > 1]
     try:
         sim = simulate_dataset(
-            body, cases, shape=shape, pose=pose, translation=translation, fps=motion["fps"],
+            body, cases, shape=shape, fps=motions[0]["fps"],
             substeps=p["substeps"], iterations=p["iterations"],
             preroll_frames=p["preroll_frames"], parameters=groups or ("material", "fit"),
             name=name, progress=progress, on_frame=on_frame,
@@ -234,7 +326,8 @@ def simulate(ctx: JobContext) -> Recorder:
         case = by_name[seq.name]
         ready.append((seq, {
             "body": "simulated", "body_model": body.name, "material": case.material.to_dict(),
-            "fit": dict(case.fit), "motion": dict(motion), "simulation": _json_ready(report),
+            "fit": dict(case.fit), "motion": dict(case_motion[seq.name]),
+            "simulation": _json_ready(report),
         }))
     return datasets.store_sequences(ctx, dataset_id, studio_id, ready)
 

@@ -4,8 +4,9 @@ dataset's sequences with their material parameters and simulation report; an exp
 simulation fails the job naming the frame; bad materials and sizes are refused at request time.
 The motion may be an uploaded BVH clip (a 40-frame cut of a CMU walk), resampled and windowed;
 bad uploads, bad files and windows beyond the clip are refused before anything is queued; a
-running simulation is cancelled within its sequence. One backend (SQLite): the job machinery
-is the one test_flow checks on both."""
+running simulation is cancelled within its sequence. Several ``motions`` (a walk and a mirrored
+BVH window) give a sequence per motion, named and recorded after it. One backend (SQLite):
+the job machinery is the one test_flow checks on both."""
 
 from __future__ import annotations
 
@@ -211,6 +212,55 @@ def test_a_bvh_clip_is_resampled_windowed_and_simulated(senv: ServiceEnv, clip: 
         assert r.status_code == 422 and r.json()["detail"]["field"] == "motion.start_frame"
         assert [d["name"] for d in c.get("/v1/datasets").json()["items"]] == ["cmu"]
         assert len(c.get("/v1/jobs").json()["items"]) == 1
+
+
+def test_several_motions_a_walk_and_a_mirrored_bvh_window(senv: ServiceEnv, clip: Path
+                                                           ) -> None:
+    """``motions``: every material x size x motion, named and recorded per motion; the mirrored
+    window is the clip's window reflected left-right (clothlayer.motion.mirror)."""
+    from clothlayer.body.anny_model import load_body_model
+    from clothlayer.bvh import read_bvh, resample_motion
+    from clothlayer.formats import read_sequence_npz
+    from clothlayer.motion import mirror
+
+    key = senv.new_studio("motions")
+    with senv.client(key) as c:
+        upload = tus_upload(senv, key, clip)
+        window = {"bvh_upload_id": upload, "fps": 30, "frames": 4, "start_frame": 3,
+                  "units": "cm", "mirror": True}
+        walk = {"frames": 4, "fps": 30, "speed": 1.0}
+        body = {k: v for k, v in TINY.items() if k != "motion"}
+        r = c.post("/v1/datasets/simulated", json={**body, "name": "two",
+                                                    "motions": [walk, window]})
+        assert r.status_code == 202, r.text
+        ds = r.json()["dataset"]
+        job = wait_job(c, r.json()["job"]["id"], 120)
+        assert job["state"] == "succeeded", job
+        log = [line["message"] for line in c.get(f"/v1/jobs/{job['id']}").json()["log"]]
+        assert any(m.startswith("motion 0 (walk1): 4 frames of a 1 m/s walk") for m in log), log
+        assert any(m.startswith("motion 1 (bvh1_mirror): 4 frames of BVH clip 'walk.bvh' "
+                                "from frame 3, mirrored") for m in log), log
+        seqs = {s["name"]: s for s in c.get(f"/v1/datasets/{ds['id']}").json()["sequences"]}
+        assert set(seqs) == {"skirt_m0_l0.45_w1.6_walk1", "skirt_m0_l0.45_w1.6_bvh1_mirror"}
+        assert all(s["n_frames"] == 4 and s["n_vertices"] == 256 for s in seqs.values())
+        assert seqs["skirt_m0_l0.45_w1.6_walk1"]["metadata"]["motion"] == {**walk,
+                                                                          "mirror": False}
+        mirrored = seqs["skirt_m0_l0.45_w1.6_bvh1_mirror"]
+        assert mirrored["metadata"]["motion"] == window
+        studio = c.get("/v1/me").json()["studio_id"]
+        stored = read_sequence_npz(senv.runtime.settings.sequences_dir / studio / ds["id"]
+                                   / f"{mirrored['id']}.npz")
+        anny = load_body_model(TINY["body_model"])
+        clip_motion = resample_motion(read_bvh(clip, body=anny, units="cm"), 30.0)
+        pose, translation = clip_motion.pose[3:7], clip_motion.translation[3:7]
+        m_pose, m_translation = mirror(anny.joint_names, pose, translation)
+        assert stored.body.pose is not None and stored.body.translation is not None
+        np.testing.assert_allclose(stored.body.translation, m_translation, atol=1e-9)
+        np.testing.assert_allclose(stored.body.pose, m_pose, atol=1e-9)
+        # left and right swapped: the walk's sideways path and the left hip's rotation
+        left = anny.joint_names.index("upperleg01.L")
+        assert np.abs(stored.body.translation[:, 0] - translation[:, 0]).max() > 1e-3
+        assert np.abs(stored.body.pose[:, left] - pose[:, left]).max() > 1e-2
 
 
 def test_bad_bvh_uploads_are_refused_naming_the_field_or_the_line(senv: ServiceEnv,
