@@ -280,6 +280,16 @@ def uploads(**named: str) -> Callable[[World], dict[str, Any]]:
     return setup
 
 
+def tiny_bvh(frames: int = 12) -> bytes:
+    """A two-joint BVH clip at 120 fps: ``frames`` // 4 frames once resampled to 30 fps."""
+    head = ("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition "
+            "Zposition Zrotation Xrotation Yrotation\n  JOINT LeftUpLeg\n  {\n    OFFSET 10 0 "
+            "0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n      "
+            "OFFSET 0 -40 0\n    }\n  }\n}\nMOTION\n")
+    rows = "\n".join(f"0 90 {t} 0 0 0 0 {t} 0" for t in range(frames))
+    return (head + f"Frames: {frames}\nFrame Time: 0.00833333\n{rows}\n").encode()
+
+
 def _extra(w: World, kind: str) -> bytes:
     body = _person()
     skirt, faces = _skirt(body)
@@ -287,6 +297,8 @@ def _extra(w: World, kind: str) -> bytes:
         return bundle_zip(w.files["skirt"], w.files["body"], units="mm")
     if kind == "bundle_badjson":
         return bundle_zip(w.files["skirt"], w.files["body"], manifest='{"format": ')
+    if kind == "bvh":
+        return tiny_bvh()
     if kind == "garbage":
         return b"this is not a zip archive at all" * 10
     if kind == "truncated":
@@ -534,6 +546,37 @@ CASES: list[Case] = [
         ("motion.bvh_upload_id",)),
     Case("sim-shape-out-of-range", post(SIM, {"name": "sim", "shape": {"height": -1}}), 422,
          ("height",)),
+    # several motions (issue 20): each checked, errors naming motions[i]
+    Case("sim-motion-and-motions", post(SIM, {"name": "sim", "motion": {"frames": 4},
+                                              "motions": [{"frames": 4}]}), 422,
+         ("motions", "not both")),
+    Case("sim-motions-empty", post(SIM, {"name": "sim", "motions": []}), 422, ("motions",)),
+    Case("sim-motions-seventeen", post(SIM, {"name": "sim", "motions": [
+        {"speed": i / 10} for i in range(17)]}), 422, ("motions",)),
+    Case("sim-motions-fps-mix", post(SIM, {"name": "sim", "motions": [
+        {"fps": 30}, {"fps": 30, "speed": 1.2}, {"fps": 24}]}), 422, ("motions[2].fps", "24")),
+    Case("sim-motions-window-beyond-clip", post(SIM, lambda w: {"name": "sim", "motions": [
+        {"frames": 4}, {"bvh_upload_id": w.__dict__["case"]["bvh"], "frames": 2,
+                        "start_frame": 5, "mirror": True}]}), 422,
+         ("motions[1].start_frame", "3 frames at 30 fps", "tiny.bvh"),
+         setup=uploads(bvh="tiny.bvh")),
+    Case("sim-motions-foreign-bvh", post(SIM, lambda w: {"name": "sim", "motions": [
+        {"frames": 4}, {"bvh_upload_id": w.other["upload"]}]}), 404,
+        ("motions[1].bvh_upload_id", "{other_upload}")),
+    Case("sim-motions-speed-with-bvh", post(SIM, lambda w: {"name": "sim", "motions": [
+        {"bvh_upload_id": w.__dict__["case"]["bvh"], "frames": 2, "speed": 1.0}]}), 422,
+        ("motions[0].speed",), setup=uploads(bvh="tiny.bvh")),
+    Case("sim-motions-twice-the-same", post(SIM, {"name": "sim", "motions": [
+        {"speed": 1.0}, {"speed": 1.0, "mirror": True}, {"speed": 1.0}]}), 422,
+        ("motions[2]", "motions[0]")),
+    # 8 materials x 1 size x 2 x (600 + 20 preroll) frames = 9920 > 4000
+    Case("sim-motions-over-the-cost-cap", post(SIM, {
+        "name": "sim", "materials": ["silk"] * 8,
+        "motions": [{"frames": 600}, {"frames": 600, "speed": 1.5}]}), 422,
+        ("motions", "9920", "4000")),
+    Case("sim-motion-over-the-cost-cap", post(SIM, {
+        "name": "sim", "materials": ["silk"] * 32, "motion": {"frames": 600}}), 422,
+        ('"field": "motion"', "19840")),
     # --- aliases ---
     Case("alias-version-zero", raw("PUT", "/v1/models/m/aliases/prod", b'{"version": 0}'), 422,
          ("version",)),
