@@ -47,6 +47,10 @@ COLLISION_ROUNDS = 3
 #: take their side from a garment neighbour (the reach is raised to more than half the
 #: garment's edge length so that neighbours both that far cannot have the surface between them).
 COLLISION_REACH_M = 0.01
+#: ... but never above this: where the body intersects itself warp's pseudo-normal sign can
+#: differ between neighbours on one side (CMU 131_01: a vertex 46 mm from the surface said
+#: outside, its neighbour inside), and the further a side is found the more often it is.
+COLLISION_REACH_MAX_M = 0.02
 
 # --- Quality report (clothlayer.synthesis.quality) ------------------------------------------
 #: A garment vertex deeper than this inside the body is counted (issue 20's limit: 2 mm).

@@ -10,25 +10,29 @@ An unbounded closest-point query costs 3-4 µs a vertex on Anny's 27,000 triangl
 kernels run on one thread), so the test goes in two passes with the same answer:
 
 1. every vertex is queried with the search bounded to ``reach`` (``COLLISION_REACH_M``, raised
-   to half of nearly every garment edge): warp prunes its hierarchy to that radius, 20x cheaper. A
-   vertex with the body that close gets its exact closest point and sign; the others are
-   proved at least ``reach`` from the surface.
+   to half of nearly every garment edge, at most ``COLLISION_REACH_MAX_M``): warp prunes its
+   hierarchy to that radius, 20x cheaper. A vertex with the body that close gets its exact
+   closest point and sign; the others are proved at least ``reach`` from the surface.
 2. The side of those others comes from the garment: the distance to the surface is
    1-Lipschitz, so a garment edge whose two ends' distances add up to more than its length
    cannot have the surface between them, and its ends are on the same side. The garment's
    vertices joined by such edges form components (all frames in one graph, per frame
    disconnected); a component takes the side of its vertices found in pass 1, or of one
-   vertex queried unbounded if none was (one such probe a frame goes with pass 1). Vertices
-   of a component found inside (or of one
-   whose pass-1 vertices disagree) are queried unbounded, for their depth and closest point.
-   A vertex proved outside keeps ``reach`` as its distance (a lower bound) and no closest
-   point (NaN).
+   vertex queried unbounded if none was (one such probe a frame goes with pass 1). A frame
+   where anything is found inside is queried whole, unbounded, for the depths and closest
+   points, and because the side handed on is the body's inside while the pseudo-normal sign
+   is that only where the body does not intersect itself: where it does, the sign can differ
+   between neighbours on one side (CMU 131_01, frames 89-99), and a side handed on would differ
+   from the unbounded query's. A vertex proved outside keeps ``reach`` as its distance (a lower
+   bound) and no closest point (NaN).
 
-The side taken from a neighbour is the body's inside; the pseudo-normal sign is that too except
-where the body intersects itself (an arm pressed into the chest), where it already depends on
-which surface is nearest. Measured equal to the unbounded test on every vertex-frame of a walk
-and of CMU 131_01 (``tests/clothlayer/test_synthesis_collision.py``,
-``bench/bench_synthesis_quality.py``).
+The saving is on the frames with nothing inside (every frame of a walk like the training's);
+on a frame with something inside the test costs what the unbounded one does, plus pass 1.
+Measured equal to the unbounded test on every vertex-frame of a walk and of CMU 131_01, before
+and after the push (``tests/clothlayer/test_synthesis_collision.py``,
+``bench/bench_synthesis_quality.py``). Not excluded by construction: a frame where pass 1 finds
+nothing inside while the unbounded query would, which takes a body intersecting itself and a
+vertex there that warp says is inside with every neighbour it shares a side with said outside.
 
 **Push.** A vertex inside moves to ``margin`` above its closest body point, along the outward
 direction there (from the vertex to the closest point). Its garment neighbours follow, the push
@@ -53,6 +57,7 @@ from clothlayer.body.anny_model import configure_caches
 from clothlayer.constants import (
     COLLISION_MARGIN_M,
     COLLISION_REACH_M,
+    COLLISION_REACH_MAX_M,
     COLLISION_RINGS,
     COLLISION_ROUNDS,
 )
@@ -262,7 +267,8 @@ class BodySurface:
         # more than half of nearly every edge: two ends both that far share a side
         # (from a few frames: the reach only decides the cost, never the answer)
         sample = length[::max(1, t // 4)]
-        reach = max(COLLISION_REACH_M, 0.5 * float(np.quantile(sample, 0.99)) + _SIDE_EPS_M)
+        reach = float(np.clip(0.5 * np.quantile(sample, 0.99) + _SIDE_EPS_M, COLLISION_REACH_M,
+                              COLLISION_REACH_MAX_M))
         flat, frame_of = p.reshape(-1, 3), np.repeat(which, n)
         # one probe a frame queried unbounded with the rest, the garment's extreme vertex along
         # x (outside on a skirt): the part it is in gets its side without a second refit
@@ -289,8 +295,11 @@ class BodySurface:
                                                               _QUERY_DISTANCE_M)
         hit[lone] = True
         seen_in[part[lone]] = s[lone] < 0
-        # inside (or not proved outside): the exact depth and closest point are needed
-        again = ~hit & seen_in[part]
+        # a frame with anything inside is queried whole: where the body intersects itself the
+        # pseudo-normal sign can differ between vertices on one side, and a side handed on
+        # would then differ from the unbounded query's
+        troubled = seen_in[part].reshape(t, n).any(axis=1)
+        again = ~hit & np.repeat(troubled, n)
         c[again], face_normal[again], s[again], _ = self._closest(
             flat[again], frame_of[again], _QUERY_DISTANCE_M)
         exact = hit | again

@@ -98,7 +98,7 @@ def skirt_model() -> ClothingModel:
     return train_model(dataset, TrainingConfig(n_components=20))
 
 
-def _motions(body, shared: Path, frames: int = 60) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # type: ignore[no-untyped-def]
+def _motions(body, shared: Path, frames: int = 150) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # type: ignore[no-untyped-def]
     motions = {"walk": walk(body.joint_names, frames, 30.0, WalkParameters(speed=1.1, phase=1.0))}
     clip = shared / "data/motion/cmu/scaled_131_01.bvh"
     if clip.is_file():  # fast, and far from the training walks: the free network sinks the skirt
@@ -109,8 +109,9 @@ def _motions(body, shared: Path, frames: int = 60) -> dict[str, tuple[np.ndarray
 
 def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel) -> None:
     """Same vertices inside, same depths, same closest points and the same push, on a walk and
-    on a CMU clip where many vertices penetrate; vertices left out are truly further than the
-    lower bound they get."""
+    on a CMU clip where many vertices penetrate (and where, on frames 89-99, warp's sign
+    differs between neighbouring vertices on one side of the body); vertices left out are
+    truly further than the lower bound they get."""
     body = load_body_model(skirt_model.body_model)
     edges = unique_edges(skirt_model.faces)
     for name, (pose, trans) in _motions(body, SHARED).items():
@@ -126,7 +127,9 @@ def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel
         np.testing.assert_array_equal(fast.signed_distance < 0, inside, err_msg=name)
         np.testing.assert_array_equal(fast.depth_mm, full.depth_mm, err_msg=name)
         sought = ~np.isnan(fast.nearest[..., 0])
-        assert sought[inside].all() and sought.mean() < 0.5, (name, sought.mean())
+        assert sought[inside].all(), name
+        if name == "walk":  # nothing inside: nearly every vertex proved outside without it
+            assert sought.mean() < 0.1, sought.mean()
         np.testing.assert_array_equal(fast.nearest[sought], full.nearest[sought], err_msg=name)
         np.testing.assert_array_equal(fast.outward[sought], full.outward[sought], err_msg=name)
         assert (full.signed_distance[~sought] >= fast.signed_distance[~sought]).all(), name
