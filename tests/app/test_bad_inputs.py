@@ -659,6 +659,9 @@ def test_bad_input_is_refused_and_nothing_is_stored(world: World, case: Case) ->
         for name in case.names:
             assert _fill(name, world) in job_text, (name, job["error"])
         assert "/tmp" not in job_text and "uploads/" not in job_text, job_text
+        # once the job has ended: one still running when the 202 came back (a loaded
+        # machine) has its scratch files in the data folder until it fails
+        after = snapshot(world)
         after["jobs"] = before["jobs"]
     assert after == before
 
