@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from clothlayer.metrics import temporal_jitter_mm
+from clothlayer.simulation import edge_lengths
 from clothlayer.subspace import OffsetPCA
 from clothlayer.typed import FloatArray, IntArray
 
@@ -101,22 +102,6 @@ class TrainingEnvelope:
             jitter_mm=None if jitter is None else float(jitter),
             fps=float(scalars.get("fps", manifest.get("fps", 30.0))),
         )
-
-
-def edge_lengths(vertices: FloatArray, edges: IntArray) -> FloatArray:
-    """Length of every edge in every frame.
-
-    Parameters
-    ----------
-    vertices : (T, n, 3) float
-    edges : (E, 2) int
-
-    Returns
-    -------
-    (T, E) float64
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    return np.asarray(np.linalg.norm(v[:, edges[:, 0]] - v[:, edges[:, 1]], axis=-1))
 
 
 def max_vertex_speed(vertices: FloatArray, fps: float) -> float:

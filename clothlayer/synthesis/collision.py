@@ -61,7 +61,7 @@ from clothlayer.constants import (
     COLLISION_RINGS,
     COLLISION_ROUNDS,
 )
-from clothlayer.simulation import unique_edges
+from clothlayer.simulation import edge_lengths, unique_edges
 from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 #: Body-surface queries look this far (metres): further is outside, whatever the sign says.
@@ -263,7 +263,7 @@ class BodySurface:
     def _pretested(self, p: FloatArray, which: IntArray, edges: IntArray) -> SurfaceQuery:
         """:meth:`query` in two passes on a few frames ``p`` ``(t, n, 3)``."""
         t, n = p.shape[:2]
-        length = _edge_lengths(p, edges)
+        length = edge_lengths(p, edges)
         # more than half of nearly every edge: two ends both that far share a side
         # (from a few frames: the reach only decides the cost, never the answer)
         sample = length[::max(1, t // 4)]
@@ -322,19 +322,6 @@ class BodySurface:
             out[frames] = new
             merged.append(out)
         return SurfaceQuery(*merged)
-
-
-def _edge_lengths(p: FloatArray, edges: IntArray) -> FloatArray:
-    """Lengths ``(t, E)`` of edges ``(E, 2)`` in every frame of ``p`` ``(t, n, 3)``: one sparse
-    difference product for all frames (a gather along the vertex axis costs 5x)."""
-    t, n = p.shape[:2]
-    m = len(edges)
-    rows = np.r_[np.arange(m), np.arange(m)]
-    difference = sparse.csr_matrix((np.r_[np.ones(m), -np.ones(m)],
-                                    (rows, np.r_[edges[:, 0], edges[:, 1]])), shape=(m, n))
-    d = (difference @ np.ascontiguousarray(p.transpose(1, 0, 2)).reshape(n, 3 * t))
-    d = d.reshape(m, t, 3)
-    return np.sqrt(np.einsum("etk,etk->te", d, d))
 
 
 def _surface_query(p: FloatArray, nearest: FloatArray, face_normal: FloatArray,

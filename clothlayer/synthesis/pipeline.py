@@ -17,11 +17,10 @@ import numpy as np
 
 from clothlayer.body.anny_model import load_body_model
 from clothlayer.body.skinning import skin
-from clothlayer.envelope import edge_lengths
 from clothlayer.errors import ValidationError
 from clothlayer.model import ClothingModel
 from clothlayer.sequence import MeshSequence
-from clothlayer.simulation import unique_edges
+from clothlayer.simulation import edge_lengths, unique_edges
 from clothlayer.synthesis.bounds import Extrapolation, predict_coefficients
 from clothlayer.synthesis.collision import BodySurface, push_out
 from clothlayer.synthesis.quality import (

@@ -11,10 +11,9 @@ from clothlayer.association import vertex_normals
 from clothlayer.body import load_body_model
 from clothlayer.body.skinning import skin
 from clothlayer.constants import COLLISION_MARGIN_M
-from clothlayer.envelope import edge_lengths
 from clothlayer.model import ClothingModel
 from clothlayer.motion import WalkParameters, read_bvh, resample_motion, walk
-from clothlayer.simulation import unique_edges
+from clothlayer.simulation import edge_lengths, unique_edges
 from clothlayer.synthesis import synthesize
 from clothlayer.synthesis.bounds import soft_clamp
 from clothlayer.synthesis.collision import BodySurface, push_out
