@@ -35,13 +35,13 @@ class EstimationOptions:
         Metres the body keeps inside the clothing: more for thick clothing (a coat, a
         padded suit), whose inside surface lies that far under the captured one.
     threads : int
-        torch threads. One by default: the estimation's tensors are small (1,229 body
-        vertices), so a second thread gains nothing on an idle machine (the known-truth
-        skirt of 8 frames: 29.6 s with one thread and with two), and on a busy one each
-        parallel step waits for the thread that lost its core: posing forward and backward
-        took 3-6 times as long with two threads as with one at load 5
-        (``bench/bench_estimation_posing.py``), and crane's tracking went from 0.5 to 3 s per
-        frame when another job took a core.
+        torch threads. One by default, for a worker that shares its machine: the tensors are
+        small (1,229 body vertices), and when another job holds a core each parallel step
+        waits for the thread that lost it (posing forward and backward took 3-6 times as long
+        with two threads as with one at load 5, ``bench/bench_estimation_posing.py`` run
+        beside other jobs; crane's tracking went from 0.5 to 3 s per frame). On an idle
+        machine two are 15 % faster (the 8-frame known-truth skirt: 31.0 against 36.4 s,
+        ``bench/bench_estimation.py``): set 2 for a machine of its own.
     hand_weight : float
         Weight of hand vertices in the body-side terms: captured hands are blobs that
         Anny's spread fingers poke out of (FACTS), so they count 10 % by default; 1 for
