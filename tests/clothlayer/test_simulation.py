@@ -59,12 +59,39 @@ def skirt(small_body, rest):  # type: ignore[no-untyped-def]
                        n_around=N_AROUND)
 
 
+def _material_cases(skirt):  # type: ignore[no-untyped-def]
+    """Five materials on a line in log-material space from silk (mat_0) to denim (mat_4)."""
+    silk, denim = MATERIAL_PRESETS["silk"].to_dict(), MATERIAL_PRESETS["denim"].to_dict()
+    cases = []
+    for i, t in enumerate(np.linspace(0.0, 1.0, 5)):
+        values = {k: float(silk[k] ** (1 - t) * denim[k] ** t) for k in silk}
+        cases.append(SimulationCase(f"mat_{i}", skirt, Material(**values)))
+    return cases
+
+
 @pytest.fixture(scope="module")
-def runs(small_body, skirt, motion):  # type: ignore[no-untyped-def]
+def material_sim(small_body, skirt, motion, tmp_path_factory):  # type: ignore[no-untyped-def]
+    """The held-out material test's five simulations, run once for the module: its two ends
+    are the silk and denim runs the other tests check (see ``runs``)."""
     pose, translation = motion
-    return {name: simulate_garment(small_body, skirt, pose=pose, translation=translation,
-                                   fps=FPS, material=MATERIAL_PRESETS[name], name=name, **SIM)
-            for name in ("silk", "denim")}
+    bundle = tmp_path_factory.mktemp("material") / "sim.zip"
+    sim = simulate_dataset(small_body, _material_cases(skirt), pose=pose,
+                           translation=translation, fps=FPS, parameters=("material",),
+                           bundle=bundle, **SIM)
+    return sim, bundle
+
+
+@pytest.fixture(scope="module")
+def runs(material_sim):  # type: ignore[no-untyped-def]
+    """Silk and denim on the skirt: the material grid's ends (t = 0 and 1 give the presets'
+    values exactly, x ** 1.0 * y ** 0.0 == x), simulated by ``simulate_dataset`` through the
+    same ``simulate_garment`` call with the same body, skirt, motion and solver settings as
+    a direct run (2 simulations saved)."""
+    sim, _ = material_sim
+    ends = {"silk": sim.results["mat_0"], "denim": sim.results["mat_4"]}
+    for name, result in ends.items():
+        assert result.settings["material"] == MATERIAL_PRESETS[name].to_dict(), name
+    return ends
 
 
 def test_tiny_simulation_stays_finite_outside_the_body_and_near_rest_lengths(
@@ -137,11 +164,15 @@ def test_sizes_are_ratios_to_body_measurements(small_body, rest) -> None:  # typ
         sized_skirt(small_body, rest, width=0.5)
 
 
-def _held_out_beats_nearest(small_body, cases, motion, held, parameters, config, tmp_path):  # type: ignore[no-untyped-def]
+def _simulated(small_body, cases, motion, parameters, bundle):  # type: ignore[no-untyped-def]
     pose, translation = motion
-    sim = simulate_dataset(small_body, cases, pose=pose, translation=translation, fps=FPS,
-                           parameters=parameters, bundle=tmp_path / "sim.zip", **SIM)
-    assert (tmp_path / "sim.zip").stat().st_size > 0
+    return simulate_dataset(small_body, cases, pose=pose, translation=translation, fps=FPS,
+                            parameters=parameters, bundle=bundle, **SIM)
+
+
+def _held_out_beats_nearest(sim, motion, held, config, bundle):  # type: ignore[no-untyped-def]
+    pose, translation = motion
+    assert bundle.stat().st_size > 0
     train = [s for s in sim.dataset.sequences if s.name != held]
     truth = next(s for s in sim.dataset.sequences if s.name == held)
     from clothlayer.sequence import Dataset
@@ -156,17 +187,12 @@ def _held_out_beats_nearest(small_body, cases, motion, held, parameters, config,
 
 
 def test_held_out_material_is_predicted_closer_than_the_nearest_training_sequence(
-        small_body, skirt, motion, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    silk, denim = MATERIAL_PRESETS["silk"].to_dict(), MATERIAL_PRESETS["denim"].to_dict()
-    cases = []
-    for i, t in enumerate(np.linspace(0.0, 1.0, 5)):
-        values = {k: float(silk[k] ** (1 - t) * denim[k] ** t) for k in silk}
-        cases.append(SimulationCase(f"mat_{i}", skirt, Material(**values)))
+        material_sim, motion) -> None:  # type: ignore[no-untyped-def]
+    sim, bundle = material_sim  # silk to denim in five steps (_material_cases)
     # the grid lies on a line in log-material space: one PCA component spans it
     config = TrainingConfig(n_components=20, test_fraction=0.0, reduce_parameters={"material": 1},
                             max_iterations=800, **NOISE)
-    error, nearest = _held_out_beats_nearest(small_body, cases, motion, "mat_2", ("material",),
-                                             config, tmp_path)
+    error, nearest = _held_out_beats_nearest(sim, motion, "mat_2", config, bundle)
     assert error < nearest, (error, nearest)
 
 
@@ -180,8 +206,8 @@ def test_held_out_size_is_predicted_closer_than_the_nearest_training_sequence(
         cases.append(SimulationCase(f"size_{i}", g, MATERIAL_PRESETS["cotton"],
                                     fit=skirt_fit(g, small_body, rest, N_AROUND)))
     config = TrainingConfig(n_components=20, test_fraction=0.0, max_iterations=800, **NOISE)
-    error, nearest = _held_out_beats_nearest(small_body, cases, motion, "size_2", ("fit",),
-                                             config, tmp_path)
+    sim = _simulated(small_body, cases, motion, ("fit",), tmp_path / "sim.zip")
+    error, nearest = _held_out_beats_nearest(sim, motion, "size_2", config, tmp_path / "sim.zip")
     assert error < nearest, (error, nearest)
 
 
