@@ -205,8 +205,13 @@ class ServiceEnv:
             return str(key.json()["key"])
 
     def close(self) -> None:
+        # Teardown: the environment (its database, broker prefix and folders) is discarded
+        # next, so its workers are killed rather than warm-stopped. A warm shutdown checks
+        # nothing here and took 4.2-4.5 s per worker on the SQLite broker (0.5-1.3 s on
+        # Redis), longer when a job was still running (test_simulate: 9 s).
         for w in self.workers:
-            w.stop()
+            w.kill()
+            w.stop()  # closes its log
         if self.server is not None:
             self.server.stop()
         self.runtime.engine.dispose()
