@@ -29,15 +29,8 @@ from ..conftest import SMALL_TOPOLOGY
 BODY = f"anny:{SMALL_TOPOLOGY}"
 
 
-@pytest.fixture(scope="module")
-def walk_dataset() -> Dataset:
-    """Four walks of a skirt whose deformation depends on pose and speed."""
-    return generate_dataset(n_sequences=4, n_frames=80, topology=SMALL_TOPOLOGY, seed=1)
-
-
-@pytest.fixture(scope="module")
-def walk_model(walk_dataset: Dataset) -> ClothingModel:
-    return train_model(walk_dataset, TrainingConfig(n_components=20))
+# walk_dataset and walk_model (four skirt walks, 20 components) are in conftest.py, shared
+# with test_synthesis_collision.
 
 
 def test_exact_offset_layer_reconstructs_and_error_falls_with_components() -> None:

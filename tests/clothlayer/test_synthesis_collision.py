@@ -17,9 +17,7 @@ from clothlayer.simulation import edge_lengths, unique_edges
 from clothlayer.synthesis import synthesize
 from clothlayer.synthesis.bounds import soft_clamp
 from clothlayer.synthesis.collision import BodySurface, push_out
-from clothlayer.synthetic import generate_dataset
-from clothlayer.training import TrainingConfig, train_model
-from tests.conftest import SHARED, SMALL_TOPOLOGY
+from tests.conftest import SHARED
 
 
 def _shell(small_body, frames: int = 3):  # type: ignore[no-untyped-def]
@@ -91,10 +89,10 @@ def test_soft_clamp_is_the_identity_inside_and_bounded_outside() -> None:
 
 
 @pytest.fixture(scope="module")
-def skirt_model() -> ClothingModel:
-    """A skirt trained on four procedural walks (the quality bench's)."""
-    dataset = generate_dataset(n_sequences=4, n_frames=80, topology=SMALL_TOPOLOGY, seed=1)
-    return train_model(dataset, TrainingConfig(n_components=20))
+def skirt_model(walk_model: ClothingModel) -> ClothingModel:
+    """A skirt trained on four procedural walks (the quality bench's): conftest's
+    ``walk_model``, the same training test_pipeline's tests use, made once per session."""
+    return walk_model
 
 
 def _motions(body, shared: Path, frames: int = 150) -> dict[str, tuple[np.ndarray, np.ndarray]]:  # type: ignore[no-untyped-def]
