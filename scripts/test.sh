@@ -8,7 +8,10 @@ echo "== ruff" && .venv/bin/ruff check .
 echo "== mypy" && .venv/bin/mypy
 echo "== pytest"
 set +e
-.venv/bin/pytest -q -ra "$@"
+# Two processes, one per core of the project's 2-core machines (CLOTHLAYER_TEST_WORKERS to
+# change, 0 for one process); a file's tests stay on one process (--dist loadfile), so its
+# module-scoped services and fixtures are set up once.
+.venv/bin/pytest -q -ra -n "${CLOTHLAYER_TEST_WORKERS:-2}" --dist loadfile "$@"
 status=$?
 set -e
 if [ "$status" -eq 5 ]; then
