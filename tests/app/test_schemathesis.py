@@ -50,27 +50,44 @@ def senv(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
         yield env
 
 
-def test_schemathesis_finds_no_5xx_nor_contract_breaks(senv: ServiceEnv) -> None:
+@pytest.fixture(scope="module")
+def generated() -> list[tuple[Any, GenerationMode, list[Any], list[str]]]:
+    """Every operation's generated cases, per generation mode, with any generation failure.
+
+    Made once for both backends: the run is derandomized and its test body never raises, so
+    hypothesis draws the same cases whatever the service answers (drawing is most of the
+    run's time: 7,600 draws, most refused by the schema's filters, for 352 cases; 18 of 28
+    s on the SQLite backend at load 3)."""
+    schema = schemathesis.openapi.from_path(ROOT / "openapi.yaml")
+    out = []
+    for result in schema.get_all_operations():
+        assert isinstance(result, Ok), result  # the committed contract is a valid schema
+        op = result.ok()
+        if (op.method.upper(), op.path) in SKIP:
+            continue
+        for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
+            out.append((op, mode, *_generate(op, mode)))
+    return out
+
+
+def test_schemathesis_finds_no_5xx_nor_contract_breaks(
+        senv: ServiceEnv, generated: list[tuple[Any, GenerationMode, list[Any], list[str]]]
+) -> None:
     key = senv.new_studio("fuzzed")
     headers = {"Authorization": f"Bearer {key}"}
     with senv.client(key) as c:
         assert c.post("/v1/datasets", json={"name": "fuzz"}).status_code == 201
         me = c.get("/v1/me").json()
-    schema = schemathesis.openapi.from_path(ROOT / "openapi.yaml")
-    operations = []
-    for result in schema.get_all_operations():
-        assert isinstance(result, Ok), result  # the committed contract is a valid schema
-        if (result.ok().method.upper(), result.ok().path) not in SKIP:
-            operations.append(result.ok())
+    operations = {(op.method.upper(), op.path) for op, *_ in generated}
     failures: list[str] = []
     cases = 0
     start = time.monotonic()
     session = requests.Session()
-    for op in operations:
-        for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
-            ran, failed = _fuzz(op, mode, senv.url, headers, session)
-            cases += ran
-            failures += failed
+    for op, mode, examples, not_generated in generated:
+        failures += not_generated
+        ran, failed = _fuzz(op, mode, examples, senv.url, headers, session)
+        cases += ran
+        failures += failed
     elapsed = time.monotonic() - start
     print(f"schemathesis: {len(operations)} operations, {cases} cases, {len(failures)} "
           f"failures, {elapsed:.1f} s")
@@ -80,9 +97,8 @@ def test_schemathesis_finds_no_5xx_nor_contract_breaks(senv: ServiceEnv) -> None
         assert c.get("/v1/me").json() == me
 
 
-def _fuzz(op: Any, mode: GenerationMode, url: str, headers: dict[str, str],
-          session: requests.Session) -> tuple[int, list[str]]:
-    """Run EXAMPLES generated cases of one operation; the number run and every failure."""
+def _generate(op: Any, mode: GenerationMode) -> tuple[list[Any], list[str]]:
+    """EXAMPLES generated cases of one operation, and the failure if generation failed."""
     where = f"{op.method.upper()} {op.path} ({mode.value})"
     seen: list[Any] = []
     failures: list[str] = []
@@ -92,16 +108,29 @@ def _fuzz(op: Any, mode: GenerationMode, url: str, headers: dict[str, str],
     @given(case=op.as_strategy(generation_mode=mode))
     def run(case: Any) -> None:
         seen.append(case)
-        response = case.call(base_url=url, headers=headers, session=session, timeout=30)
-        try:
-            case.validate_response(response, checks=CHECKS)
-        except (Exception, BaseExceptionGroup) as exc:  # reported together by the test
-            failures.append(f"{where}: {response.status_code} {type(exc).__name__}: "
-                            f"{str(exc)[:600]}\n    {case.as_curl_command()[:600]}")
 
     try:
         run()
     except Exception as exc:  # generation could not satisfy the schema
         if "Unsatisfiable" not in type(exc).__name__:
             failures.append(f"{where}: {type(exc).__name__}: {str(exc)[:300]}")
-    return len(seen), failures
+    return seen, failures
+
+
+def _fuzz(op: Any, mode: GenerationMode, examples: list[Any], url: str,
+          headers: dict[str, str], session: requests.Session) -> tuple[int, list[str]]:
+    """Send one operation's generated cases; the number sent and every failure."""
+    where = f"{op.method.upper()} {op.path} ({mode.value})"
+    failures: list[str] = []
+    for case in examples:
+        try:
+            response = case.call(base_url=url, headers=headers, session=session, timeout=30)
+        except Exception as exc:  # the request itself failed (hypothesis reported it so)
+            failures.append(f"{where}: {type(exc).__name__}: {str(exc)[:300]}")
+            continue
+        try:
+            case.validate_response(response, checks=CHECKS)
+        except (Exception, BaseExceptionGroup) as exc:  # reported together by the test
+            failures.append(f"{where}: {response.status_code} {type(exc).__name__}: "
+                            f"{str(exc)[:600]}\n    {case.as_curl_command()[:600]}")
+    return len(examples), failures
