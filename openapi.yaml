@@ -3204,7 +3204,7 @@ paths:
       - models
   /v1/results/{result_id}/files/{fmt}:
     get:
-      description: '``npz``, ``zip`` (OBJ per frame), ``pc2`` or ``glb``.'
+      description: '``npz``, ``zip`` (OBJ per frame), ``pc2``, ``glb`` or ``usdc`` (also as ``usd``).'
       operationId: download_v1_results__result_id__files__fmt__get
       parameters:
       - in: path

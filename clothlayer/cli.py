@@ -322,7 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     synth = sub.add_parser("synthesize", help="synthesize a sequence from a model")
     synth.add_argument("model", help="model folder")
     synth.add_argument("--out", required=True,
-                       help="output file: .glb, .npz, .zip (OBJ per frame) or .pc2")
+                       help="output file: .glb, .npz, .zip (OBJ per frame), .pc2 or "
+                       ".usdc/.usd (USD mesh cache, metres, Y-up)")
     synth.add_argument("--motion", help="body .npz with pose and translation")
     synth.add_argument("--bvh", help="a BVH clip (CMU skeleton), retargeted onto Anny")
     synth.add_argument("--walk", nargs="*", metavar="NAME=VALUE",

@@ -300,6 +300,36 @@ def to_canonical_frame(
     return out
 
 
+def from_canonical_frame(
+    vertices: FloatArray, units: Units = "m", up_axis: UpAxis = "z"
+) -> FloatArray:
+    """Convert positions from the library's frame (metres, Z-up) to ``units`` and ``up_axis``.
+
+    The inverse of :func:`to_canonical_frame`: Z-up is turned Y-up by the proper rotation
+    (x, y, z) -> (x, z, -y), so a body facing -Y faces +Z (the Y-up front of Maya, Houdini
+    and glTF) and left stays left.
+
+    Parameters
+    ----------
+    vertices : (..., 3) float
+        Positions in metres, Z-up.
+    units : {"m", "cm", "mm"}
+    up_axis : {"y", "z"}
+
+    Returns
+    -------
+    (..., 3) float64
+    """
+    if units not in UNIT_SCALE:
+        raise ValidationError("unknown length unit", field="units", value=units)
+    if up_axis not in ("y", "z"):
+        raise ValidationError("up axis must be 'y' or 'z'", field="up_axis", value=up_axis)
+    out = np.asarray(vertices, dtype=np.float64) / UNIT_SCALE[units]
+    if up_axis == "y":
+        out = np.stack([out[..., 0], out[..., 2], -out[..., 1]], axis=-1)
+    return out
+
+
 def check_person_height(vertices: FloatArray, *, source: str | None = None) -> float:
     """Check that a canonical-frame person has a plausible height and return it (metres).
 

@@ -154,7 +154,7 @@ def job_result(job_id: str, session: SessionDep, principal: CurrentPrincipal) ->
             responses={200: {"content": {"application/octet-stream": {}}}})
 def download(result_id: str, fmt: str, session: SessionDep, settings: SettingsDep,
              principal: CurrentPrincipal) -> FileResponse:
-    """``npz``, ``zip`` (OBJ per frame), ``pc2`` or ``glb``."""
+    """``npz``, ``zip`` (OBJ per frame), ``pc2``, ``glb`` or ``usdc`` (also as ``usd``)."""
     result = synthesis.get_result(session, principal.scope, result_id)
     path, media = results.result_file(settings, result, fmt)
     return FileResponse(path, media_type=media, filename=f"{result.id}-{path.name}")

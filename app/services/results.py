@@ -1,5 +1,5 @@
 """Result files: NPZ as written by the worker, other formats converted from it on first download
-(with the core's writers, which need numpy only) and kept next to it."""
+(with the core's writers: numpy, and usd-core for ``usdc``) and kept next to it."""
 
 from __future__ import annotations
 
@@ -18,14 +18,23 @@ FORMATS = {
     "zip": ("clothing_obj.zip", "application/zip"),
     "pc2": ("clothing.pc2", "application/octet-stream"),
     "glb": ("clothing.glb", "model/gltf-binary"),
+    # IANA registers model/vnd.usda (text) and model/vnd.usdz+zip, nothing for the binary
+    # crate: octet-stream, as for .npz and .pc2
+    "usdc": ("clothing.usdc", "application/octet-stream"),
 }
+#: Other names accepted for a format (not listed in a result's downloads).
+ALIASES = {"usd": "usdc"}
+#: Formats holding one mesh: the body, when the result has one, is left out of them.
+_CLOTHING_ONLY = {"pc2"}
 _LOCK = threading.Lock()
 
 
 def result_file(settings: Settings, result: SynthesisResultRecord, fmt: str) -> tuple[Path, str]:
     """The path and media type of a result in ``fmt``, converting it if needed."""
+    fmt = ALIASES.get(fmt, fmt)
     if fmt not in FORMATS:
-        raise InvalidRequest(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
+        raise InvalidRequest({"message": f"unknown format {fmt!r}", "field": "fmt",
+                              "value": fmt, "known": [*FORMATS, *ALIASES]})
     directory = result_dir(settings, result)
     source = directory / "clothing.npz"
     if not source.is_file():
@@ -35,16 +44,16 @@ def result_file(settings: Settings, result: SynthesisResultRecord, fmt: str) -> 
     if not target.is_file():
         with _LOCK:
             if not target.is_file():
-                _convert(directory, target)
+                _convert(directory, target, with_body=fmt not in _CLOTHING_ONLY)
     return target, media
 
 
-def _convert(directory: Path, target: Path) -> None:
+def _convert(directory: Path, target: Path, *, with_body: bool) -> None:
     from clothlayer import formats
 
     clothing = formats.read_mesh_sequence(directory / "clothing.npz")
     body = None
-    if (directory / "body.npz").is_file():
+    if with_body and (directory / "body.npz").is_file():
         body = formats.read_mesh_sequence(directory / "body.npz")
     suffix = ".zip" if target.name.endswith(".zip") else target.suffix
     tmp = directory / f".{os.getpid()}.tmp{suffix}"

@@ -1,4 +1,5 @@
-"""Mesh sequences in and out: per-frame OBJ/PLY containers, NPZ, PC2 and GLB, by extension.
+"""Mesh sequences in and out: per-frame OBJ/PLY containers, NPZ, PC2, GLB (and USD out), by
+extension.
 
 Per-frame files (a folder, a zip or a tar of ``.obj`` or ``.ply``) are ordered by natural sort
 of their names. The first frame is parsed fully (faces, uvs); the others, for OBJ, by the
@@ -351,7 +352,9 @@ def write_sequence(path: PathLike, clothing: MeshSequence,
         ``body_vertices``, ``body_faces``); ``.zip`` of per-frame OBJs (``frame_0000.obj``...,
         ``f v/vt`` corners when there are uvs, body frames as ``body_0000.obj``); ``.pc2``
         (float32 cache plus the rest mesh ``<stem>.obj`` next to it; no body); ``.glb``
-        (morph-target animation, body as a second animated mesh).
+        (morph-target animation, body as a second animated mesh); ``.usdc`` or ``.usd``
+        (binary USD: time-sampled ``UsdGeomMesh`` points, metres, Y-up, body as a second
+        mesh; :mod:`clothlayer.formats.usd`).
     clothing : MeshSequence
         ``(T, n, 3)`` frames.
     body : MeshSequence, optional
@@ -376,6 +379,10 @@ def write_sequence(path: PathLike, clothing: MeshSequence,
         write_pc2(path, clothing)
     elif lower.endswith(".glb"):
         write_glb(path, clothing, body)
+    elif lower.endswith((".usdc", ".usd")):
+        from clothlayer.formats.usd import write_usd  # imports pxr only when asked for
+
+        write_usd(path, clothing, body)
     else:
-        raise FormatError("unknown output type (expected .npz, .zip, .pc2 or .glb)",
-                          file=str(path))
+        raise FormatError("unknown output type (expected .npz, .zip, .pc2, .glb, .usdc or "
+                          ".usd)", file=str(path))

@@ -151,8 +151,9 @@ def test_full_flow(fenv: ServiceEnv, data: dict[str, Any]) -> None:
             assert d.status_code == 200, (fmt, d.text[:300])
             assert len(d.content) > 100
             downloads[fmt] = d.content
-        assert set(downloads) == {"npz", "zip", "pc2", "glb"}
+        assert set(downloads) == {"npz", "zip", "pc2", "glb", "usdc"}
         assert downloads["glb"][:4] == b"glTF"
+        assert downloads["usdc"][:8] == b"PXR-USDC"  # opened and checked in test_result_usd
         assert zipfile.ZipFile(io.BytesIO(downloads["zip"])).namelist()
 
         # The service's answer is what the core computes for the same request.

@@ -43,6 +43,16 @@ def test_train_synthesize_evaluate(bundle: Path, tmp_path: Path, capsys) -> None
                  "--shape", "height=0.6", "--with-body", "--out", str(glb)]) == 0
     assert json.loads(capsys.readouterr().out)["frames"] == 12
     assert read_glb_sequence(glb).n_frames == 12
+    usd = tmp_path / "walk.usdc"  # chosen by suffix, like the others; the body as a second mesh
+    assert main(["synthesize", str(model), "--walk", "speed=1.1", "--frames", "6",
+                 "--with-body", "--out", str(usd)]) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 6
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(usd))
+    assert stage.GetEndTimeCode() == 5.0
+    assert stage.GetPrimAtPath("/sequence/clothing").IsValid()
+    assert stage.GetPrimAtPath("/sequence/body").IsValid()
     npz = tmp_path / "walk.npz"
     assert main(["synthesize", str(model), "--frames", "5", "--out", str(npz)]) == 0
     captured = capsys.readouterr()
