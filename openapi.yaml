@@ -99,6 +99,108 @@ components:
       - version
       title: AliasSet
       type: object
+    ArrayLayoutRead:
+      properties:
+        description:
+          title: Description
+          type: string
+        representation:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Representation
+        shape:
+          description: array shape; 'T' is the number of frames
+          items:
+            anyOf:
+            - type: integer
+            - type: string
+          title: Shape
+          type: array
+        units:
+          title: Units
+          type: string
+      required:
+      - shape
+      - units
+      - description
+      title: ArrayLayoutRead
+      type: object
+    BodyFrameRead:
+      properties:
+        facing:
+          description: the direction the rest pose faces
+          title: Facing
+          type: string
+        units:
+          description: length unit of body and clothing positions
+          title: Units
+          type: string
+        up_axis:
+          title: Up Axis
+          type: string
+      required:
+      - units
+      - up_axis
+      - facing
+      title: BodyFrameRead
+      type: object
+    BodyModelRead:
+      description: How to build ``motion.arrays`` and ``shape`` for a synthesis request.
+      properties:
+        frame:
+          $ref: '#/components/schemas/BodyFrameRead'
+        joint_names:
+          description: 'joints in pose order: pose[:, j] is joint j'
+          items:
+            type: string
+          title: Joint Names
+          type: array
+        joint_parents:
+          description: 'parent index of each joint (-1: the root)'
+          items:
+            type: integer
+          title: Joint Parents
+          type: array
+        kind:
+          title: Kind
+          type: string
+        name:
+          description: the body model identifier, 'anny:<topology>'
+          title: Name
+          type: string
+        pose:
+          $ref: '#/components/schemas/ArrayLayoutRead'
+        shape_parameters:
+          description: the names a request's shape may use, in the model's order, with ranges
+          items:
+            $ref: '#/components/schemas/ShapeParameterRead'
+          title: Shape Parameters
+          type: array
+        topologies:
+          description: topologies the identifier may name
+          items:
+            type: string
+          title: Topologies
+          type: array
+        topology:
+          title: Topology
+          type: string
+        translation:
+          $ref: '#/components/schemas/ArrayLayoutRead'
+      required:
+      - name
+      - kind
+      - topology
+      - topologies
+      - joint_names
+      - joint_parents
+      - shape_parameters
+      - pose
+      - translation
+      - frame
+      title: BodyModelRead
+      type: object
     BundleAdd:
       additionalProperties: false
       properties:
@@ -1008,6 +1110,35 @@ components:
       required:
       - sequences
       title: SequencesAdd
+      type: object
+    ShapeParameterRead:
+      properties:
+        default:
+          description: the value of a parameter left out of a request's shape
+          title: Default
+          type: number
+        description:
+          description: what the ends of the range mean
+          title: Description
+          type: string
+        max:
+          description: largest accepted value
+          title: Max
+          type: number
+        min:
+          description: smallest accepted value
+          title: Min
+          type: number
+        name:
+          title: Name
+          type: string
+      required:
+      - name
+      - min
+      - max
+      - default
+      - description
+      title: ShapeParameterRead
       type: object
     SimulatedDatasetCreate:
       additionalProperties: false
@@ -1979,6 +2110,59 @@ paths:
       summary: Readyz
       tags:
       - operations
+  /v1/body-model:
+    get:
+      description: 'Joint names in pose order, shape parameters with their ranges and the pose layout:
+
+        ``motion.arrays.pose`` is ``(T, J, 3)`` rotation vectors in this joint order. A model
+
+        version''s own parameter ranges are in ``GET /v1/models/{name}/versions/{ref}``.'
+      operationId: get_body_model_v1_body_model_get
+      parameters:
+      - description: body model identifier, 'anny:<topology>'
+        in: query
+        name: model
+        required: false
+        schema:
+          default: anny:anny
+          description: body model identifier, 'anny:<topology>'
+          maxLength: 200
+          title: Model
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/BodyModelRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Body Model
+      tags:
+      - models
   /v1/datasets:
     get:
       operationId: list_datasets_v1_datasets_get

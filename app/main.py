@@ -15,7 +15,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app import dashboard, metrics
-from app.api import datasets, jobs, models, ops, studios, uploads
+from app.api import body_model, datasets, jobs, models, ops, studios, uploads
 from app.errors import AppError, error_body
 from app.jsonbody import check_json_body, is_json, storable_text
 from app.logs import configure_logging, request_id_var
@@ -36,7 +36,7 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
     configure_logging(runtime.settings.log_level, runtime.settings.log_json)
     app = FastAPI(title="clothlayer", version="0.1.0", description=DESCRIPTION)
     app.state.runtime = runtime
-    for module in (ops, studios, uploads, datasets, jobs, models):
+    for module in (ops, studios, uploads, datasets, jobs, models, body_model):
         app.include_router(module.router)
     dashboard.install(app)
     _install_error_handlers(app)

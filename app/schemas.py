@@ -541,3 +541,43 @@ class AliasChangeRead(Read):
     key_id: str | None
     via: str
     at: datetime
+
+
+# --- the body model ------
+
+
+class ShapeParameterRead(BaseModel):
+    name: str
+    min: float = Field(description="smallest accepted value")
+    max: float = Field(description="largest accepted value")
+    default: float = Field(description="the value of a parameter left out of a request's shape")
+    description: str = Field(description="what the ends of the range mean")
+
+
+class ArrayLayoutRead(BaseModel):
+    shape: list[int | str] = Field(description="array shape; 'T' is the number of frames")
+    units: str
+    representation: str | None = None
+    description: str
+
+
+class BodyFrameRead(BaseModel):
+    units: str = Field(description="length unit of body and clothing positions")
+    up_axis: str
+    facing: str = Field(description="the direction the rest pose faces")
+
+
+class BodyModelRead(BaseModel):
+    """How to build ``motion.arrays`` and ``shape`` for a synthesis request."""
+
+    name: str = Field(description="the body model identifier, 'anny:<topology>'")
+    kind: str
+    topology: str
+    topologies: list[str] = Field(description="topologies the identifier may name")
+    joint_names: list[str] = Field(description="joints in pose order: pose[:, j] is joint j")
+    joint_parents: list[int] = Field(description="parent index of each joint (-1: the root)")
+    shape_parameters: list[ShapeParameterRead] = Field(
+        description="the names a request's shape may use, in the model's order, with ranges")
+    pose: ArrayLayoutRead
+    translation: ArrayLayoutRead
+    frame: BodyFrameRead

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
+from clothlayer.body.anny_rig import SHAPE_DEFAULT, SHAPE_RANGE
 from clothlayer.errors import ValidationError
 from clothlayer.typed import FloatArray, IntArray
 
@@ -131,8 +132,8 @@ class AnnyBody:
             )
         out = []
         for name in self.shape_names:
-            value = float(shape.get(name, 0.5))
-            if not (np.isfinite(value) and 0.0 <= value <= 1.0):
+            value = float(shape.get(name, SHAPE_DEFAULT))
+            if not (np.isfinite(value) and SHAPE_RANGE[0] <= value <= SHAPE_RANGE[1]):
                 raise ValidationError("Anny shape parameters lie in [0, 1]",
                                       field=f"shape.{name}", value=value)
             out.append(value)
