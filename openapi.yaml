@@ -767,7 +767,7 @@ components:
       type: object
     MotionInput:
       additionalProperties: false
-      description: 'Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence.'
+      description: 'Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence, a walk.'
       properties:
         arrays:
           anyOf:
@@ -785,13 +785,18 @@ components:
             type: number
           - type: 'null'
           description: 'frame rate of inline arrays or a stored sequence (overrides theirs); for a BVH
-            clip the output rate it is resampled to (default: the model''s)'
+            clip the output rate it is resampled to, for a walk its rate (default: the model''s)'
           title: Fps
         sequence_id:
           anyOf:
           - type: string
           - type: 'null'
           title: Sequence Id
+        walk:
+          anyOf:
+          - $ref: '#/components/schemas/WalkInput'
+          - type: 'null'
+          description: a procedural walk on the model's body, at fps
       title: MotionInput
       type: object
     QualityRead:
@@ -1581,6 +1586,78 @@ components:
       - dataset_hash
       - created_at
       title: VersionRead
+      type: object
+    WalkInput:
+      additionalProperties: false
+      description: 'Anny''s procedural walk (clothlayer.motion.WalkParameters), as the CLI''s ``--walk``.
+
+
+        The defaults are WalkParameters''; the ranges keep the gait a walk or a run.'
+      properties:
+        arm_amplitude:
+          default: 0.35
+          description: arm swing amplitude, radians
+          maximum: 1.5
+          minimum: 0.0
+          title: Arm Amplitude
+          type: number
+        cadence:
+          default: 0.9
+          description: gait cycles per second
+          maximum: 3.0
+          minimum: 0.0
+          title: Cadence
+          type: number
+        frames:
+          default: 60
+          description: number of frames
+          maximum: 18000.0
+          minimum: 1.0
+          title: Frames
+          type: integer
+        hip_amplitude:
+          default: 0.45
+          description: thigh swing amplitude, radians
+          maximum: 1.2
+          minimum: 0.0
+          title: Hip Amplitude
+          type: number
+        knee_amplitude:
+          default: 0.7
+          description: peak knee bend, radians
+          maximum: 2.0
+          minimum: 0.0
+          title: Knee Amplitude
+          type: number
+        phase:
+          default: 0.0
+          description: cycle phase at frame 0, radians
+          maximum: 6.3
+          minimum: -6.3
+          title: Phase
+          type: number
+        speed:
+          default: 1.0
+          description: forward speed, m/s
+          maximum: 3.0
+          minimum: 0.0
+          title: Speed
+          type: number
+        turn_rate:
+          default: 0.0
+          description: heading change, radians per second
+          maximum: 3.2
+          minimum: -3.2
+          title: Turn Rate
+          type: number
+        twist:
+          default: 0.08
+          description: torso twist amplitude, radians
+          maximum: 0.5
+          minimum: 0.0
+          title: Twist
+          type: number
+      title: WalkInput
       type: object
     WalkMotion:
       additionalProperties: false

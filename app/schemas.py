@@ -435,16 +435,46 @@ class MotionArrays(Strict):
         return translation
 
 
+#: Frames of a procedural walk: ten minutes at 30 fps (a walk costs nothing to ask for, so its
+#: length is bounded here rather than by the request's size).
+MAX_WALK_FRAMES = 18_000
+
+
+class WalkInput(Strict):
+    """Anny's procedural walk (clothlayer.motion.WalkParameters), as the CLI's ``--walk``.
+
+    The defaults are WalkParameters'; the ranges keep the gait a walk or a run."""
+
+    frames: int = Field(default=60, ge=1, le=MAX_WALK_FRAMES, description="number of frames")
+    speed: float = Field(default=1.0, ge=0.0, le=3.0, description="forward speed, m/s")
+    cadence: float = Field(default=0.9, ge=0.0, le=3.0, description="gait cycles per second")
+    hip_amplitude: float = Field(default=0.45, ge=0.0, le=1.2,
+                                 description="thigh swing amplitude, radians")
+    knee_amplitude: float = Field(default=0.7, ge=0.0, le=2.0,
+                                  description="peak knee bend, radians")
+    arm_amplitude: float = Field(default=0.35, ge=0.0, le=1.5,
+                                 description="arm swing amplitude, radians")
+    twist: float = Field(default=0.08, ge=0.0, le=0.5,
+                         description="torso twist amplitude, radians")
+    turn_rate: float = Field(default=0.0, ge=-3.2, le=3.2,
+                             description="heading change, radians per second")
+    phase: float = Field(default=0.0, ge=-6.3, le=6.3,
+                         description="cycle phase at frame 0, radians")
+
+
 class MotionInput(Strict):
-    """Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence."""
+    """Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence, a walk."""
 
     arrays: MotionArrays | None = None
     bvh_upload_id: str | None = None
     sequence_id: str | None = None
+    walk: WalkInput | None = Field(
+        default=None, description="a procedural walk on the model's body, at fps")
     fps: float | None = Field(
         default=None, gt=0, le=1000,
         description="frame rate of inline arrays or a stored sequence (overrides theirs); for "
-        "a BVH clip the output rate it is resampled to (default: the model's)")
+        "a BVH clip the output rate it is resampled to, for a walk its rate (default: the "
+        "model's)")
 
 
 class SynthesisCreate(Strict):

@@ -34,11 +34,18 @@ def _motion_frames(session: Session, scope: Scope, settings: Settings,
                    request: SynthesisCreate) -> int | None:
     """Frames of the requested motion when known without parsing files (None otherwise)."""
     motion = request.motion
-    given = [motion.arrays is not None, motion.bvh_upload_id is not None,
-             motion.sequence_id is not None]
-    if sum(given) != 1:
-        raise InvalidRequest("motion needs exactly one of 'arrays', 'bvh_upload_id', "
-                             "'sequence_id'")
+    given = {"arrays": motion.arrays, "bvh_upload_id": motion.bvh_upload_id,
+             "sequence_id": motion.sequence_id, "walk": motion.walk}
+    named = [k for k, v in given.items() if v is not None]
+    if len(named) != 1:
+        raise InvalidRequest({
+            "message": "motion needs exactly one of 'arrays', 'bvh_upload_id', 'sequence_id', "
+                       f"'walk' (given: {', '.join(named) or 'none'})",
+            "field": f"motion.{named[1]}" if len(named) > 1 else "motion",
+            "value": named,
+        })
+    if motion.walk is not None:
+        return motion.walk.frames
     if motion.arrays is not None:
         if len(motion.arrays.pose) != len(motion.arrays.translation):
             raise InvalidRequest(
@@ -130,8 +137,8 @@ def _load_model(store: ModelStore, studio: str, name: str, number: int) -> Any:
     return model
 
 
-def _motion(session: Session, ctx: JobContext, motion: dict[str, Any], model_fps: float
-            ) -> tuple[Any, Any, float]:
+def _motion(session: Session, ctx: JobContext, motion: dict[str, Any], model_fps: float,
+            body_model: str) -> tuple[Any, Any, float]:
     import numpy as np
 
     scope = Scope(ctx.studio_id)
@@ -148,6 +155,16 @@ def _motion(session: Session, ctx: JobContext, motion: dict[str, Any], model_fps
         if seq.body.pose is None:
             raise InvalidRequest(f"sequence {row.name!r} has no body pose to reuse")
         return seq.body.pose, seq.body.translation, float(motion.get("fps") or seq.clothing.fps)
+    if motion.get("walk") is not None:
+        from clothlayer.body import load_body_model
+        from clothlayer.motion import WalkParameters, walk
+
+        options = dict(motion["walk"])
+        frames = int(options.pop("frames"))
+        fps = float(motion.get("fps") or model_fps)
+        pose, translation = walk(load_body_model(body_model).joint_names, frames, fps,
+                                 WalkParameters(**options))
+        return pose, translation, fps
     from clothlayer.errors import ClothlayerError
     from clothlayer.motion import read_bvh, resample_motion
 
@@ -181,7 +198,8 @@ def synthesize(ctx: JobContext) -> Recorder:
     ctx.progress("loading model", 0.1, force=True)
     model = _load_model(store, ctx.studio_id, ctx.params["model"], number)
     with ctx.reading() as session:
-        pose, translation, fps = _motion(session, ctx, request["motion"], model.fps)
+        pose, translation, fps = _motion(session, ctx, request["motion"], model.fps,
+                                         model.body_model)
     ctx.check()
     ctx.progress("synthesizing", 0.3)
     out = core_synthesize(model, pose=pose, translation=translation, shape=request["shape"],

@@ -186,6 +186,28 @@ def test_full_flow(fenv: ServiceEnv, data: dict[str, Any]) -> None:
                    json={"motion": {"sequence_id": seq_id}, "shape": {}})
         assert r.status_code == 200, r.text
 
+        # And by a procedural walk, as the CLI's --walk: the core's walk on the model's body
+        walk_options = {"speed": 1.2, "cadence": 1.1, "turn_rate": 0.2}
+        r = a.post("/v1/models/skirt/versions/1/synthesize", json={
+            "motion": {"walk": {"frames": 12, **walk_options}}, "shape": shape})
+        assert r.status_code == 200, r.text
+        assert r.json()["n_frames"] == 12
+        npz_walk = data["root"] / f"walk-result-{fenv.backend}.npz"
+        npz_walk.write_bytes(a.get(r.json()["downloads"]["npz"]).content)
+        from clothlayer.body import load_body_model
+        from clothlayer.motion import WalkParameters, walk
+
+        walk_pose, walk_translation = walk(load_body_model(model.body_model).joint_names, 12,
+                                           model.fps, WalkParameters(**walk_options))
+        direct_walk = synthesize(model, pose=walk_pose, translation=walk_translation,
+                                 shape=shape, parameters={}, fps=model.fps)
+        assert_allclose(formats.read_mesh_sequence(npz_walk).vertices,
+                        direct_walk.clothing.vertices, atol=1e-6)
+        r = a.post("/v1/models/skirt/versions/1/synthesize",
+                   json={"motion": {"walk": {}, "sequence_id": seq_id}})
+        assert r.status_code == 422, r.text
+        assert r.json()["detail"]["field"] == "motion.walk"
+
         # And by an uploaded BVH clip (the CMU walk, its first 60 frames), retargeted on Anny
         # and resampled to the model's frame rate.
         cmu = Path(__file__).resolve().parents[2].parent / "shared/data/motion/cmu"
