@@ -967,7 +967,7 @@ components:
             dressed person)'
           title: Body Upload Id
         clothing_upload_id:
-          description: 'a finished upload: OBJ/PLY zip or tar, NPZ, PC2'
+          description: 'a finished upload: OBJ/PLY zip or tar, NPZ, PC2, or a USD mesh cache'
           title: Clothing Upload Id
           type: string
         format:
@@ -977,6 +977,7 @@ components:
             - tar
             - npz
             - pc2
+            - usd
             type: string
           - type: 'null'
           description: 'clothing file format; default: from the upload''s filename'

@@ -151,13 +151,14 @@ class DatasetCreate(Strict):
 
 class SequenceCreate(Strict):
     name: str = Field(pattern=NAME_PATTERN)
-    clothing_upload_id: str = Field(description="a finished upload: OBJ/PLY zip or tar, NPZ, PC2")
+    clothing_upload_id: str = Field(
+        description="a finished upload: OBJ/PLY zip or tar, NPZ, PC2, or a USD mesh cache")
     body_upload_id: str | None = Field(
         default=None, description="a finished upload of the body (.npz, see "
         "docs/dataset-format.md); omit it for a raw capture: the body is then estimated under "
         "the clothing (the clothing must be the whole dressed person)")
     rest_mesh_upload_id: str | None = Field(default=None, description="rest mesh for PC2 caches")
-    format: Literal["zip", "tar", "npz", "pc2"] | None = Field(
+    format: Literal["zip", "tar", "npz", "pc2", "usd"] | None = Field(
         default=None, description="clothing file format; default: from the upload's filename"
     )
     fps: float | None = Field(default=None, gt=0, le=1000)

@@ -48,7 +48,8 @@ from app.services.jobs import JobContext, Recorder, handler
 from app.settings import Settings
 from models_store import sha256_file
 
-CLOTHING_SUFFIXES = {"zip": ".zip", "tar": ".tar", "npz": ".npz", "pc2": ".pc2"}
+# a .usd file may hold text or crate (usd-core tells them apart): every USD upload is stored so
+CLOTHING_SUFFIXES = {"zip": ".zip", "tar": ".tar", "npz": ".npz", "pc2": ".pc2", "usd": ".usd"}
 
 #: A body estimate whose mean share of body vertices > 5 mm outside the clothing exceeds this
 #: gets a warning in the job log (issue 4's bound).
@@ -236,9 +237,11 @@ def _clothing_name(spec: dict[str, Any], filename: str) -> str:
         for suffix in (".tar.gz", ".tgz", ".zip", ".tar", ".npz", ".pc2"):
             if lower.endswith(suffix):
                 return f"clothing{suffix}"
+        if lower.endswith((".usd", ".usdc", ".usda")):
+            return "clothing.usd"
         raise InvalidRequest(
             f"cannot tell the format of {filename or 'the clothing upload'!r}: give 'format' "
-            "or upload with a filename ending in .zip, .tar, .npz or .pc2"
+            "or upload with a filename ending in .zip, .tar, .npz, .pc2 or .usd/.usdc/.usda"
         )
     return f"clothing{CLOTHING_SUFFIXES[fmt]}"
 

@@ -7,7 +7,8 @@ member), frame, field and value. Everything read is converted to metres, Z-up.
 Public functions (see ``docs/core-contract.md`` and ``docs/dataset-format.md``):
 
 - :func:`read_mesh_sequence`, :func:`write_sequence`: clothing/mesh sequences (folder, zip,
-  tar of OBJ/PLY; NPZ; PC2; GLB; and USD ``.usdc``/``.usd`` out, :mod:`clothlayer.formats.usd`);
+  tar of OBJ/PLY; NPZ; PC2; GLB; USD ``.usd``/``.usdc`` (and ``.usda`` in),
+  :mod:`clothlayer.formats.usd`);
 - :func:`read_glb_sequence`: the GLB written by :func:`write_sequence`;
 - :func:`read_body`, :func:`write_body`: body ``.npz``;
 - :func:`read_sequence_npz`, :func:`write_sequence_npz`: one whole training sequence;

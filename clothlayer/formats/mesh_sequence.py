@@ -1,5 +1,4 @@
-"""Mesh sequences in and out: per-frame OBJ/PLY containers, NPZ, PC2, GLB (and USD out), by
-extension.
+"""Mesh sequences in and out: per-frame OBJ/PLY containers, NPZ, PC2, GLB and USD, by extension.
 
 Per-frame files (a folder, a zip or a tar of ``.obj`` or ``.ply``) are ordered by natural sort
 of their names. The first frame is parsed fully (faces, uvs); the others, for OBJ, by the
@@ -201,11 +200,16 @@ def read_mesh_bytes(data: bytes, name: str, *, fps: float | None = None,
     """Read a mesh sequence held in memory, by the extension of ``name``.
 
     ``.npz``, ``.pc2`` (with ``rest_mesh`` OBJ bytes), ``.glb``, ``.obj``/``.ply`` (one frame),
-    or a nested ``.zip``/tar of per-frame files (sharing ``budget``). No unit conversion.
+    a USD mesh cache (``.usd``/``.usdc``/``.usda``: its own metadata's units and axis only), or
+    a nested ``.zip``/tar of per-frame files (sharing ``budget``). No other unit conversion.
     """
     lower = name.lower()
     if lower.endswith(".npz"):
         return read_npz_meshes(data, name=name, fps=fps, budget=budget)[0]
+    if lower.endswith((".usd", ".usdc", ".usda")):
+        from clothlayer.formats.usd import read_usd_bytes  # imports pxr only when asked for
+
+        return read_usd_bytes(data, name, fps=fps)
     if lower.endswith(".glb"):
         seq = read_glb_sequence(data, name=name)
         return seq if fps is None else MeshSequence(seq.vertices, seq.faces, fps, seq.uvs,
@@ -250,7 +254,10 @@ def read_mesh_sequence(
     path : path
         A folder, ``.zip`` or tar (``.tar``, ``.tar.gz``, ``.tgz``...) of per-frame ``.obj`` or
         ``.ply`` files (natural sort: ``mesh_2`` before ``mesh_10``); an ``.npz``; a ``.pc2``
-        point cache; a ``.glb`` written by :func:`write_sequence`; or a single ``.obj``/``.ply``.
+        point cache; a ``.glb`` written by :func:`write_sequence`; a USD mesh cache
+        (``.usd``/``.usdc``/``.usda``: one mesh with time-sampled points, converted by its
+        ``metersPerUnit``/``upAxis`` when authored,
+        :func:`clothlayer.formats.usd.read_usd_sequence`); or a single ``.obj``/``.ply``.
     fps : float, optional
         Frames per second; default the file's (``.npz``, ``.glb``) or 30.
     units : {"m", "cm", "mm"}
@@ -301,6 +308,10 @@ def read_mesh_sequence(
         finally:
             container.close()
         return canonical(seq, units, up_axis)
+    if lower.endswith((".usd", ".usdc", ".usda")):
+        from clothlayer.formats.usd import read_usd_sequence  # imports pxr only when asked for
+
+        return canonical(read_usd_sequence(p, fps=fps, name=label), units, up_axis)
     rest: bytes | None = None
     if rest_mesh is not None and not lower.endswith(".pc2"):
         raise ValidationError("rest_mesh is only for .pc2 point caches", file=label,

@@ -1,4 +1,6 @@
-"""USD (``.usdc`` / ``.usd``, Pixar's binary crate) mesh caches, written with ``usd-core``.
+"""USD mesh caches with ``usd-core``: written as ``.usdc`` / ``.usd`` (Pixar's binary crate)
+by :func:`write_usd`, read from ``.usd`` / ``.usdc`` / ``.usda`` uploads by
+:func:`read_usd_sequence` (one mesh with time-sampled points; only the file's own layer).
 
 Layout written by :func:`write_usd`:
 
@@ -37,9 +39,16 @@ from typing import Any
 import numpy as np
 
 from clothlayer.constants import UNIT_SCALE
-from clothlayer.errors import ValidationError
+from clothlayer.errors import FormatError, ValidationError
 from clothlayer.formats.archive import PathLike
-from clothlayer.sequence import MeshSequence, Units, UpAxis, from_canonical_frame
+from clothlayer.sequence import (
+    MeshSequence,
+    Units,
+    UpAxis,
+    from_canonical_frame,
+    to_canonical_frame,
+)
+from clothlayer.typed import FloatArray
 
 USD_SUFFIXES = (".usdc", ".usd")
 #: The one prim written above the meshes (the stage's default prim).
@@ -194,3 +203,214 @@ def write_usd(path: PathLike, clothing: MeshSequence, body: MeshSequence | None 
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+# ------------------------------------------------------------------------------- reading
+
+#: Suffixes :func:`read_usd_sequence` accepts (``.usd`` may hold text or crate).
+USD_READ_SUFFIXES = (".usd", ".usdc", ".usda")
+
+
+def _fan(counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fan triangulation of polygons given by their corner counts.
+
+    Parameters
+    ----------
+    counts : (P,) int
+        Corners of each polygon (all >= 3).
+
+    Returns
+    -------
+    corners : (F, 3) int
+        Per triangle the indices of its three corners into the flat corner list
+        (``faceVertexIndices``): ``(0, j, j + 1)`` of each polygon for ``j = 1 .. k - 2``.
+    polygon : (F,) int
+        The polygon each triangle comes from.
+    """
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    n_tri = counts - 2
+    polygon = np.repeat(np.arange(len(counts)), n_tri)
+    j = np.arange(int(n_tri.sum())) - np.repeat(np.cumsum(n_tri) - n_tri, n_tri) + 1
+    first = starts[polygon]
+    return np.stack([first, first + j, first + j + 1], axis=1), polygon
+
+
+def _pxr_reason(exc: Exception, path: str, label: str) -> str:
+    """The message of a pxr error without its C++ location, the server's path as ``label``."""
+    text = str(exc)
+    reasons = [line.split(" : ", 1)[1].strip().strip("'") for line in text.splitlines()
+               if " : " in line]
+    reason = "; ".join(reasons) or text.strip() or type(exc).__name__
+    return reason.replace(path, label)[:300]
+
+
+def _time_sampled_meshes(layer: Any) -> list[Any]:
+    """Paths of ``Mesh`` prim specs whose ``points`` have time samples, in layer order."""
+    _, _, Sdf, _, _ = _pxr()
+    found: list[Any] = []
+
+    def visit(path: Any) -> None:  # called per spec path (prims, properties): no vertex work
+        if path.IsPrimPath():
+            spec = layer.GetPrimAtPath(path)
+            if spec is not None and spec.typeName == "Mesh" and layer.GetNumTimeSamplesForPath(
+                    path.AppendProperty("points")) > 0:
+                found.append(path)
+
+    layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+    return sorted(found, key=lambda p: (p.pathElementCount, str(p)))
+
+
+def _default(layer: Any, prim: Any, name: str) -> Any:
+    spec = layer.GetAttributeAtPath(prim.AppendProperty(name))
+    if spec is None or not spec.HasDefaultValue():
+        return None
+    return spec.default
+
+
+def read_usd_bytes(data: bytes, name: str, *, fps: float | None = None) -> MeshSequence:
+    """:func:`read_usd_sequence` of a file held in memory (an archive member); ``name`` labels
+    errors. USD reads from a path: the bytes go through a temporary ``.usd`` file, whose
+    suffix lets usd-core tell text from crate by the content."""
+    fd, tmp = tempfile.mkstemp(prefix=".clothlayer-", suffix=".usd")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        return read_usd_sequence(tmp, fps=fps, name=name)
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+def read_usd_sequence(path: PathLike, *, fps: float | None = None, mesh: str | None = None,
+                      name: str | None = None) -> MeshSequence:
+    """Read a USD mesh cache: one ``UsdGeomMesh`` whose ``points`` are time-sampled.
+
+    The file's own layer is read (``Sdf``), never composed: sublayers, references and payloads
+    are not followed, so an upload cannot make the server open other files. Points are taken
+    as stored on the mesh (prim transforms are not applied), converted to metres, Z-up by the
+    layer's ``metersPerUnit`` and ``upAxis`` when it authors them (left as they are when it
+    does not: the caller's units rule decides, as for an OBJ).
+
+    Parameters
+    ----------
+    path : path
+        ``.usd``, ``.usdc`` or ``.usda``.
+    fps : float, optional
+        Frames per second; default the layer's ``timeCodesPerSecond`` over the step between
+        time samples.
+    mesh : str, optional
+        Prim path of the mesh to read; default a mesh named ``clothing`` (what
+        :func:`write_usd` writes), else the first time-sampled mesh (shallowest, then by path).
+    name : str, optional
+        For error messages (default ``path``).
+
+    Returns
+    -------
+    MeshSequence
+        ``vertices (T, n, 3)`` (one frame per time sample, in time order), ``faces (F, 3)``
+        fan-triangulated from ``faceVertexCounts``/``faceVertexIndices`` (wound
+        counter-clockwise: a ``leftHanded`` mesh is flipped), ``uvs``/``face_uvs`` from
+        ``primvars:st`` when it is ``vertex`` or ``faceVarying``.
+
+    Raises
+    ------
+    FormatError
+        Not a USD file, or a corrupt one.
+    ValidationError
+        No time-sampled mesh (``field="points"``), no topology, a frame with another point
+        count (named), time samples at uneven steps, bad indices.
+    """
+    _, _, Sdf, _, _ = _pxr()
+    label = name or str(path)
+    try:
+        layer = Sdf.Layer.OpenAsAnonymous(str(path))  # a fresh copy: no stale registry entry
+    except Exception as exc:  # pxr raises Tf.ErrorException (a RuntimeError) on bad files
+        raise FormatError(f"not a readable USD file ({_pxr_reason(exc, str(path), label)})",
+                          file=label) from exc
+    if layer is None:
+        raise FormatError("not a readable USD file", file=label)
+    meshes = _time_sampled_meshes(layer)
+    if mesh is not None:
+        chosen = [p for p in meshes if str(p) == mesh]
+        if not chosen:
+            raise ValidationError("no time-sampled mesh at that prim path", file=label,
+                                  field="mesh", value=mesh)
+        prim = chosen[0]
+    elif meshes:
+        named = [p for p in meshes if p.name == "clothing"]
+        prim = (named or meshes)[0]
+    else:
+        raise ValidationError(
+            "the USD file has no time-sampled mesh (a Mesh prim whose points have time "
+            "samples; references, payloads and sublayers are not followed)", file=label,
+            field="points")
+    points_path = prim.AppendProperty("points")
+    times = np.asarray(layer.ListTimeSamplesForPath(points_path), dtype=np.float64)
+    frames = [np.asarray(layer.QueryTimeSample(points_path, float(t)), dtype=np.float64)
+              for t in times]  # one C copy per time sample
+    counts_seen = np.array([f.shape[0] if f.ndim == 2 else -1 for f in frames])
+    bad = np.flatnonzero(counts_seen != counts_seen[0])
+    if counts_seen[0] <= 0 or len(bad):
+        k = int(bad[0]) if len(bad) else 0
+        raise ValidationError(f"time sample {times[k]:g} has {counts_seen[k]} points, the "
+                              f"first {counts_seen[0]}: the topology must not change",
+                              file=label, frame=k, field="points", value=int(counts_seen[k]))
+    vertices: FloatArray = np.stack(frames)
+    counts = _default(layer, prim, "faceVertexCounts")
+    indices = _default(layer, prim, "faceVertexIndices")
+    if counts is None or indices is None:
+        raise ValidationError("the mesh has no faceVertexCounts/faceVertexIndices (or they "
+                              "are time-sampled)", file=label, field="faceVertexCounts",
+                              value=str(prim))
+    counts = np.asarray(counts, dtype=np.int64)
+    indices = np.asarray(indices, dtype=np.int64)
+    if len(counts) == 0 or counts.min() < 3 or counts.sum() != len(indices):
+        raise ValidationError("faceVertexCounts must be >= 3 each and sum to the number of "
+                              "faceVertexIndices", file=label, field="faceVertexCounts",
+                              value=[int(counts.sum()), len(indices)])
+    corners, _ = _fan(counts)
+    if _default(layer, prim, "orientation") == "leftHanded":
+        corners = corners[:, [0, 2, 1]]
+    faces = indices[corners]
+    uvs, face_uvs = _read_st(layer, prim, corners, indices, vertices.shape[1])
+    step = float(np.diff(times).min()) if len(times) > 1 else 1.0
+    if len(times) > 1 and not np.allclose(np.diff(times), step, rtol=1e-6, atol=1e-9):
+        raise ValidationError("time samples are not evenly spaced", file=label,
+                              field="points", value=times[:8].tolist())
+    rate = fps if fps is not None else float(layer.timeCodesPerSecond) / step
+    root = layer.pseudoRoot
+    if root.HasInfo("metersPerUnit"):
+        vertices = vertices * float(root.GetInfo("metersPerUnit"))
+    if root.HasInfo("upAxis") and str(root.GetInfo("upAxis")).upper() == "Y":
+        vertices = to_canonical_frame(vertices, "m", "y")
+    return MeshSequence(vertices, faces, fps=rate, uvs=uvs, face_uvs=face_uvs, source=label)
+
+
+def _read_st(layer: Any, prim: Any, corners: np.ndarray, indices: np.ndarray, n_vertices: int
+             ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``primvars:st`` as ``uvs (n_uv, 2)`` and ``face_uvs (F, 3)``, or ``(None, None)``."""
+    spec = layer.GetAttributeAtPath(prim.AppendProperty("primvars:st"))
+    if spec is None or not spec.HasDefaultValue():
+        return None, None
+    values = np.asarray(spec.default, dtype=np.float64)
+    if values.ndim != 2 or values.shape[1] != 2 or len(values) == 0:
+        return None, None
+    interpolation = spec.GetInfo("interpolation") if spec.HasInfo("interpolation") else ""
+    uv_index = _default(layer, prim, "primvars:st:indices")
+    if interpolation == "faceVarying":
+        per_corner = (np.asarray(uv_index, dtype=np.int64) if uv_index is not None
+                      else np.arange(len(indices)))
+        if len(per_corner) != len(indices):
+            return None, None
+        face_uvs = per_corner[corners]
+    elif interpolation == "vertex":
+        per_vertex = (np.asarray(uv_index, dtype=np.int64) if uv_index is not None
+                      else np.arange(n_vertices))
+        if len(per_vertex) != n_vertices:
+            return None, None
+        face_uvs = per_vertex[indices[corners]]
+    else:  # constant or uniform uvs carry no texture layout
+        return None, None
+    if face_uvs.min() < 0 or face_uvs.max() >= len(values):
+        return None, None
+    return values, face_uvs

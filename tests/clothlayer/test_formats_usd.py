@@ -194,3 +194,134 @@ def test_from_canonical_frame_inverts_to_canonical_frame(units: str, up_axis: st
                     rtol=1e-12, atol=1e-12)
     # a rotation, not a mirror: handedness (the sign of the triple product) is kept
     assert np.linalg.det(from_canonical_frame(np.eye(3), "m", up_axis)) == pytest.approx(1.0)
+
+
+# --- reading: a USD mesh cache as an upload -------------------------------------------------
+
+QUADS_USDA = """#usda 1.0
+(
+    metersPerUnit = 0.01
+    upAxis = "Y"
+    timeCodesPerSecond = 24
+    startTimeCode = 1001
+    endTimeCode = 1003
+)
+
+def Xform "cache"
+{
+    def Mesh "cloth"
+    {
+        int[] faceVertexCounts = [4, 3]
+        int[] faceVertexIndices = [0, 1, 2, 3, 1, 4, 2]
+        uniform token orientation = "leftHanded"
+        point3f[] points.timeSamples = {
+            1001: [(0, 0, 0), (100, 0, 0), (100, 100, 0), (0, 100, 0), (200, 50, 0)],
+            1002: [(0, 0, 10), (100, 0, 10), (100, 100, 10), (0, 100, 10), (200, 50, 10)],
+            1003: [(0, 0, 20), (100, 0, 20), (100, 100, 20), (0, 100, 20), (200, 50, 20)],
+        }
+        texCoord2f[] primvars:st = [(0, 0), (1, 0), (1, 1), (0, 1), (0.5, 0.5)] (
+            interpolation = "faceVarying"
+        )
+        int[] primvars:st:indices = [0, 1, 2, 3, 4, 4, 4]
+    }
+}
+"""
+
+
+def test_written_usd_reads_back_as_the_sequence(tmp_path: Path) -> None:
+    from clothlayer.formats import read_mesh_sequence
+
+    clothing = _tube(5, 25.0)
+    body = _body(clothing)
+    for options, name in (({}, "m_y.usdc"), ({"units": "cm", "up_axis": "z"}, "cm_z.usd")):
+        write_usd(tmp_path / name, clothing, body, **options)  # type: ignore[arg-type]
+        back = read_mesh_sequence(tmp_path / name)
+        assert_allclose(back.vertices, clothing.vertices, atol=ATOL_M)  # the clothing, not body
+        assert_array_equal(back.faces, clothing.faces)
+        assert back.fps == pytest.approx(25.0)
+        assert back.uvs is not None and back.face_uvs is not None
+        assert clothing.uvs is not None and clothing.face_uvs is not None
+        assert_allclose(back.uvs[back.face_uvs], clothing.uvs[clothing.face_uvs], atol=1e-7)
+    from clothlayer.formats.usd import read_usd_sequence
+
+    only_body = read_usd_sequence(tmp_path / "m_y.usdc", mesh="/sequence/body")
+    assert_allclose(only_body.vertices, body.vertices, atol=ATOL_M)
+
+
+def test_a_dcc_cache_with_quads_cm_y_up_and_frame_numbers(tmp_path: Path) -> None:
+    from clothlayer.formats import read_mesh_sequence
+
+    (tmp_path / "cloth.usda").write_text(QUADS_USDA)
+    seq = read_mesh_sequence(tmp_path / "cloth.usda")
+    assert seq.n_frames == 3 and seq.fps == 24.0  # time codes 1001-1003, one per frame
+    # the quad fans into two triangles; left-handed winding flipped to counter-clockwise
+    assert_array_equal(seq.faces, [[0, 2, 1], [0, 3, 2], [1, 2, 4]])
+    # centimetres Y-up -> metres Z-up: file (x, y, z) is (x, -z, y) in the library
+    assert_allclose(seq.vertices[2, 2], [1.0, -0.2, 1.0], atol=1e-9)
+    assert seq.uvs is not None and seq.face_uvs is not None
+    assert_array_equal(seq.face_uvs, [[0, 2, 1], [0, 3, 2], [4, 4, 4]])
+    # an explicit fps wins over the layer's
+    assert read_mesh_sequence(tmp_path / "cloth.usda", fps=48.0).fps == 48.0
+
+
+@pytest.mark.parametrize("text, field, frame", [
+    # a static mesh: no time samples
+    ("def Mesh \"m\" {\n int[] faceVertexCounts = [3]\n int[] faceVertexIndices = [0, 1, 2]\n"
+     " point3f[] points = [(0, 0, 0), (1, 0, 0), (0, 1, 0)]\n}\n", "points", None),
+    # the mesh behind a reference is not followed (the server opens no other file)
+    ("def Xform \"m\" (\n prepend references = @/etc/other.usda@\n)\n{\n}\n", "points", None),
+    # a frame with another point count
+    ("def Mesh \"m\" {\n int[] faceVertexCounts = [3]\n int[] faceVertexIndices = [0, 1, 2]\n"
+     " point3f[] points.timeSamples = {\n  0: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],\n"
+     "  1: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],\n  2: [(0, 0, 0), (1, 0, 0)],\n }\n}\n",
+     "points", 2),
+    # time samples at uneven steps
+    ("def Mesh \"m\" {\n int[] faceVertexCounts = [3]\n int[] faceVertexIndices = [0, 1, 2]\n"
+     " point3f[] points.timeSamples = {\n  0: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],\n"
+     "  1: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],\n  5: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],\n }\n}\n",
+     "points", None),
+    # no topology
+    ("def Mesh \"m\" {\n point3f[] points.timeSamples = {\n  0: [(0, 0, 0), (1, 0, 0), (0, 1, 0)],"
+     "\n }\n}\n", "faceVertexCounts", None),
+])
+def test_usd_without_a_usable_time_sampled_mesh_is_refused(tmp_path: Path, text: str,
+                                                             field: str, frame: int | None
+                                                             ) -> None:
+    from clothlayer.formats import read_mesh_sequence
+
+    (tmp_path / "bad.usda").write_text("#usda 1.0\n\n" + text)
+    with pytest.raises(ValidationError) as err:
+        read_mesh_sequence(tmp_path / "bad.usda")
+    assert err.value.field == field and err.value.frame == frame
+    assert err.value.file == str(tmp_path / "bad.usda")
+
+
+def test_corrupt_usd_is_a_format_error(tmp_path: Path) -> None:
+    from clothlayer.errors import FormatError
+    from clothlayer.formats import read_mesh_sequence
+
+    seq = _tube(3, 30.0)
+    write_usd(tmp_path / "ok.usdc", seq)
+    data = (tmp_path / "ok.usdc").read_bytes()
+    for name, content in (("garbage.usdc", b"not usd at all" * 20),
+                          ("cut.usdc", data[: len(data) // 2]), ("text.usd", b"#usda 1.0\n(((")):
+        (tmp_path / name).write_bytes(content)
+        with pytest.raises(FormatError) as err:
+            read_mesh_sequence(tmp_path / name)
+        assert err.value.file == str(tmp_path / name)
+
+
+def test_usd_member_of_an_archive_reads_from_bytes(tmp_path: Path) -> None:
+    from clothlayer.formats.mesh_sequence import read_mesh_bytes
+
+    seq = _tube(4, 30.0)
+    write_usd(tmp_path / "s.usdc", seq)
+    for name, data in (("take/s.usdc", (tmp_path / "s.usdc").read_bytes()),
+                       ("take/q.usda", QUADS_USDA.encode())):
+        back = read_mesh_bytes(data, name)
+        assert back.source == name and back.n_frames in (3, 4)
+    assert_allclose(read_mesh_bytes((tmp_path / "s.usdc").read_bytes(), "s.usdc").vertices,
+                    seq.vertices, atol=ATOL_M)
+    with pytest.raises(ValidationError) as err:
+        read_mesh_bytes(b"#usda 1.0\n", "bundle.zip/empty.usda")
+    assert err.value.file == "bundle.zip/empty.usda" and err.value.field == "points"
