@@ -325,3 +325,18 @@ def test_usd_member_of_an_archive_reads_from_bytes(tmp_path: Path) -> None:
     with pytest.raises(ValidationError) as err:
         read_mesh_bytes(b"#usda 1.0\n", "bundle.zip/empty.usda")
     assert err.value.file == "bundle.zip/empty.usda" and err.value.field == "points"
+
+
+def test_usd_cores_validators_find_nothing(tmp_path: Path) -> None:
+    """Every validator usd-core ships (stage metadata, encapsulation, attribute types,
+    composition...) passes the written file: what usdchecker would say."""
+    from pxr import UsdValidation
+
+    clothing = _tube(5, 30.0)
+    write_usd(tmp_path / "s.usdc", clothing, _body(clothing))
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    assert any(v.GetMetadata().name == "usdGeomValidators:StageMetadataChecker"
+               for v in validators)
+    stage = Usd.Stage.Open(str(tmp_path / "s.usdc"))
+    errors = UsdValidation.ValidationContext(validators).Validate(stage)
+    assert [(e.GetName(), e.GetMessage()) for e in errors] == []
