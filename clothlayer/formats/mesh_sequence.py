@@ -209,7 +209,9 @@ def read_mesh_bytes(data: bytes, name: str, *, fps: float | None = None,
     if lower.endswith((".usd", ".usdc", ".usda")):
         from clothlayer.formats.usd import read_usd_bytes  # imports pxr only when asked for
 
-        return read_usd_bytes(data, name, fps=fps)
+        return read_usd_bytes(data, name, fps=fps,
+                              max_total_bytes=budget.max_total_bytes - budget.used
+                              if budget is not None else DEFAULT_MAX_TOTAL_BYTES)
     if lower.endswith(".glb"):
         seq = read_glb_sequence(data, name=name)
         return seq if fps is None else MeshSequence(seq.vertices, seq.faces, fps, seq.uvs,
@@ -311,7 +313,8 @@ def read_mesh_sequence(
     if lower.endswith((".usd", ".usdc", ".usda")):
         from clothlayer.formats.usd import read_usd_sequence  # imports pxr only when asked for
 
-        return canonical(read_usd_sequence(p, fps=fps, name=label), units, up_axis)
+        return canonical(read_usd_sequence(p, fps=fps, name=label,
+                                           max_total_bytes=max_total_bytes), units, up_axis)
     rest: bytes | None = None
     if rest_mesh is not None and not lower.endswith(".pc2"):
         raise ValidationError("rest_mesh is only for .pc2 point caches", file=label,

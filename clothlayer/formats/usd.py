@@ -40,7 +40,7 @@ import numpy as np
 
 from clothlayer.constants import UNIT_SCALE
 from clothlayer.errors import FormatError, ValidationError
-from clothlayer.formats.archive import PathLike
+from clothlayer.formats.archive import DEFAULT_MAX_TOTAL_BYTES, PathLike
 from clothlayer.sequence import (
     MeshSequence,
     Units,
@@ -267,7 +267,8 @@ def _default(layer: Any, prim: Any, name: str) -> Any:
     return spec.default
 
 
-def read_usd_bytes(data: bytes, name: str, *, fps: float | None = None) -> MeshSequence:
+def read_usd_bytes(data: bytes, name: str, *, fps: float | None = None,
+                   max_total_bytes: int = DEFAULT_MAX_TOTAL_BYTES) -> MeshSequence:
     """:func:`read_usd_sequence` of a file held in memory (an archive member); ``name`` labels
     errors. USD reads from a path: the bytes go through a temporary ``.usd`` file, whose
     suffix lets usd-core tell text from crate by the content."""
@@ -275,14 +276,15 @@ def read_usd_bytes(data: bytes, name: str, *, fps: float | None = None) -> MeshS
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
-        return read_usd_sequence(tmp, fps=fps, name=name)
+        return read_usd_sequence(tmp, fps=fps, name=name, max_total_bytes=max_total_bytes)
     finally:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
 
 
 def read_usd_sequence(path: PathLike, *, fps: float | None = None, mesh: str | None = None,
-                      name: str | None = None) -> MeshSequence:
+                      name: str | None = None,
+                      max_total_bytes: int = DEFAULT_MAX_TOTAL_BYTES) -> MeshSequence:
     """Read a USD mesh cache: one ``UsdGeomMesh`` whose ``points`` are time-sampled.
 
     The file's own layer is read (``Sdf``), never composed: sublayers, references and payloads
@@ -303,6 +305,10 @@ def read_usd_sequence(path: PathLike, *, fps: float | None = None, mesh: str | N
         :func:`write_usd` writes), else the first time-sampled mesh (shallowest, then by path).
     name : str, optional
         For error messages (default ``path``).
+    max_total_bytes : int
+        Cap on the points read (float64, all frames): crate files compress their arrays, so a
+        small upload could otherwise unpack to more than the machine's memory (the archives'
+        zip-bomb cap, by default).
 
     Returns
     -------
@@ -346,8 +352,15 @@ def read_usd_sequence(path: PathLike, *, fps: float | None = None, mesh: str | N
             field="points")
     points_path = prim.AppendProperty("points")
     times = np.asarray(layer.ListTimeSamplesForPath(points_path), dtype=np.float64)
-    frames = [np.asarray(layer.QueryTimeSample(points_path, float(t)), dtype=np.float64)
-              for t in times]  # one C copy per time sample
+    first = np.asarray(layer.QueryTimeSample(points_path, float(times[0])), dtype=np.float64)
+    if first.nbytes * len(times) > max_total_bytes:
+        raise FormatError(
+            f"{len(times)} time samples of {len(first)} points unpack to "
+            f"{first.nbytes * len(times)} bytes, over the limit of {max_total_bytes} (raise "
+            "max_total_bytes if the data is genuine)", file=label, field="max_total_bytes",
+            value=first.nbytes * len(times))
+    frames = [first] + [np.asarray(layer.QueryTimeSample(points_path, float(t)),
+                                   dtype=np.float64) for t in times[1:]]  # a C copy per sample
     counts_seen = np.array([f.shape[0] if f.ndim == 2 else -1 for f in frames])
     bad = np.flatnonzero(counts_seen != counts_seen[0])
     if counts_seen[0] <= 0 or len(bad):

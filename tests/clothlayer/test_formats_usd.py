@@ -340,3 +340,15 @@ def test_usd_cores_validators_find_nothing(tmp_path: Path) -> None:
     stage = Usd.Stage.Open(str(tmp_path / "s.usdc"))
     errors = UsdValidation.ValidationContext(validators).Validate(stage)
     assert [(e.GetName(), e.GetMessage()) for e in errors] == []
+
+
+def test_points_beyond_the_byte_limit_are_refused_before_reading_them(tmp_path: Path) -> None:
+    from clothlayer.errors import FormatError
+    from clothlayer.formats import read_mesh_sequence
+
+    seq = _tube(10, 30.0)  # 128 points x 10 samples x 24 bytes = 30720 bytes as float64
+    write_usd(tmp_path / "s.usdc", seq)
+    assert read_mesh_sequence(tmp_path / "s.usdc", max_total_bytes=30720).n_frames == 10
+    with pytest.raises(FormatError) as err:
+        read_mesh_sequence(tmp_path / "s.usdc", max_total_bytes=30719)
+    assert err.value.field == "max_total_bytes"
