@@ -205,17 +205,19 @@ class Client:
             return
         from tqdm import tqdm
 
-        bar = tqdm(desc=f"upload {path.name}", unit="B", unit_scale=True, file=sys.stderr,
-                   leave=True)
+        bars: list[Any] = []  # made at the first report, when the size (a folder's zip's) is known
 
         def update(offset: int, total: int) -> None:
-            bar.total = total
-            bar.update(offset - bar.n)
+            if not bars:
+                bars.append(tqdm(desc=f"upload {path.name}", total=total, initial=offset,
+                                 unit="B", unit_scale=True, file=sys.stderr, leave=True))
+            bars[0].update(offset - bars[0].n)
 
         try:
             yield update
         finally:
-            bar.close()
+            for bar in bars:
+                bar.close()
 
     def get_upload(self, upload_id: str) -> dict[str, Any]:
         """The upload's state as JSON (``offset``, ``length``, ``state``, ``filename``)."""
@@ -337,12 +339,14 @@ class Client:
             return
         from tqdm import tqdm
 
-        bar = tqdm(total=1000, file=sys.stderr, leave=True,
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix} [{elapsed}]")
+        bar = tqdm(total=1000, file=sys.stderr, leave=True, desc="job",
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}]")
 
         def update(job: dict[str, Any]) -> None:
-            bar.set_description_str(f"{job['kind']} {job['id'][:8]}", refresh=False)
-            bar.set_postfix_str(f"{job['state']}: {job['stage']}", refresh=False)
+            stage = job["state"] if job["stage"] == job["state"] else \
+                f"{job['state']}, {job['stage']}"
+            bar.set_description_str(f"{job['kind']} job {job['id'][:8]} ({stage})",
+                                    refresh=False)
             bar.update(max(0, int(float(job["progress"] or 0) * 1000) - bar.n))
             bar.refresh()
 

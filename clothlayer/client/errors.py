@@ -125,16 +125,15 @@ class JobFailedError(JobError):
 
     def __init__(self, job: dict[str, Any]) -> None:
         super().__init__(job, "")
-        self.args = (f"{job.get('kind', 'job')} job {self.job_id} failed at stage "
-                     f"{job.get('stage') or '?'!r}: {self.error}: {describe_detail(self.detail)}",)
+        self.args = (f"{job.get('kind', 'job')} job {self.job_id} failed: {self.error}: "
+                     f"{describe_detail(self.detail)}",)
 
 
 class JobCancelledError(JobError):
     """The job ended ``cancelled``."""
 
     def __init__(self, job: dict[str, Any]) -> None:
-        super().__init__(job, f"{job.get('kind', 'job')} job {job.get('id')} was cancelled at "
-                              f"stage {job.get('stage') or '?'!r}")
+        super().__init__(job, f"{job.get('kind', 'job')} job {job.get('id')} was cancelled")
 
 
 class JobTimeoutError(JobError, TimeoutError):
