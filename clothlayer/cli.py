@@ -1,4 +1,5 @@
-"""The ``clothlayer`` command line: demo, train, synthesize, evaluate (and the service).
+"""The ``clothlayer`` command line: demo, train, synthesize, evaluate (and the service, and
+``remote``: a server's API, clothlayer/cli_remote.py).
 
 Every long step shows a progress bar (tqdm, on stderr); results go to files or, for
 ``evaluate``, JSON on stdout. Errors of the library are printed as one line naming the file,
@@ -352,6 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
     from clothlayer.cli_simulate import add_simulate_command
 
     add_simulate_command(sub)
+    from clothlayer.cli_remote import add_remote_commands
+
+    add_remote_commands(sub)
     try:
         from clothlayer.cli_serve import add_service_commands
     except ImportError:  # the service is optional for the library
