@@ -16,6 +16,7 @@ sequence, a folder with ``dataset.json`` a bundle).
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import hashlib
 import json
@@ -26,6 +27,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import urljoin
 
 import httpx
 
@@ -197,15 +199,81 @@ def upload_source(path: Path) -> Iterator[tuple[Path, str]]:
         raise ClothlayerClientError(f"nothing to upload at {path}: no such file or folder")
 
 
-def _uploader_class() -> Any:
+def _uploader_class(http: httpx.Client) -> Any:
+    """tuspy's uploader, sending its chunks with sha256 checksums and a timeout.
+
+    tuspy sends every request with ``requests`` and no timeout, so a connection that stalls
+    (a peer gone without a reset) would block an upload for ever; its chunk request is
+    replaced by one with ``http``'s timeout, and its ``HEAD`` goes through ``http``. The PATCH
+    loop, the checksums and the retries (re-asking the offset) stay tuspy's.
+    """
+    import requests
+    from tusclient.exceptions import TusCommunicationError, TusUploadFailed
+    from tusclient.request import TusRequest
     from tusclient.uploader import Uploader
 
-    class Sha256Uploader(Uploader):  # type: ignore[misc]
-        """tuspy's uploader with sha256 chunk checksums (the API's own; sha1 by default)."""
+    timeout = http.timeout.read
 
-        CHECKSUM_ALGORITHM_PAIR = ("sha256", hashlib.sha256)
+    class TimedRequest(TusRequest):  # type: ignore[misc]
+        def perform(self) -> None:
+            try:
+                chunk = self.file.read(self._content_length)
+                self.add_checksum(chunk)
+                resp = requests.patch(self._url, data=chunk, headers=self._request_headers,
+                                      verify=self.verify_tls_cert, cert=self.client_cert,
+                                      timeout=timeout)
+                self.status_code = resp.status_code
+                self.response_content = resp.content
+                self.response_headers = {k.lower(): v for k, v in resp.headers.items()}
+            except requests.exceptions.RequestException as error:
+                raise TusUploadFailed(error) from error
 
-    return Sha256Uploader
+    class ClientUploader(Uploader):  # type: ignore[misc]
+        CHECKSUM_ALGORITHM_PAIR = ("sha256", hashlib.sha256)  # the API's own; tuspy: sha1
+
+        def get_offset(self) -> int:
+            url = str(self.url)
+            try:
+                response = http.head(url, headers={"Tus-Resumable": TUS_VERSION})
+            except httpx.HTTPError as exc:
+                raise TusCommunicationError(exc) from exc
+            offset = response.headers.get("upload-offset")
+            if response.status_code >= 400 or offset is None:
+                raise TusCommunicationError(f"HEAD {url}", response.status_code,
+                                            response.content)
+            return int(offset)
+
+        def _do_request(self) -> None:
+            request = TimedRequest(self)
+            self.request = request  # type: ignore[assignment]
+            try:
+                request.perform()
+                if not 200 <= int(request.status_code or 0) < 300:
+                    raise TusUploadFailed("", request.status_code, request.response_content)
+            except TusUploadFailed as error:
+                self._retry_or_cry(error)
+
+    return ClientUploader
+
+
+def _create(http: httpx.Client, endpoint: str, size: int, name: str) -> str:
+    """A new upload (tus creation); returns its absolute URL."""
+    meta = f"filename {base64.b64encode(name.encode()).decode('ascii')}"
+    try:
+        response = http.post(endpoint, headers={"Tus-Resumable": TUS_VERSION,
+                                                "Upload-Length": str(size),
+                                                "Upload-Metadata": meta})
+    except httpx.HTTPError as exc:
+        raise ClothlayerConnectionError(f"POST {endpoint} (creating the upload of {name}): "
+                                        f"{exc}") from exc
+    if response.status_code >= 400:
+        raise api_error(response.status_code, response.content, method="POST", url=endpoint)
+    location = response.headers.get("location")
+    if response.status_code != 201 or not location:
+        raise ClothlayerConnectionError(
+            f"POST {endpoint} answered {response.status_code} without a Location: not a tus "
+            "server (is the URL the clothlayer API's?)")
+    return urljoin(endpoint, location)
 
 
 def tus_upload(http: httpx.Client, endpoint: str, api_key: str, path: Path, *,
@@ -218,11 +286,11 @@ def tus_upload(http: httpx.Client, endpoint: str, api_key: str, path: Path, *,
     Parameters
     ----------
     http : httpx.Client
-        Authenticated client of the server, for ``HEAD`` (the resume check).
+        Authenticated client of the server, for the creation, ``HEAD`` and the timeout.
     endpoint : str
         Absolute URL of the tus creation endpoint (``<server>/v1/uploads``).
     api_key : str
-        The bearer key (tuspy sends its own requests).
+        The bearer key (tuspy sends the chunks with its own requests).
     path : Path
         A file, or a folder (sent as ``<name>.zip``).
     filename : str, optional
@@ -233,8 +301,8 @@ def tus_upload(http: httpx.Client, endpoint: str, api_key: str, path: Path, *,
     state : UploadState, optional
         Where the upload URL is kept until the upload completes; None: no resuming.
     on_chunk : callable, optional
-        ``on_chunk(offset, total)`` after each chunk (and once at the start, with the offset
-        resumed from); an exception it raises interrupts the upload, which stays resumable.
+        ``on_chunk(offset, total)`` once at the start (with the offset resumed from) and after
+        each chunk; an exception it raises interrupts the upload, which stays resumable.
     retries : int
         Times tuspy retries a chunk that failed (it asks the server's offset first).
 
@@ -248,7 +316,7 @@ def tus_upload(http: httpx.Client, endpoint: str, api_key: str, path: Path, *,
     from tusclient.exceptions import TusCommunicationError
 
     server = str(http.base_url)
-    with upload_source(path) as (source, default_name):
+    with upload_source(path) as (source, default_name), open(source, "rb") as stream:
         name = filename or default_name
         size = source.stat().st_size
         key = state_key(server, api_key, file_sha256(source), size, name)
@@ -261,18 +329,17 @@ def tus_upload(http: httpx.Client, endpoint: str, api_key: str, path: Path, *,
             if state is not None:
                 state.remove(key)
             return UploadResult(_upload_id(url), name, size, size)
+        if url is None:
+            url = _create(http, endpoint, size, name)
+            if state is not None:
+                state.set(key, url, filename=name, size=size, source=str(Path(path).resolve()))
         tus = TusClient(endpoint, headers={"Authorization": f"Bearer {api_key}"})
         try:
-            uploader = _uploader_class()(
-                file_path=str(source), client=tus, url=url, chunk_size=chunk_size,
+            # a stream, not a path: tuspy opens a path anew for every chunk and never closes it
+            uploader = _uploader_class(http)(
+                file_stream=stream, client=tus, url=url, chunk_size=chunk_size,
                 metadata={"filename": name}, upload_checksum=True, retries=retries,
                 retry_delay=1)
-            if uploader.url is None:
-                uploader.set_url(uploader.create_url())
-                uploader.offset = 0
-                if state is not None:
-                    state.set(key, str(uploader.url), filename=name, size=size,
-                              source=str(Path(path).resolve()))
             start = int(uploader.offset)
             if on_chunk is not None:
                 on_chunk(start, size)
@@ -281,10 +348,10 @@ def tus_upload(http: httpx.Client, endpoint: str, api_key: str, path: Path, *,
                 if on_chunk is not None:
                     on_chunk(int(uploader.offset), size)
         except TusCommunicationError as exc:
-            raise _tus_error(exc, endpoint, name) from exc
+            raise _tus_error(exc, url, name) from exc
         if state is not None:
             state.remove(key)
-        return UploadResult(_upload_id(str(uploader.url)), name, size, start)
+        return UploadResult(_upload_id(url), name, size, start)
 
 
 def _resumable_offset(http: httpx.Client, url: str, size: int) -> int | None:
@@ -309,13 +376,13 @@ def _upload_id(url: str) -> str:
     return url.rstrip("/").rsplit("/", 1)[1]
 
 
-def _tus_error(exc: Any, endpoint: str, name: str) -> ClothlayerClientError:
+def _tus_error(exc: Any, url: str, name: str) -> ClothlayerClientError:
     """A tuspy error as ours: the API's answer typed, or a lost connection saying how to go
     on."""
     status = getattr(exc, "status_code", None)
     if status is not None and int(status) >= 400:
         return api_error(int(status), getattr(exc, "response_content", None),
-                         method="tus upload", url=f"{endpoint} ({name})")
+                         method="PATCH", url=f"{url} ({name})")
     return ClothlayerConnectionError(
-        f"the upload of {name} to {endpoint} was interrupted ({exc}); upload the same file "
+        f"the upload of {name} to {url} was interrupted ({exc}); upload the same file "
         "again to resume it from the server's offset")
