@@ -484,6 +484,7 @@ class Client:
                     with os.fdopen(fd, "wb") as fh:
                         for block in response.iter_bytes(1 << 20):
                             fh.write(block)
+                    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 is for the temporary
                     os.replace(tmp, target)
                 except BaseException:
                     with contextlib.suppress(OSError):
@@ -492,6 +493,12 @@ class Client:
         except httpx.HTTPError as exc:
             raise ClothlayerConnectionError(f"GET {self.url}{path}: {exc}") from exc
         return target
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _attachment_name(response: httpx.Response, default: str) -> str:

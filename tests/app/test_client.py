@@ -87,6 +87,12 @@ def _server_file(env: ServiceEnv, key: str, upload_id: str) -> Path:
     return env.runtime.settings.uploads_dir / studio / upload_id
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -253,6 +259,7 @@ def test_upload_folders_train_synthesize_download(cenv: ServiceEnv, data: dict[s
         glb = c.download(slow["id"], "glb", tmp_path / "out")  # a folder: the server's name
         assert glb.parent == tmp_path / "out" and glb.suffix == ".glb"
         assert glb.read_bytes()[:4] == b"glTF"
+        assert glb.stat().st_mode & 0o777 == 0o666 & ~_umask()  # not the temporary's 0600
         assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(
             [glb.name, "walk.npz"])  # no temporary file left behind
 
