@@ -81,11 +81,27 @@ class UploadResult:
 
 class UploadState:
     """Upload URLs of unfinished uploads in one JSON file (``{key: {"url", "filename",
-    "size"}}``), each written by an atomic replace; a lost entry costs a restart, never a wrong
-    resume (the key holds the file's sha256)."""
+    "size"}}``), rewritten by an atomic replace under a lock file (``flock``), so that
+    uploads in parallel processes do not drop each other's entries. A lost or corrupt entry
+    costs a restart, never a wrong resume (the key holds the file's sha256)."""
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
+
+    @contextlib.contextmanager
+    def _locked(self) -> Iterator[None]:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: the atomic replace alone
+            yield
+            return
+        with open(self.path.with_name(self.path.name + ".lock"), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
 
     def _read(self) -> dict[str, dict[str, Any]]:
         try:
@@ -97,7 +113,6 @@ class UploadState:
         return data if isinstance(data, dict) else {}
 
     def _write(self, data: dict[str, dict[str, Any]]) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
         try:
             with os.fdopen(fd, "w") as fh:
@@ -116,15 +131,17 @@ class UploadState:
 
     def set(self, key: str, url: str, **info: Any) -> None:
         """Store ``url`` (and ``info``) under ``key``."""
-        data = self._read()
-        data[key] = {"url": url, **info}
-        self._write(data)
+        with self._locked():
+            data = self._read()
+            data[key] = {"url": url, **info}
+            self._write(data)
 
     def remove(self, key: str) -> None:
         """Forget ``key`` (its upload finished or the server no longer has it)."""
-        data = self._read()
-        if data.pop(key, None) is not None:
-            self._write(data)
+        with self._locked():
+            data = self._read()
+            if data.pop(key, None) is not None:
+                self._write(data)
 
 
 def state_key(server: str, api_key: str, sha256: str, size: int, filename: str) -> str:
