@@ -299,3 +299,8 @@ def run(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> 
     except ClothlayerClientError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # what was sent stays on the server: an upload resumes, a job goes on running
+        print("interrupted: run the same upload again to resume it; a job goes on running on "
+              "the server (GET /v1/jobs/<id>)", file=sys.stderr)
+        return 130
