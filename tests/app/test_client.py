@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from service_env import ROOT, ServiceEnv, free_port, service_env
+from service_env import ROOT, ServiceEnv, free_port, service_env, wait_until
 
 from clothlayer.client import (
     Client,
@@ -327,15 +327,20 @@ def test_a_folder_zips_to_the_same_bytes_every_time(data: dict[str, Path],
         zip_folder(tmp_path / "empty", tmp_path / "c.zip")
 
 
-def _remote(env: ServiceEnv, cache: Path, *args: str, key: str | None = None
-            ) -> subprocess.CompletedProcess[str]:
-    """``clothlayer remote ...`` in a new process (URL and key from the environment)."""
+def _remote_env(env: ServiceEnv, cache: Path, key: str | None) -> dict[str, str]:
     environ = {k: v for k, v in os.environ.items() if not k.startswith("CLOTHLAYER_")}
     environ.update(PYTHONPATH=str(ROOT), CLOTHLAYER_URL=env.url, CLOTHLAYER_CACHE_DIR=str(cache))
     if key is not None:
         environ["CLOTHLAYER_KEY"] = key
+    return environ
+
+
+def _remote(env: ServiceEnv, cache: Path, *args: str, key: str | None = None
+            ) -> subprocess.CompletedProcess[str]:
+    """``clothlayer remote ...`` in a new process (URL and key from the environment)."""
     return subprocess.run([sys.executable, "-m", "clothlayer.cli", "remote", *args],
-                          cwd=ROOT, env=environ, capture_output=True, text=True, timeout=300)
+                          cwd=ROOT, env=_remote_env(env, cache, key), capture_output=True,
+                          text=True, timeout=300)
 
 
 def _json_out(out: subprocess.CompletedProcess[str]) -> Any:
@@ -379,6 +384,47 @@ def test_cli_verbs_end_to_end(cenv: ServiceEnv, data: dict[str, Path], tmp_path:
     assert keyless.returncode == 2 and "CLOTHLAYER_KEY" in keyless.stderr
     assert not (cache / "uploads.json").exists() or json.loads(
         (cache / "uploads.json").read_text()) == {}
+
+
+def test_a_killed_cli_upload_resumes_when_run_again(cenv: ServiceEnv, data: dict[str, Path],
+                                                    tmp_path: Path) -> None:
+    """SIGKILL mid-upload (5 KiB chunks: about 170 PATCHes), then the same command again: it
+    zips the folder to the same bytes, finds the upload in the state file and sends the rest."""
+    key = cenv.new_studio("killed")
+    cache = tmp_path / "cache"
+    zip_folder(data["bundle"], tmp_path / "bundle.zip")
+    size = (tmp_path / "bundle.zip").stat().st_size
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "clothlayer.cli", "remote", "upload", str(data["bundle"]),
+         "--chunk-size", str(5 / 1024), "--quiet"], cwd=ROOT, env=_remote_env(cenv, cache, key),
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        with cenv.client(key) as raw:
+            def part_sent() -> int | None:
+                assert proc.poll() is None, "the upload finished before it could be killed"
+                try:
+                    entries = json.loads((cache / "uploads.json").read_text())
+                except FileNotFoundError:
+                    return None
+                if not entries:
+                    return None
+                (entry,) = entries.values()
+                head = raw.head(entry["url"], headers={"Tus-Resumable": "1.0.0"})
+                return int(head.headers["Upload-Offset"]) or None
+
+            sent = wait_until(part_sent, 60, 0.02, message="the first chunks to arrive")
+            proc.kill()
+            proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    again = _json_out(_remote(cenv, cache, "upload", str(data["bundle"]), "--dataset",
+                              "killed", "--quiet", key=key))
+    assert sent <= again["resumed_from"] < size, (sent, again, size)
+    assert _sha256(_server_file(cenv, key, again["upload_id"])) == _sha256(
+        tmp_path / "bundle.zip")
+    assert len(again["dataset"]["sequences"]) == 2
 
 
 def test_the_client_imports_no_service_code_and_the_core_no_client() -> None:
