@@ -1,7 +1,8 @@
 """clothlayer.client and ``clothlayer remote`` against a live server (PostgreSQL, Redis, uvicorn
 over HTTP and a real Celery worker): an upload interrupted after its second chunk resumes from
-the server's offset in a new client (as a new process would) and ingests; folders go up as
-zips (OBJ frames, a bundle); training, synthesis (answered at once and through a job) and
+the server's offset in a new client (as a new process would) and ingests, and so does a CLI
+upload killed with SIGKILL; a stale state entry restarts, a stalled chunk times out; folders go
+up as zips (OBJ frames, a bundle); training, synthesis (answered at once and through a job) and
 downloads; the API's errors and failed, cancelled and unfinished jobs as typed errors; the CLI
 verbs end to end in subprocesses."""
 
@@ -41,7 +42,7 @@ from clothlayer.client.upload import zip_folder
 pytestmark = pytest.mark.slow
 
 TOPOLOGY = "notoes_collapse10pc"
-#: The smallest training the flow tests use, smaller still: the model is not under test here.
+#: Less than test_flow's training (8 components, 150 iterations): no model is under test here.
 CONFIG = {"n_components": 4, "max_iterations": 30}
 #: Walks of more frames than this are answered with a job (the client then waits for it).
 SYNC_MAX_FRAMES = 20
