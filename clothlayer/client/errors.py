@@ -52,7 +52,10 @@ class ClothlayerAPIError(ClothlayerClientError):
 
 
 class BadRequestError(ClothlayerAPIError):
-    """400: a malformed request (``invalid_upload``: a tus header is missing or wrong)."""
+    """A request the server cannot take as sent: 400 (``invalid_upload``: a tus header is
+    missing or wrong), 405 (``method_not_allowed``), 412 (``precondition_failed``: no
+    ``Tus-Resumable``), 415 (``unsupported_media_type``). The client's own requests never
+    earn them; a proxy rewriting requests might."""
 
 
 class UnauthorizedError(ClothlayerAPIError):
@@ -150,6 +153,9 @@ class JobTimeoutError(JobError, TimeoutError):
 ERROR_CLASSES: dict[str, type[ClothlayerAPIError]] = {
     "bad_request": BadRequestError,
     "invalid_upload": BadRequestError,
+    "method_not_allowed": BadRequestError,
+    "precondition_failed": BadRequestError,
+    "unsupported_media_type": BadRequestError,
     "unauthorized": UnauthorizedError,
     "forbidden": ForbiddenError,
     "not_found": NotFoundError,
@@ -166,7 +172,8 @@ ERROR_CLASSES: dict[str, type[ClothlayerAPIError]] = {
 #: Answers whose body is not the API's error JSON, by status.
 STATUS_CLASSES: dict[int, type[ClothlayerAPIError]] = {
     400: BadRequestError, 401: UnauthorizedError, 403: ForbiddenError, 404: NotFoundError,
-    409: ConflictError, 410: GoneError, 413: PayloadTooLargeError, 422: InvalidDataError,
+    405: BadRequestError, 409: ConflictError, 410: GoneError, 412: BadRequestError,
+    413: PayloadTooLargeError, 415: BadRequestError, 422: InvalidDataError,
     460: ChecksumMismatchError,
 }
 
