@@ -222,7 +222,8 @@ def _uploader_class(http: httpx.Client) -> Any:
     tuspy sends every request with ``requests`` and no timeout, so a connection that stalls
     (a peer gone without a reset) would block an upload for ever; its chunk request is
     replaced by one with ``http``'s timeout, and its ``HEAD`` goes through ``http``. The PATCH
-    loop, the checksums and the retries (re-asking the offset) stay tuspy's.
+    loop, the checksums and the retries (re-asking the offset) stay tuspy's, except that a
+    refusal no retry changes (a 404 for an upload deleted meanwhile) is raised at once.
     """
     import requests
     from tusclient.exceptions import TusCommunicationError, TusUploadFailed
@@ -259,6 +260,12 @@ def _uploader_class(http: httpx.Client) -> Any:
                 raise TusCommunicationError(f"HEAD {url}", response.status_code,
                                             response.content)
             return int(offset)
+
+        def _retry_or_cry(self, error: Any) -> None:
+            status = int(getattr(error, "status_code", None) or 0)
+            if 400 <= status < 500 and status not in (409, 460):
+                raise error  # a refusal a retry cannot change (401, 404, 410, 413...)
+            super()._retry_or_cry(error)  # dropped, offset moved (409), corrupted (460), 5xx
 
         def _do_request(self) -> None:
             request = TimedRequest(self)
