@@ -164,6 +164,40 @@ def test_a_stale_upload_url_in_the_state_file_starts_a_new_upload(
     assert _sha256(_server_file(cenv, key, done.id)) == _sha256(source)
 
 
+def test_an_upload_deleted_midway_fails_at_once_as_not_found(cenv: ServiceEnv,
+                                                             data: dict[str, Path]) -> None:
+    """A refusal is not retried (tuspy would retry twice, a second apart)."""
+    key = cenv.new_studio("deleted")
+    source = data["zip_body"]
+    with Client(cenv.url, key, state_file=False, progress=False) as c:
+        def delete_after_the_first_chunk(offset: int, total: int) -> None:
+            if offset > 0:
+                (upload,) = [u for u in _uploads(cenv, key) if u["state"] == "uploading"]
+                c.request("DELETE", f"/v1/uploads/{upload['id']}",
+                          headers={"Tus-Resumable": "1.0.0"})
+
+        started = time.monotonic()
+        with pytest.raises(NotFoundError) as gone:
+            c.upload(source, chunk_size=source.stat().st_size // 3 + 1,
+                     on_chunk=delete_after_the_first_chunk)
+    assert time.monotonic() - started < 1.9  # two retries would sleep 2 s
+    assert gone.value.status == 404 and "PATCH" in str(gone.value)
+
+
+def _uploads(env: ServiceEnv, key: str) -> list[dict[str, Any]]:
+    """The studio's uploads, from the database (the API has no list of them)."""
+    from sqlalchemy import select
+
+    from app.db import unit_of_work
+    from app.models import Upload
+
+    with env.client(key) as c:
+        studio = c.get("/v1/me").json()["studio_id"]
+    with unit_of_work(env.runtime.session_factory) as s:
+        rows = s.scalars(select(Upload).where(Upload.studio_id == studio)).all()
+        return [{"id": u.id, "state": u.state} for u in rows]
+
+
 def _raise_if(condition: bool) -> None:
     if condition:
         raise Dropped
