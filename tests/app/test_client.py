@@ -14,13 +14,13 @@ import os
 import subprocess
 import sys
 import threading
-import time
 import zipfile
 from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 from service_env import ROOT, ServiceEnv, free_port, service_env, wait_until
 
@@ -164,24 +164,66 @@ def test_a_stale_upload_url_in_the_state_file_starts_a_new_upload(
     assert _sha256(_server_file(cenv, key, done.id)) == _sha256(source)
 
 
-def test_an_upload_deleted_midway_fails_at_once_as_not_found(cenv: ServiceEnv,
-                                                             data: dict[str, Path]) -> None:
-    """A refusal is not retried (tuspy would retry twice, a second apart)."""
+def test_an_upload_deleted_midway_fails_at_once_as_not_found(
+        cenv: ServiceEnv, data: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    """A refusal is not retried: the refused PATCH is the last request (tuspy would retry
+    twice, a second apart, asking the offset with a HEAD each time)."""
     key = cenv.new_studio("deleted")
     source = data["zip_body"]
-    with Client(cenv.url, key, state_file=False, progress=False) as c:
+    chunk = source.stat().st_size // 3 + 1
+    sent = _record_requests(monkeypatch)
+    deleted: list[str] = []
+    with Client(cenv.url, key, state_file=False, progress=False,
+                transport=_Recorded(sent)) as c:
         def delete_after_the_first_chunk(offset: int, total: int) -> None:
             if offset > 0:
                 (upload,) = [u for u in _uploads(cenv, key) if u["state"] == "uploading"]
+                deleted.append(upload["id"])
                 c.request("DELETE", f"/v1/uploads/{upload['id']}",
                           headers={"Tus-Resumable": "1.0.0"})
 
-        started = time.monotonic()
         with pytest.raises(NotFoundError) as gone:
-            c.upload(source, chunk_size=source.stat().st_size // 3 + 1,
-                     on_chunk=delete_after_the_first_chunk)
-    assert time.monotonic() - started < 1.9  # two retries would sleep 2 s
+            c.upload(source, chunk_size=chunk, on_chunk=delete_after_the_first_chunk)
     assert gone.value.status == 404 and "PATCH" in str(gone.value)
+    url = f"{cenv.url}/v1/uploads/{deleted[0]}"
+    assert [(method, offset) for method, to, offset in sent if to == url] == [
+        ("HEAD", None), ("PATCH", "0"), ("DELETE", None), ("PATCH", str(chunk))]
+
+
+#: A request the client sent: method, URL and ``Upload-Offset`` (None without one).
+Sent = tuple[str, str, str | None]
+
+
+class _Recorded(httpx.BaseTransport):
+    """The client's transport, noting every request it sends (creation, HEAD, DELETE...)."""
+
+    def __init__(self, sent: list[Sent]) -> None:
+        self.sent = sent
+        self.inner = httpx.HTTPTransport()
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        self.sent.append((request.method, str(request.url), request.headers.get("upload-offset")))
+        return self.inner.handle_request(request)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def _record_requests(monkeypatch: pytest.MonkeyPatch) -> list[Sent]:
+    """A list that gets every chunk the client sends with ``requests`` (tuspy's PATCHes do not
+    go through the client's transport); pass it to :class:`_Recorded` for the rest."""
+    import requests
+
+    sent: list[Sent] = []
+    patch = requests.patch
+
+    def recorded(url: str, *args: Any, **kwargs: Any) -> Any:
+        headers = {k.lower(): v for k, v in (kwargs.get("headers") or {}).items()}
+        sent.append(("PATCH", url, headers.get("upload-offset")))
+        return patch(url, *args, **kwargs)
+
+    monkeypatch.setattr(requests, "patch", recorded)
+    return sent
 
 
 def _uploads(env: ServiceEnv, key: str) -> list[dict[str, Any]]:
@@ -204,7 +246,10 @@ def _raise_if(condition: bool) -> None:
 
 
 class _StallingTus(BaseHTTPRequestHandler):
-    """A tus server whose PATCH reads the chunk and then never answers (a stalled link)."""
+    """A tus server (one upload) that takes the first chunk, then reads the next ones and never
+    answers them (a stalled link) until ``server.release`` is set; after that it takes them."""
+
+    server: _StallingServer
 
     def do_POST(self) -> None:
         self.send_response(201)
@@ -214,40 +259,73 @@ class _StallingTus(BaseHTTPRequestHandler):
 
     def do_HEAD(self) -> None:
         self.send_response(200)
-        self.send_header("Upload-Offset", "0")
-        self.send_header("Upload-Length", self.server.size)  # type: ignore[attr-defined]
+        self.send_header("Upload-Offset", str(len(self.server.received)))
+        self.send_header("Upload-Length", str(self.server.size))
         self.end_headers()
 
     def do_PATCH(self) -> None:
-        self.rfile.read(int(self.headers["Content-Length"]))
-        time.sleep(5)
+        chunk = self.rfile.read(int(self.headers["Content-Length"]))
+        offset = int(self.headers["Upload-Offset"])
+        with self.server.lock:
+            self.server.patches.append(offset)
+        if offset > 0 and not self.server.release.is_set():
+            self.server.release.wait(30)  # the client's timeout ends the wait, not this
+            return  # the connection closes unanswered
+        if offset != len(self.server.received):
+            self.send_response(409)
+        else:
+            self.server.received += chunk
+            self.send_response(204)
+            self.send_header("Upload-Offset", str(len(self.server.received)))
+        self.send_header("Content-Length", "0")
+        self.end_headers()
 
     def log_message(self, *args: Any) -> None:
         pass
+
+
+class _StallingServer(ThreadingHTTPServer):
+    daemon_threads = True
+
+    def __init__(self, size: int) -> None:
+        super().__init__(("127.0.0.1", 0), _StallingTus)
+        self.size = size
+        self.received = b""
+        self.patches: list[int] = []  # the Upload-Offset of every PATCH
+        self.lock = threading.Lock()
+        self.release = threading.Event()
 
 
 def test_a_stalled_chunk_times_out_and_stays_resumable(data: dict[str, Path],
                                                        tmp_path: Path) -> None:
     """tuspy sends chunks without a timeout; the client's own applies to them too."""
     source = data["zip_body"]
-    server = ThreadingHTTPServer(("127.0.0.1", 0), _StallingTus)
-    server.daemon_threads = True
-    server.size = str(source.stat().st_size)  # type: ignore[attr-defined]
+    size = source.stat().st_size
+    chunk = size // 2 + 1
+    server = _StallingServer(size)
     threading.Thread(target=server.serve_forever, daemon=True).start()
+    url = f"http://127.0.0.1:{server.server_port}"
     state = tmp_path / "uploads.json"
     try:
-        started = time.monotonic()
-        with (Client(f"http://127.0.0.1:{server.server_port}", "cl_x", timeout=0.5,
-                     state_file=state, progress=False) as c,
+        with (Client(url, "cl_x", timeout=1.0, state_file=state, progress=False) as c,
               pytest.raises(ClothlayerConnectionError, match="interrupted") as stalled):
-            c.upload(source)
-        # three attempts of 0.5 s (tuspy's two retries, 1 s apart): 3.5 s; without the
-        # timeout each would wait out the server's 5 s
-        assert time.monotonic() - started < 10, time.monotonic() - started
+            c.upload(source, chunk_size=chunk)
+        # the client's read timeout ended each attempt (the server never answers nor closes
+        # the connection before its release; without the timeout this would wait that out)
+        assert "Read timed out" in str(stalled.value), stalled.value
         assert "upload the same file again to resume" in str(stalled.value)
+        assert server.patches == [0, chunk, chunk, chunk]  # tuspy's two retries
         assert [e["url"] for e in json.loads(state.read_text()).values()] == [
-            f"http://127.0.0.1:{server.server_port}/v1/uploads/stalled"]
+            f"{url}/v1/uploads/stalled"]
+
+        server.release.set()
+        with Client(url, "cl_x", state_file=state, progress=False) as c:
+            done = c.upload_file(source, chunk_size=chunk)
+        assert (done.id, done.resumed_from, done.size) == ("stalled", chunk, size)
+        assert server.received == source.read_bytes()
+        assert json.loads(state.read_text()) == {}
     finally:
+        server.release.set()
         server.shutdown()
         server.server_close()
 
