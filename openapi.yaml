@@ -99,6 +99,108 @@ components:
       - version
       title: AliasSet
       type: object
+    ArrayLayoutRead:
+      properties:
+        description:
+          title: Description
+          type: string
+        representation:
+          anyOf:
+          - type: string
+          - type: 'null'
+          title: Representation
+        shape:
+          description: array shape; 'T' is the number of frames
+          items:
+            anyOf:
+            - type: integer
+            - type: string
+          title: Shape
+          type: array
+        units:
+          title: Units
+          type: string
+      required:
+      - shape
+      - units
+      - description
+      title: ArrayLayoutRead
+      type: object
+    BodyFrameRead:
+      properties:
+        facing:
+          description: the direction the rest pose faces
+          title: Facing
+          type: string
+        units:
+          description: length unit of body and clothing positions
+          title: Units
+          type: string
+        up_axis:
+          title: Up Axis
+          type: string
+      required:
+      - units
+      - up_axis
+      - facing
+      title: BodyFrameRead
+      type: object
+    BodyModelRead:
+      description: How to build ``motion.arrays`` and ``shape`` for a synthesis request.
+      properties:
+        frame:
+          $ref: '#/components/schemas/BodyFrameRead'
+        joint_names:
+          description: 'joints in pose order: pose[:, j] is joint j'
+          items:
+            type: string
+          title: Joint Names
+          type: array
+        joint_parents:
+          description: 'parent index of each joint (-1: the root)'
+          items:
+            type: integer
+          title: Joint Parents
+          type: array
+        kind:
+          title: Kind
+          type: string
+        name:
+          description: the body model identifier, 'anny:<topology>'
+          title: Name
+          type: string
+        pose:
+          $ref: '#/components/schemas/ArrayLayoutRead'
+        shape_parameters:
+          description: the names a request's shape may use, in the model's order, with ranges
+          items:
+            $ref: '#/components/schemas/ShapeParameterRead'
+          title: Shape Parameters
+          type: array
+        topologies:
+          description: topologies the identifier may name
+          items:
+            type: string
+          title: Topologies
+          type: array
+        topology:
+          title: Topology
+          type: string
+        translation:
+          $ref: '#/components/schemas/ArrayLayoutRead'
+      required:
+      - name
+      - kind
+      - topology
+      - topologies
+      - joint_names
+      - joint_parents
+      - shape_parameters
+      - pose
+      - translation
+      - frame
+      title: BodyModelRead
+      type: object
     BundleAdd:
       additionalProperties: false
       properties:
@@ -665,7 +767,7 @@ components:
       type: object
     MotionInput:
       additionalProperties: false
-      description: 'Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence.'
+      description: 'Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence, a walk.'
       properties:
         arrays:
           anyOf:
@@ -683,13 +785,18 @@ components:
             type: number
           - type: 'null'
           description: 'frame rate of inline arrays or a stored sequence (overrides theirs); for a BVH
-            clip the output rate it is resampled to (default: the model''s)'
+            clip the output rate it is resampled to, for a walk its rate (default: the model''s)'
           title: Fps
         sequence_id:
           anyOf:
           - type: string
           - type: 'null'
           title: Sequence Id
+        walk:
+          anyOf:
+          - $ref: '#/components/schemas/WalkInput'
+          - type: 'null'
+          description: a procedural walk on the model's body, at fps
       title: MotionInput
       type: object
     QualityRead:
@@ -860,7 +967,7 @@ components:
             dressed person)'
           title: Body Upload Id
         clothing_upload_id:
-          description: 'a finished upload: OBJ/PLY zip or tar, NPZ, PC2'
+          description: 'a finished upload: OBJ/PLY zip or tar, NPZ, PC2, or a USD mesh cache'
           title: Clothing Upload Id
           type: string
         format:
@@ -870,6 +977,7 @@ components:
             - tar
             - npz
             - pc2
+            - usd
             type: string
           - type: 'null'
           description: 'clothing file format; default: from the upload''s filename'
@@ -1008,6 +1116,35 @@ components:
       required:
       - sequences
       title: SequencesAdd
+      type: object
+    ShapeParameterRead:
+      properties:
+        default:
+          description: the value of a parameter left out of a request's shape
+          title: Default
+          type: number
+        description:
+          description: what the ends of the range mean
+          title: Description
+          type: string
+        max:
+          description: largest accepted value
+          title: Max
+          type: number
+        min:
+          description: smallest accepted value
+          title: Min
+          type: number
+        name:
+          title: Name
+          type: string
+      required:
+      - name
+      - min
+      - max
+      - default
+      - description
+      title: ShapeParameterRead
       type: object
     SimulatedDatasetCreate:
       additionalProperties: false
@@ -1450,6 +1587,78 @@ components:
       - dataset_hash
       - created_at
       title: VersionRead
+      type: object
+    WalkInput:
+      additionalProperties: false
+      description: 'Anny''s procedural walk (clothlayer.motion.WalkParameters), as the CLI''s ``--walk``.
+
+
+        The defaults are WalkParameters''; the ranges keep the gait a walk or a run.'
+      properties:
+        arm_amplitude:
+          default: 0.35
+          description: arm swing amplitude, radians
+          maximum: 1.5
+          minimum: 0.0
+          title: Arm Amplitude
+          type: number
+        cadence:
+          default: 0.9
+          description: gait cycles per second
+          maximum: 3.0
+          minimum: 0.0
+          title: Cadence
+          type: number
+        frames:
+          default: 60
+          description: number of frames
+          maximum: 18000.0
+          minimum: 1.0
+          title: Frames
+          type: integer
+        hip_amplitude:
+          default: 0.45
+          description: thigh swing amplitude, radians
+          maximum: 1.2
+          minimum: 0.0
+          title: Hip Amplitude
+          type: number
+        knee_amplitude:
+          default: 0.7
+          description: peak knee bend, radians
+          maximum: 2.0
+          minimum: 0.0
+          title: Knee Amplitude
+          type: number
+        phase:
+          default: 0.0
+          description: cycle phase at frame 0, radians
+          maximum: 6.3
+          minimum: -6.3
+          title: Phase
+          type: number
+        speed:
+          default: 1.0
+          description: forward speed, m/s
+          maximum: 3.0
+          minimum: 0.0
+          title: Speed
+          type: number
+        turn_rate:
+          default: 0.0
+          description: heading change, radians per second
+          maximum: 3.2
+          minimum: -3.2
+          title: Turn Rate
+          type: number
+        twist:
+          default: 0.08
+          description: torso twist amplitude, radians
+          maximum: 0.5
+          minimum: 0.0
+          title: Twist
+          type: number
+      title: WalkInput
       type: object
     WalkMotion:
       additionalProperties: false
@@ -1979,6 +2188,59 @@ paths:
       summary: Readyz
       tags:
       - operations
+  /v1/body-model:
+    get:
+      description: 'Joint names in pose order, shape parameters with their ranges and the pose layout:
+
+        ``motion.arrays.pose`` is ``(T, J, 3)`` rotation vectors in this joint order. A model
+
+        version''s own parameter ranges are in ``GET /v1/models/{name}/versions/{ref}``.'
+      operationId: get_body_model_v1_body_model_get
+      parameters:
+      - description: body model identifier, 'anny:<topology>'
+        in: query
+        name: model
+        required: false
+        schema:
+          default: anny:anny
+          description: body model identifier, 'anny:<topology>'
+          maxLength: 200
+          title: Model
+          type: string
+      responses:
+        '200':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/BodyModelRead'
+          description: Successful Response
+        '401':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'missing, unknown or revoked API key (codes: unauthorized)'
+        '404':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'not found (also: belongs to another studio) (codes: not_found)'
+        '422':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'Validation Error (codes: invalid_data, invalid_request, validation_error)'
+        '500':
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Error'
+          description: 'internal error (codes: internal_error)'
+      summary: Get Body Model
+      tags:
+      - models
   /v1/datasets:
     get:
       operationId: list_datasets_v1_datasets_get
@@ -3204,7 +3466,7 @@ paths:
       - models
   /v1/results/{result_id}/files/{fmt}:
     get:
-      description: '``npz``, ``zip`` (OBJ per frame), ``pc2`` or ``glb``.'
+      description: '``npz``, ``zip`` (OBJ per frame), ``pc2``, ``glb`` or ``usdc`` (also as ``usd``).'
       operationId: download_v1_results__result_id__files__fmt__get
       parameters:
       - in: path

@@ -151,13 +151,14 @@ class DatasetCreate(Strict):
 
 class SequenceCreate(Strict):
     name: str = Field(pattern=NAME_PATTERN)
-    clothing_upload_id: str = Field(description="a finished upload: OBJ/PLY zip or tar, NPZ, PC2")
+    clothing_upload_id: str = Field(
+        description="a finished upload: OBJ/PLY zip or tar, NPZ, PC2, or a USD mesh cache")
     body_upload_id: str | None = Field(
         default=None, description="a finished upload of the body (.npz, see "
         "docs/dataset-format.md); omit it for a raw capture: the body is then estimated under "
         "the clothing (the clothing must be the whole dressed person)")
     rest_mesh_upload_id: str | None = Field(default=None, description="rest mesh for PC2 caches")
-    format: Literal["zip", "tar", "npz", "pc2"] | None = Field(
+    format: Literal["zip", "tar", "npz", "pc2", "usd"] | None = Field(
         default=None, description="clothing file format; default: from the upload's filename"
     )
     fps: float | None = Field(default=None, gt=0, le=1000)
@@ -435,16 +436,46 @@ class MotionArrays(Strict):
         return translation
 
 
+#: Frames of a procedural walk: ten minutes at 30 fps (a walk costs nothing to ask for, so its
+#: length is bounded here rather than by the request's size).
+MAX_WALK_FRAMES = 18_000
+
+
+class WalkInput(Strict):
+    """Anny's procedural walk (clothlayer.motion.WalkParameters), as the CLI's ``--walk``.
+
+    The defaults are WalkParameters'; the ranges keep the gait a walk or a run."""
+
+    frames: int = Field(default=60, ge=1, le=MAX_WALK_FRAMES, description="number of frames")
+    speed: float = Field(default=1.0, ge=0.0, le=3.0, description="forward speed, m/s")
+    cadence: float = Field(default=0.9, ge=0.0, le=3.0, description="gait cycles per second")
+    hip_amplitude: float = Field(default=0.45, ge=0.0, le=1.2,
+                                 description="thigh swing amplitude, radians")
+    knee_amplitude: float = Field(default=0.7, ge=0.0, le=2.0,
+                                  description="peak knee bend, radians")
+    arm_amplitude: float = Field(default=0.35, ge=0.0, le=1.5,
+                                 description="arm swing amplitude, radians")
+    twist: float = Field(default=0.08, ge=0.0, le=0.5,
+                         description="torso twist amplitude, radians")
+    turn_rate: float = Field(default=0.0, ge=-3.2, le=3.2,
+                             description="heading change, radians per second")
+    phase: float = Field(default=0.0, ge=-6.3, le=6.3,
+                         description="cycle phase at frame 0, radians")
+
+
 class MotionInput(Strict):
-    """Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence."""
+    """Exactly one of: inline arrays, an uploaded BVH, a stored dataset sequence, a walk."""
 
     arrays: MotionArrays | None = None
     bvh_upload_id: str | None = None
     sequence_id: str | None = None
+    walk: WalkInput | None = Field(
+        default=None, description="a procedural walk on the model's body, at fps")
     fps: float | None = Field(
         default=None, gt=0, le=1000,
         description="frame rate of inline arrays or a stored sequence (overrides theirs); for "
-        "a BVH clip the output rate it is resampled to (default: the model's)")
+        "a BVH clip the output rate it is resampled to, for a walk its rate (default: the "
+        "model's)")
 
 
 class SynthesisCreate(Strict):
@@ -541,3 +572,43 @@ class AliasChangeRead(Read):
     key_id: str | None
     via: str
     at: datetime
+
+
+# --- the body model ------
+
+
+class ShapeParameterRead(BaseModel):
+    name: str
+    min: float = Field(description="smallest accepted value")
+    max: float = Field(description="largest accepted value")
+    default: float = Field(description="the value of a parameter left out of a request's shape")
+    description: str = Field(description="what the ends of the range mean")
+
+
+class ArrayLayoutRead(BaseModel):
+    shape: list[int | str] = Field(description="array shape; 'T' is the number of frames")
+    units: str
+    representation: str | None = None
+    description: str
+
+
+class BodyFrameRead(BaseModel):
+    units: str = Field(description="length unit of body and clothing positions")
+    up_axis: str
+    facing: str = Field(description="the direction the rest pose faces")
+
+
+class BodyModelRead(BaseModel):
+    """How to build ``motion.arrays`` and ``shape`` for a synthesis request."""
+
+    name: str = Field(description="the body model identifier, 'anny:<topology>'")
+    kind: str
+    topology: str
+    topologies: list[str] = Field(description="topologies the identifier may name")
+    joint_names: list[str] = Field(description="joints in pose order: pose[:, j] is joint j")
+    joint_parents: list[int] = Field(description="parent index of each joint (-1: the root)")
+    shape_parameters: list[ShapeParameterRead] = Field(
+        description="the names a request's shape may use, in the model's order, with ranges")
+    pose: ArrayLayoutRead
+    translation: ArrayLayoutRead
+    frame: BodyFrameRead
