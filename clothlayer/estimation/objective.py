@@ -94,6 +94,14 @@ ARM_KEEP = 30.0
 #: (:func:`~clothlayer.estimation.arms._place_arms`) and of the :data:`ARM_KEEP` term.
 ARM_SIGMA = 0.08
 
+#: Cell size of the clothing sample the clothing-to-body term is taken over, in units of the
+#: fitted body's median edge length (:func:`cloth_sample`). The term asks that every part of
+#: the clothing have body near it, which the body's own vertex spacing resolves; a capture is
+#: several times denser (crane: 10,002 vertices at 1.8 cm against the fitted body's 1,229 at
+#: 3.4 cm), and its nearest-body queries and gathers were most of an iteration's
+#: correspondence cost.
+CLOTH_SAMPLE_CELL = 1.0
+
 #: Seconds between two calls of the caller's cancellation check (:attr:`_Objective.check`):
 #: a job's check reads the database, an optimiser step takes milliseconds.
 CHECK_EVERY_S = 1.0
@@ -102,6 +110,35 @@ CHECK_EVERY_S = 1.0
 _PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, "neck02": 3.0,
                  "head": 3.0,
                  "clavicle.L": 4.0, "clavicle.R": 4.0, "wrist.L": 1.0, "wrist.R": 1.0}
+
+
+def cloth_sample(clothing: FloatArray, cell: float) -> IntArray:
+    """One clothing vertex per occupied cube of a grid of ``cell`` metres: an area-even sample.
+
+    Parameters
+    ----------
+    clothing : (n, 3) float
+        One frame's clothing vertices (the capture's topology is fixed, so one frame's
+        sample serves every frame).
+    cell : float
+        Metres.
+
+    Returns
+    -------
+    (m,) int64
+        Sorted vertex indices, the first vertex of each occupied cell.
+    """
+    key = np.floor(np.asarray(clothing) / cell).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return np.sort(first).astype(np.int64)
+
+
+def _median_edge(body: AnnyBody) -> float:
+    """Median edge length (m) of the body's rest pose (each edge counted once per face: the
+    median of a closed mesh's edges either way)."""
+    v = body.posed_vertices({}, *body.zero_pose(1))[0]
+    f = np.asarray(body.faces)
+    return float(np.median(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)))
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -133,6 +170,10 @@ class _Objective:
         self.cloth_np = np.ascontiguousarray(clothing, dtype=np.float64)
         self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
         self.trees = [cKDTree(c) for c in self.cloth_np]
+        #: The clothing vertices the clothing-to-body term is taken over (:func:`cloth_sample`,
+        #: :data:`CLOTH_SAMPLE_CELL`), ``(m,)``.
+        self.sample = cloth_sample(self.cloth_np[0], CLOTH_SAMPLE_CELL * _median_edge(body))
+        self.cloth_sampled = self.cloth[:, torch.from_numpy(self.sample)]  # (T, m, 3)
         self.normals = torch.from_numpy(np.ascontiguousarray(normals))
         self.vertex_weight = torch.from_numpy(vertex_weight)
         names = body.joint_names
@@ -363,8 +404,8 @@ class _Objective:
 
     def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any, Any]:
         """Nearest clothing vertex of each body vertex and nearest body vertex of each
-        clothing vertex, ``(B, V)`` and ``(B, n)`` (KD-trees; the clothing's are built once),
-        and whether each body vertex may count as outside, ``(B, V)`` (False where its
+        sampled clothing vertex (:attr:`sample`), ``(B, V)`` and ``(B, m)`` (KD-trees; the
+        clothing's are built once), and whether each body vertex may count as outside, ``(B, V)`` (False where its
         winding number says it is inside the clothing, :data:`WINDING_INSIDE`).
 
         The winding number is asked only of the vertices the outside term sees at this
@@ -374,13 +415,13 @@ class _Objective:
         from scipy.spatial import cKDTree
 
         nb = np.empty(verts.shape[:2], dtype=np.int64)
-        nc = np.empty((len(frames), self.cloth.shape[1]), dtype=np.int64)
+        nc = np.empty((len(frames), len(self.sample)), dtype=np.int64)
         may_out = np.ones(verts.shape[:2])
         normals = self.normals.numpy()
         for i, k in enumerate(frames):  # frames of the batch: a handful of tree queries
             k = int(k)
             nb[i] = self.trees[k].query(verts[i])[1]
-            nc[i] = cKDTree(verts[i]).query(self.cloth_np[k])[1]
+            nc[i] = cKDTree(verts[i]).query(self.cloth_np[k][self.sample])[1]
             if self.winding is not None:
                 signed = np.einsum("vk,vk->v", verts[i] - self.cloth_np[k][nb[i]],
                                    normals[k][nb[i]])
@@ -418,7 +459,7 @@ class _Objective:
         d_b = ((verts - c_at) ** 2).sum(-1)
         body_w = self.vertex_weight * agree
         b_at = torch.gather(verts, 1, nn_cloth[..., None].expand(-1, -1, 3))
-        d_c = ((cloth - b_at) ** 2).sum(-1)
+        d_c = ((self.cloth_sampled[frames] - b_at) ** 2).sum(-1)
         terms = {
             "outside": (body_w * may_out * outside**2).mean(1),
             "tight": (body_w * d_b / (d_b + 0.015**2)).mean(1),
