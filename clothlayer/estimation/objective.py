@@ -94,13 +94,17 @@ ARM_KEEP = 30.0
 #: (:func:`~clothlayer.estimation.arms._place_arms`) and of the :data:`ARM_KEEP` term.
 ARM_SIGMA = 0.08
 
-#: Cell size of the clothing sample the clothing-to-body term is taken over, in units of the
-#: fitted body's median edge length (:func:`cloth_sample`). The term asks that every part of
-#: the clothing have body near it, which the body's own vertex spacing resolves; a capture is
-#: several times denser (crane: 10,002 vertices at 1.8 cm against the fitted body's 1,229 at
-#: 3.4 cm), and its nearest-body queries and gathers were most of an iteration's
-#: correspondence cost.
-CLOTH_SAMPLE_CELL = 1.0
+#: Clothing vertices the clothing-to-body term is taken over, per fitted body vertex
+#: (:func:`cloth_sample`). The term asks that every part of the clothing have body near it, which
+#: the body's own vertex spacing resolves; a capture is several times denser (crane: 10,002
+#: vertices at 1.8 cm against the fitted body's 1,229 at 3.4 cm), and its nearest-body queries
+#: and gathers were most of an iteration's correspondence cost. The sample is uniform over the
+#: vertices, so it estimates the same mean: an area-even sample (one vertex per 3.4 cm cell)
+#: changed its weighting wherever the vertex density is not even, and a known-truth capture
+#: whose skin is Anny's densely meshed hands lost them (male_casualsuit01 / 131_01, frame 0:
+#: 9.1 mm with every vertex, 13.3 area-even, 8.1 with this many at random; right hand 26.5,
+#: 62.4, 7.8).
+CLOTH_SAMPLE_PER_BODY_VERTEX = 2
 
 #: Seconds between two calls of the caller's cancellation check (:attr:`_Objective.check`):
 #: a job's check reads the database, an optimiser step takes milliseconds.
@@ -112,33 +116,24 @@ _PRIOR_WEIGHT = {"spine05": 4.0, "spine03": 4.0, "spine01": 4.0, "neck01": 3.0, 
                  "clavicle.L": 4.0, "clavicle.R": 4.0, "wrist.L": 1.0, "wrist.R": 1.0}
 
 
-def cloth_sample(clothing: FloatArray, cell: float) -> IntArray:
-    """One clothing vertex per occupied cube of a grid of ``cell`` metres: an area-even sample.
+def cloth_sample(n_vertices: int, count: int) -> IntArray:
+    """A fixed uniform sample of ``count`` of ``n_vertices`` clothing vertices (all of them if
+    there are no more): the capture's topology is fixed, so one sample serves every frame.
 
     Parameters
     ----------
-    clothing : (n, 3) float
-        One frame's clothing vertices (the capture's topology is fixed, so one frame's
-        sample serves every frame).
-    cell : float
-        Metres.
+    n_vertices : int
+    count : int
 
     Returns
     -------
-    (m,) int64
-        Sorted vertex indices, the first vertex of each occupied cell.
+    (min(count, n_vertices),) int64
+        Sorted distinct vertex indices; the same for the same arguments (seeded).
     """
-    key = np.floor(np.asarray(clothing) / cell).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
-    return np.sort(first).astype(np.int64)
-
-
-def _median_edge(body: AnnyBody) -> float:
-    """Median edge length (m) of the body's rest pose (each edge counted once per face: the
-    median of a closed mesh's edges either way)."""
-    v = body.posed_vertices({}, *body.zero_pose(1))[0]
-    f = np.asarray(body.faces)
-    return float(np.median(np.linalg.norm(v[f] - v[np.roll(f, 1, axis=1)], axis=-1)))
+    if count >= n_vertices:
+        return np.arange(n_vertices, dtype=np.int64)
+    rng = np.random.default_rng(0)
+    return np.sort(rng.choice(n_vertices, size=count, replace=False)).astype(np.int64)
 
 
 def _hand_weight(body: AnnyBody, weight: float = 0.1) -> FloatArray:
@@ -171,8 +166,9 @@ class _Objective:
         self.cloth = torch.from_numpy(self.cloth_np)  # (T, n, 3)
         self.trees = [cKDTree(c) for c in self.cloth_np]
         #: The clothing vertices the clothing-to-body term is taken over (:func:`cloth_sample`,
-        #: :data:`CLOTH_SAMPLE_CELL`), ``(m,)``.
-        self.sample = cloth_sample(self.cloth_np[0], CLOTH_SAMPLE_CELL * _median_edge(body))
+        #: :data:`CLOTH_SAMPLE_PER_BODY_VERTEX`), ``(m,)``.
+        self.sample = cloth_sample(self.cloth_np.shape[1],
+                                   CLOTH_SAMPLE_PER_BODY_VERTEX * body.n_vertices)
         self.cloth_sampled = self.cloth[:, torch.from_numpy(self.sample)]  # (T, m, 3)
         self.normals = torch.from_numpy(np.ascontiguousarray(normals))
         self.vertex_weight = torch.from_numpy(vertex_weight)
@@ -405,8 +401,9 @@ class _Objective:
     def _nearest(self, frames: IntArray, verts: FloatArray) -> tuple[Any, Any, Any]:
         """Nearest clothing vertex of each body vertex and nearest body vertex of each
         sampled clothing vertex (:attr:`sample`), ``(B, V)`` and ``(B, m)`` (KD-trees; the
-        clothing's are built once), and whether each body vertex may count as outside, ``(B, V)`` (False where its
-        winding number says it is inside the clothing, :data:`WINDING_INSIDE`).
+        clothing's are built once), and whether each body vertex may count as outside,
+        ``(B, V)`` (False where its winding number says it is inside the clothing,
+        :data:`WINDING_INSIDE`).
 
         The winding number is asked only of the vertices the outside term sees at this
         refresh (outside their nearest clothing vertex's tangent plane, less the margin): it

@@ -7,26 +7,20 @@ import numpy as np
 from clothlayer.estimation.objective import cloth_sample
 
 
-def test_one_vertex_per_occupied_cell() -> None:
-    rng = np.random.default_rng(0)
-    points = rng.uniform(0.0, 0.3, size=(5000, 3))
-    cell = 0.05
-    idx = cloth_sample(points, cell)
-    keys = np.floor(points / cell).astype(int)
-    occupied = {tuple(k) for k in keys}
-    chosen = [tuple(k) for k in keys[idx]]
-    assert len(chosen) == len(set(chosen)) == len(occupied)  # every cell once
-    assert np.all(np.diff(idx) > 0)  # sorted, no repeats
+def test_sample_is_distinct_sorted_and_fixed() -> None:
+    idx = cloth_sample(10_000, 2_458)
+    assert len(idx) == 2_458 and len(np.unique(idx)) == 2_458
+    assert np.all(np.diff(idx) > 0) and idx.min() >= 0 and idx.max() < 10_000
+    assert np.array_equal(idx, cloth_sample(10_000, 2_458))  # one sample for every call
 
 
-def test_dense_surface_is_thinned_to_the_cell() -> None:
-    # a 1 m x 1 m plane sampled at 5 mm, thinned at 5 cm: one vertex per 5 cm square
-    g = np.linspace(0.0, 0.999, 200)
-    x, y = np.meshgrid(g, g)
-    plane = np.stack([x.ravel(), y.ravel(), np.full(x.size, 0.5)], 1)
-    idx = cloth_sample(plane, 0.05)
-    assert len(idx) == 400
-    # the sample covers the plane: every vertex within a cell's diagonal of a sampled one
-    from scipy.spatial import cKDTree
+def test_small_clothing_is_taken_whole() -> None:
+    assert np.array_equal(cloth_sample(500, 2_458), np.arange(500))
 
-    assert cKDTree(plane[idx]).query(plane)[0].max() < 0.05 * np.sqrt(2)
+
+def test_sample_keeps_the_vertex_density() -> None:
+    # uniform over the vertices: a densely meshed part (a hand) keeps its share of the mean
+    dense = np.zeros(10_000, dtype=bool)
+    dense[:2_000] = True  # a fifth of the vertices
+    share = dense[cloth_sample(10_000, 2_458)].mean()
+    assert abs(share - 0.2) < 0.03
