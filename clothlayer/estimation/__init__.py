@@ -26,7 +26,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   * *tight*: a saturating (Geman-McClure, σ = 1.5 cm) pull of every body vertex onto the
     nearest clothing point — it touches where the clothing is tight and saturates, so gives
     nothing, under wide clothing;
-  * *clothing→body*: a Geman-McClure (σ = 3 cm) distance of every clothing vertex to the
+  * *clothing→body*: a Geman-McClure (σ = 3 cm) distance of each clothing vertex of a fixed
+    uniform sample (two per body vertex, ``objective.CLOTH_SAMPLE_PER_BODY_VERTEX``) to the
     nearest body vertex — centres limbs in loose sleeves and skirts without inflating them;
   * a pose prior (stiffer for spine and neck), joint limits (bounds on rotation-vector
     components per bone), a weak pull of the phenotypes to Anny's mean, and across frames a
