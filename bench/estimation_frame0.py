@@ -7,8 +7,9 @@ same template frame, so frame 0's surface is the report's), cached as ``.npz`` o
 repository, then runs :func:`clothlayer.estimation.estimate_body` on frame 0 alone and prints
 the vertex error per body region after each of frame 0's stages (facing, arms placed, frame 0
 fitted) and at the end. The whole-sequence report's frame-0 error is within a few mm of
-this one's (tracking, smoothing and containment move frame 0 little), at about a tenth of
-its time: 14 cases in about 6 minutes on an idle core.
+this one's (tracking, smoothing and containment move frame 0 little), at a fraction of its
+time: the 14 cases took 17 minutes at load 3-4 (the report's 20 frames: 27-44 minutes). For
+the open-hemmed cases, ``bench/frame0_report.py`` splits one case by body part.
 """
 
 from __future__ import annotations
