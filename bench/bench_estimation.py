@@ -11,6 +11,13 @@ Run with ``.venv/bin/python bench/bench_estimation.py [--profile-crane N]``.
    cProfile, and the share of the time spent in the correspondence refreshes
    (``_Objective._nearest``; of which warp's winding numbers), autograd's backward passes and the
    posing (``_Objective.vertices``). cProfile slows small calls down; the shares are what it sees.
+3. With ``--crane N --against CHECKOUT``: ``estimate_body`` on crane's first N frames by this
+   checkout's code and by another checkout's (e.g. a ``git worktree`` of main), alternated
+   ``REPEATS`` times, each run in a fresh process (this script) with that checkout's library
+   first on ``sys.path``:
+   seconds in all and per stage, the share of body vertices outside, and the ratio of the
+   medians. How a change to the estimation is timed on a noisy machine (the clothing sample:
+   48 frames, 80.5-86.1 s against 63.0-65.4 s at load 1).
 """
 
 from __future__ import annotations
@@ -27,6 +34,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+#: The library checkout a ``--crane-run`` child imports (part 3), ahead of this one.
+CODE_ENV = "CLOTHLAYER_BENCH_CODE"
+if os.environ.get(CODE_ENV):
+    sys.path.insert(0, os.environ[CODE_ENV])
 
 REPEATS = 2
 
@@ -101,13 +112,67 @@ def crane_profile(frames: int) -> None:
     print("stages:", {k: round(v, 1) for k, v in est.stage_seconds.items()})
 
 
+def crane_run(frames: int) -> None:
+    """One timed estimation of crane's first ``frames`` frames; prints one JSON line."""
+    import json
+
+    import crane_report
+
+    from clothlayer.body.anny_model import load_body_model
+    from clothlayer.estimation import estimate_body
+
+    seq, _, _ = crane_report.read_crane(frames)
+    body = load_body_model("anny:anny")
+    load_body_model("anny:notoes_collapse10pc")
+    est = estimate_body(seq, body)
+    print(json.dumps({"seconds": est.seconds, "stages": est.stage_seconds,
+                      "outside": float(est.outside_fraction.mean())}))
+
+
+def crane_against(frames: int, other: Path) -> None:
+    """Print part 3: this checkout against ``other``, alternated in fresh processes."""
+    import json
+    import subprocess
+
+    here = Path(__file__).resolve().parents[1]
+    checkouts = {"this": here, "other": other.resolve()}
+    seconds: dict[str, list[float]] = {k: [] for k in checkouts}
+    print(f"\n# crane's first {frames} frames, this checkout ({here}) against {other}")
+    print("| checkout | run | seconds | stages | outside % | load |")
+    print("|---|---|---|---|---|---|")
+    for run in range(REPEATS):
+        for name, root in checkouts.items():
+            env = {**os.environ, CODE_ENV: str(root)}
+            load = os.getloadavg()[0]
+            out = subprocess.run(
+                [sys.executable, str(Path(__file__).resolve()), "--crane-run",
+                 str(frames)], env=env, check=True, capture_output=True, text=True).stdout
+            r = json.loads(out.strip().splitlines()[-1])
+            seconds[name].append(r["seconds"])
+            stages = ", ".join(f"{k} {v:.1f}" for k, v in r["stages"].items())
+            print(f"| {name} | {run + 1} | {r['seconds']:.1f} | {stages} | "
+                  f"{100 * r['outside']:.2f} | {load:.2f} |")
+    ratio = statistics.median(seconds["this"]) / statistics.median(seconds["other"])
+    print(f"this / other, medians: {ratio:.2f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line entry point."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile-crane", type=int, default=0, metavar="N",
                     help="also profile the estimation on crane's first N frames")
     ap.add_argument("--no-threads", action="store_true", help="skip the threads table")
+    ap.add_argument("--crane", type=int, default=0, metavar="N",
+                    help="with --against: time crane's first N frames against another checkout")
+    ap.add_argument("--against", type=Path, default=None, metavar="CHECKOUT")
+    ap.add_argument("--crane-run", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.crane_run:
+        crane_run(args.crane_run)
+        return 0
+    if args.crane and args.against is not None:
+        crane_against(args.crane, args.against)
+        return 0
     if not args.no_threads:
         threads_table()
     if args.profile_crane:
