@@ -290,14 +290,19 @@ def to_canonical_frame(
     -------
     (..., 3) float64
     """
-    if units not in UNIT_SCALE:
-        raise ValidationError("unknown length unit", field="units", value=units)
-    if up_axis not in ("y", "z"):
-        raise ValidationError("up axis must be 'y' or 'z'", field="up_axis", value=up_axis)
+    _check_frame(units, up_axis)
     out = np.asarray(vertices, dtype=np.float64) * UNIT_SCALE[units]
     if up_axis == "y":
         out = np.stack([out[..., 0], -out[..., 2], out[..., 1]], axis=-1)
     return out
+
+
+def _check_frame(units: str, up_axis: str) -> None:
+    """Refuse a length unit or up axis that neither frame conversion knows."""
+    if units not in UNIT_SCALE:
+        raise ValidationError("unknown length unit", field="units", value=units)
+    if up_axis not in ("y", "z"):
+        raise ValidationError("up axis must be 'y' or 'z'", field="up_axis", value=up_axis)
 
 
 def from_canonical_frame(
@@ -320,10 +325,7 @@ def from_canonical_frame(
     -------
     (..., 3) float64
     """
-    if units not in UNIT_SCALE:
-        raise ValidationError("unknown length unit", field="units", value=units)
-    if up_axis not in ("y", "z"):
-        raise ValidationError("up axis must be 'y' or 'z'", field="up_axis", value=up_axis)
+    _check_frame(units, up_axis)
     out = np.asarray(vertices, dtype=np.float64) / UNIT_SCALE[units]
     if up_axis == "y":
         out = np.stack([out[..., 0], out[..., 2], -out[..., 1]], axis=-1)
