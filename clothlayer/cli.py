@@ -86,7 +86,12 @@ def _motion_from_args(args: argparse.Namespace, joint_names: list[str], model_fp
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """Generate a dataset, train, synthesize for a new shape and motion, write everything."""
+    """Generate a dataset, train, synthesize for a new shape and motion, write everything.
+
+    With ``--bundle PATH.zip`` the generated dataset is also written as the zip the service's
+    bundle endpoint takes (``dataset.json`` at its root); without ``--out`` that is all it
+    does (no training), so a sample for the service costs only the generation.
+    """
     from tqdm import tqdm
 
     from clothlayer.body import load_body_model
@@ -97,11 +102,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from clothlayer.synthetic import generate_sequence, make_garment, training_motions
     from clothlayer.training import TrainingConfig, train_model
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if args.out is None and args.bundle is None:
+        raise ValidationError("give --out (a folder for everything) and/or --bundle (a .zip)",
+                              field="out")
+    bundle = Path(args.bundle) if args.bundle is not None else None
+    if bundle is not None and bundle.suffix.lower() != ".zip":
+        raise ValidationError("--bundle is the zip the service's bundle endpoint takes: its "
+                              "name must end in .zip", file=str(bundle), field="bundle")
     started = time.perf_counter()
-    steps = tqdm(total=5, desc="demo", file=sys.stderr, unit="step")
-    steps.set_postfix_str("loading Anny (first run builds its cache, about a minute)")
+    steps = tqdm(total=5 if args.out is not None else 2, desc="demo", file=sys.stderr,
+                 unit="step")
+    steps.set_postfix_str("loading Anny (the first run builds its cache: minutes)")
     body = load_body_model(f"anny:{args.topology}")
     steps.update()
     steps.set_postfix_str("generating walks")
@@ -114,6 +125,17 @@ def cmd_demo(args: argparse.Namespace) -> int:
                           motion=m).sequence
         for i, m in enumerate(tqdm(motions, desc="sequences", file=sys.stderr, leave=False))
     ), name=f"demo-{args.garment}")
+    if bundle is not None:
+        write_bundle(bundle, dataset)
+    if args.out is None:
+        steps.update()
+        steps.close()
+        assert bundle is not None
+        print(f"bundle:  {bundle} ({args.sequences} sequences of {args.frames} frames, "
+              f"{body.name}, {args.garment}; dataset.json at its root)")
+        return 0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
     write_bundle(out / "dataset", dataset)
     steps.update()
     steps.set_postfix_str("training")
@@ -170,6 +192,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     steps.close()
     m = report["metrics"]
     print(f"model:   {model_dir}")
+    if bundle is not None:
+        print(f"bundle:  {bundle}")
     print(f"report:  {out / 'report.json'}")
     print(f"preview: {out / 'synthesized_new_shape_new_motion.glb'} (open in Blender or a "
           "glTF viewer)")
@@ -303,8 +327,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    demo = sub.add_parser("demo", help="generate data, train, synthesize, write a report")
-    demo.add_argument("--out", required=True, help="output folder")
+    demo = sub.add_parser("demo", help="generate data, train, synthesize, write a report "
+                          "(--bundle alone: only a sample dataset bundle zip)")
+    demo.add_argument("--out", default=None,
+                      help="output folder: the dataset bundle, a trained model, a report, .glb "
+                      "previews")
+    demo.add_argument("--bundle", default=None, metavar="PATH.zip",
+                      help="also write the dataset as a bundle zip (dataset.json at its root: "
+                      "what the service's bundle endpoint takes); alone, without --out, only "
+                      "this (no training)")
     demo.add_argument("--topology", default="anny", help="Anny topology (default: anny)")
     demo.add_argument("--garment", default="skirt", choices=["skirt", "shirt"])
     demo.add_argument("--sequences", type=int, default=8)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up, then generate a small dataset, train, synthesize a new body shape and a new motion.
-# Writes ./demo-out/{model,dataset,report.json,*.glb}. First run builds Anny's cache (~1 min).
+# Writes ./demo-out/{model,dataset,report.json,*.glb}. The first run builds Anny's cache first (minutes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh

@@ -89,6 +89,29 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
+def test_demo_bundle_alone_writes_only_the_sample_zip(tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``demo --bundle x.zip`` without ``--out``: the zip the bundle endpoint takes, no
+    training; no destination, or a bundle not named .zip, is a one-line error."""
+    import zipfile
+
+    from clothlayer.formats import read_bundle
+
+    sample = tmp_path / "sample.zip"
+    assert main(["demo", "--bundle", str(sample), "--topology", SMALL_TOPOLOGY,
+                 "--sequences", "2", "--frames", "6"]) == 0
+    assert f"bundle:  {sample}" in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sample.zip"]
+    with zipfile.ZipFile(sample) as zf:
+        assert "dataset.json" in zf.namelist()  # at the root, as the service reads it
+    dataset = read_bundle(sample)
+    assert [s.name for s in dataset.sequences] == ["walk_00", "walk_01"]
+    assert all(s.clothing.n_frames == 6 for s in dataset.sequences)
+
+    assert main(["demo", "--sequences", "2"]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert main(["demo", "--bundle", str(tmp_path / "sample")]) == 2
+    assert ".zip" in capsys.readouterr().err
+
 def test_simulate_help_documents_clip_lists() -> None:
     out = subprocess.run([sys.executable, "-m", "clothlayer.cli", "simulate", "--help"],
                          capture_output=True, text=True, timeout=120)
