@@ -57,9 +57,12 @@ def _convert(directory: Path, target: Path, *, with_body: bool) -> None:
         body = formats.read_mesh_sequence(directory / "body.npz")
     suffix = ".zip" if target.name.endswith(".zip") else target.suffix
     tmp = directory / f".{os.getpid()}.tmp{suffix}"
+    # a .pc2 is written with its rest mesh beside it (<stem>.obj), which no download serves
+    leftovers = [tmp, tmp.with_suffix(".obj")] if suffix == ".pc2" else [tmp]
     try:
         formats.write_sequence(tmp, clothing, body)
         os.replace(tmp, target)
     finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
+        for path in leftovers:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()

@@ -119,6 +119,9 @@ def test_result_downloads_as_usdc(env: ServiceEnv, tmp_path: Path) -> None:
         # a one-mesh format leaves the body out instead of failing
         pc2 = c.get(f"/v1/results/{result_id}/files/pc2")
         assert pc2.status_code == 200, pc2.text
+        # the rest mesh the PC2 writer puts beside its temporary file is not left behind
+        assert sorted(p.name for p in directory.iterdir()) == [
+            "body.npz", "clothing.npz", "clothing.pc2", "clothing.usdc"]
 
         bad = c.get(f"/v1/results/{result_id}/files/usdz")
         assert bad.status_code == 422, bad.text
