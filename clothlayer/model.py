@@ -23,6 +23,7 @@ from clothlayer.body.anny_model import load_body_model
 from clothlayer.envelope import TrainingEnvelope, derived_envelope
 from clothlayer.errors import ModelIntegrityError
 from clothlayer.features import MotionFeatures
+from clothlayer.formats.archive import publish_mode
 from clothlayer.offsets import OffsetLayer
 from clothlayer.regression import ClothingRegressor
 from clothlayer.subspace import OffsetPCA
@@ -156,6 +157,7 @@ class ClothingModel:
         os.close(fd)
         with open(tmp, "wb") as fh:
             np.savez(fh, allow_pickle=False, **self._arrays())
+        publish_mode(tmp)
         os.replace(tmp, out / ARRAYS_FILE)
         manifest = dict(self.manifest)
         manifest.update({

@@ -38,6 +38,7 @@ from clothlayer.client.upload import (
     default_state_file,
     tus_upload,
 )
+from clothlayer.formats.archive import publish_mode
 
 #: Formats ``GET /v1/results/<id>/files/<fmt>`` serves (``usd`` is served as ``usdc``).
 DOWNLOAD_FORMATS = ("npz", "zip", "pc2", "glb", "usdc", "usd")
@@ -484,7 +485,7 @@ class Client:
                     with os.fdopen(fd, "wb") as fh:
                         for block in response.iter_bytes(1 << 20):
                             fh.write(block)
-                    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 is for the temporary
+                    publish_mode(tmp)  # mkstemp's 0600 is for the temporary
                     os.replace(tmp, target)
                 except BaseException:
                     with contextlib.suppress(OSError):
@@ -493,12 +494,6 @@ class Client:
         except httpx.HTTPError as exc:
             raise ClothlayerConnectionError(f"GET {self.url}{path}: {exc}") from exc
         return target
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _attachment_name(response: httpx.Response, default: str) -> str:

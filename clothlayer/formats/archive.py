@@ -466,11 +466,38 @@ def open_container(source: PathLike | bytes, *, name: str | None = None,
     raise FormatError("not a folder, .zip or tar archive", file=label)
 
 
+#: The file mode a plain ``open(path, "w")`` would give when the process's umask cannot be read.
+_DEFAULT_UMASK = 0o022
+
+
+def process_umask() -> int:
+    """The process's umask, read from ``/proc/self/status`` (Linux 4.7 and later).
+
+    ``os.umask`` can only read it by setting it, which races with other threads creating
+    files (the service is threaded); where ``/proc`` has no answer the usual 022 is assumed.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    return _DEFAULT_UMASK
+
+
+def publish_mode(path: PathLike) -> None:
+    """Give a file made by ``tempfile.mkstemp`` (mode 0600, right for a temporary) the mode
+    ``open`` would have given the final file: ``0666`` less the umask."""
+    os.chmod(path, 0o666 & ~process_umask())
+
+
 @contextlib.contextmanager
 def atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
     """Open a temporary file next to ``path`` and ``os.replace`` it onto ``path`` on success.
 
-    Readers never see a half-written file; on error the temporary file is removed.
+    Readers never see a half-written file; on error the temporary file is removed. The file
+    gets the mode a plain ``open`` would give it (:func:`publish_mode`), not mkstemp's 0600.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -478,6 +505,7 @@ def atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
     try:
         with os.fdopen(fd, "wb") as fh:
             yield fh
+        publish_mode(tmp)
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):

@@ -40,7 +40,7 @@ import numpy as np
 
 from clothlayer.constants import UNIT_SCALE
 from clothlayer.errors import FormatError, ValidationError
-from clothlayer.formats.archive import DEFAULT_MAX_TOTAL_BYTES, PathLike
+from clothlayer.formats.archive import DEFAULT_MAX_TOTAL_BYTES, PathLike, publish_mode
 from clothlayer.sequence import (
     MeshSequence,
     Units,
@@ -198,6 +198,7 @@ def write_usd(path: PathLike, clothing: MeshSequence, body: MeshSequence | None 
     try:
         if not stage.GetRootLayer().Export(tmp):
             raise OSError(f"USD could not write {tmp}")
+        publish_mode(tmp)
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
