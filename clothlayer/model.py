@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,7 +22,7 @@ from clothlayer.body.anny_model import load_body_model
 from clothlayer.envelope import TrainingEnvelope, derived_envelope
 from clothlayer.errors import ModelIntegrityError
 from clothlayer.features import MotionFeatures
-from clothlayer.formats.archive import publish_mode
+from clothlayer.formats.archive import atomic_output
 from clothlayer.offsets import OffsetLayer
 from clothlayer.regression import ClothingRegressor
 from clothlayer.subspace import OffsetPCA
@@ -153,12 +152,8 @@ class ClothingModel:
         out.mkdir(parents=True, exist_ok=True)
         if any(out.iterdir()):
             raise FileExistsError(f"{out} is not empty; a model version is never overwritten")
-        fd, tmp = tempfile.mkstemp(dir=out, suffix=".npz.tmp")
-        os.close(fd)
-        with open(tmp, "wb") as fh:
+        with atomic_output(out / ARRAYS_FILE) as fh:
             np.savez(fh, allow_pickle=False, **self._arrays())
-        publish_mode(tmp)
-        os.replace(tmp, out / ARRAYS_FILE)
         manifest = dict(self.manifest)
         manifest.update({
             "format": MODEL_FORMAT,

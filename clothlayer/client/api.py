@@ -13,7 +13,6 @@ import contextlib
 import os
 import re
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -38,7 +37,7 @@ from clothlayer.client.upload import (
     default_state_file,
     tus_upload,
 )
-from clothlayer.formats.archive import publish_mode
+from clothlayer.formats.archive import atomic_output
 
 #: Formats ``GET /v1/results/<id>/files/<fmt>`` serves (``usd`` is served as ``usdc``).
 DOWNLOAD_FORMATS = ("npz", "zip", "pc2", "glb", "usdc", "usd")
@@ -480,17 +479,9 @@ class Client:
                 if target.is_dir():
                     target = target / _attachment_name(response, f"{result_id}.{fmt}")
                 target.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=target.parent)
-                try:
-                    with os.fdopen(fd, "wb") as fh:
-                        for block in response.iter_bytes(1 << 20):
-                            fh.write(block)
-                    publish_mode(tmp)  # mkstemp's 0600 is for the temporary
-                    os.replace(tmp, target)
-                except BaseException:
-                    with contextlib.suppress(OSError):
-                        os.unlink(tmp)
-                    raise
+                with atomic_output(target) as fh:
+                    for block in response.iter_bytes(1 << 20):
+                        fh.write(block)
         except httpx.HTTPError as exc:
             raise ClothlayerConnectionError(f"GET {self.url}{path}: {exc}") from exc
         return target

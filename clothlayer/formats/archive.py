@@ -493,21 +493,29 @@ def publish_mode(path: PathLike) -> None:
 
 
 @contextlib.contextmanager
-def atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
-    """Open a temporary file next to ``path`` and ``os.replace`` it onto ``path`` on success.
+def atomic_path(path: PathLike, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary path next to ``path`` (ending in ``suffix``, for writers that pick their
+    format by it), ``os.replace``-d onto ``path`` once the block succeeds.
 
     Readers never see a half-written file; on error the temporary file is removed. The file
     gets the mode a plain ``open`` would give it (:func:`publish_mode`), not mkstemp's 0600.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            yield fh
+        yield Path(tmp)
         publish_mode(tmp)
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_output(path: PathLike) -> Iterator[IO[bytes]]:
+    """:func:`atomic_path` opened for writing bytes."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        yield fh

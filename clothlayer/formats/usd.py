@@ -40,7 +40,7 @@ import numpy as np
 
 from clothlayer.constants import UNIT_SCALE
 from clothlayer.errors import FormatError, ValidationError
-from clothlayer.formats.archive import DEFAULT_MAX_TOTAL_BYTES, PathLike, publish_mode
+from clothlayer.formats.archive import DEFAULT_MAX_TOTAL_BYTES, PathLike, atomic_path
 from clothlayer.sequence import (
     MeshSequence,
     Units,
@@ -190,20 +190,10 @@ def write_usd(path: PathLike, clothing: MeshSequence, body: MeshSequence | None 
         raise ValidationError("a USD file must end in .usdc or .usd", file=str(path),
                               field="path", value=target.suffix)
     stage = build_usd_stage(clothing, body, units=units, up_axis=up_axis)
-    target.parent.mkdir(parents=True, exist_ok=True)
     # USD picks the format from the extension: the temporary file ends in .usdc (crate)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp.usdc",
-                               dir=target.parent)
-    os.close(fd)
-    try:
-        if not stage.GetRootLayer().Export(tmp):
+    with atomic_path(target, ".tmp.usdc") as tmp:
+        if not stage.GetRootLayer().Export(str(tmp)):
             raise OSError(f"USD could not write {tmp}")
-        publish_mode(tmp)
-        os.replace(tmp, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 # ------------------------------------------------------------------------------- reading

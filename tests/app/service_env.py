@@ -49,6 +49,15 @@ FAST_JOB_SETTINGS: dict[str, Any] = {
 }
 
 
+def group_alive(pgid: int) -> bool:
+    """Whether any process of a process group (``serve`` and the workers it started) lives."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def wait_until(condition: Callable[[], Any], timeout: float = 30.0, interval: float = 0.05,
                message: str = "condition") -> Any:
     deadline = time.monotonic() + timeout

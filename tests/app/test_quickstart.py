@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from service_env import ROOT, free_port, wait_until
+from service_env import ROOT, free_port, group_alive, wait_until
 
 QUICKSTART = ROOT / "docs" / "quickstart.md"
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```$", re.DOTALL | re.MULTILINE)
@@ -39,13 +39,6 @@ def test_fenced_blocks_are_found_in_order() -> None:
     assert fenced_blocks(text) == [("bash", "echo 1\n"), ("sh", "x\n"),
                                    ("bash", "echo 2\necho 3\n")]
 
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 @pytest.mark.slow
@@ -83,10 +76,10 @@ def test_quickstart_runs_as_written(tmp_path: Path) -> None:
 
             assert status == 0, logs()
             # the doc's `kill` stops serve, which stops its worker: nothing of the group is left
-            wait_until(lambda: not _group_alive(proc.pid), 30, 0.1,
+            wait_until(lambda: not group_alive(proc.pid), 30, 0.1,
                        message="the server and its worker to stop")
         finally:
-            if _group_alive(proc.pid):
+            if group_alive(proc.pid):
                 os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(30)
     print(f"quickstart: {seconds:.1f} s")

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import httpx
-from service_env import ROOT, free_port, wait_until
+from service_env import ROOT, free_port, group_alive, wait_until
 
 
 def test_serve_runs_everything_on_one_machine(tmp_path: Path) -> None:
@@ -53,22 +53,14 @@ def test_serve_runs_everything_on_one_machine(tmp_path: Path) -> None:
         # SIGTERM to the parent alone (as systemd or a shell's kill does): it stops its worker
         proc.send_signal(signal.SIGTERM)
         proc.wait(30)
-        wait_until(lambda: not _group_alive(proc.pid), 30, 0.1,
+        wait_until(lambda: not group_alive(proc.pid), 30, 0.1,
                    message="the worker started by serve to stop with it")
     finally:
-        if _group_alive(proc.pid):
+        if group_alive(proc.pid):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(30)
         out.close()
 
-
-def _group_alive(pgid: int) -> bool:
-    """Whether any process of the process group (serve and the workers it started) lives."""
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def _ok(c: httpx.Client, path: str) -> bool:
