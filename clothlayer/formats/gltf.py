@@ -2,6 +2,13 @@
 
 Layout written by :func:`encode_glb` (read back by :func:`read_glb_meshes`):
 
+- positions in glTF's frame, metres, **Y-up** (the spec's: +Y up, +Z front): a library
+  position (x, y, z) (metres, Z-up, facing -Y) is written (x, z, -y), the rotation of
+  :func:`clothlayer.sequence.from_canonical_frame`, so the person stands in every glTF viewer;
+  ``mesh.extras.clothlayer.upAxis = "Y"`` records it (files written before it, without the key,
+  held the library's Z-up positions and are read back as such). Blender's importer turns
+  glTF's Y-up into its Z-up, (x, y, z) -> (x, -z, y), which gives back the library's own
+  coordinates: ``tests/clothlayer/test_blender_playback.py`` checks it;
 - one node + mesh per sequence (``"clothing"``, and ``"body"`` when given), one triangle
   primitive whose base mesh is frame 0: ``POSITION`` float32 (with min/max),
   ``TEXCOORD_0`` float32 when the sequence has uvs, ``indices`` uint32;
@@ -34,7 +41,7 @@ import pygltflib as gl
 
 from clothlayer.errors import FormatError, ValidationError
 from clothlayer.formats.archive import PathLike, atomic_output
-from clothlayer.sequence import MeshSequence
+from clothlayer.sequence import MeshSequence, from_canonical_frame, to_canonical_frame
 from clothlayer.typed import FloatArray, IntArray
 
 _FLOAT, _UINT32 = 5126, 5125
@@ -126,7 +133,7 @@ class _Builder:
 def _add_mesh(b: _Builder, seq: MeshSequence, role: str) -> tuple[int, int]:
     """Add a morph-target mesh and its node; return (node index, number of targets)."""
     glb = split_seams(seq.n_vertices, seq.faces, seq.uvs, seq.face_uvs)
-    frames = seq.vertices[:, glb.source]  # (T, m, 3)
+    frames = from_canonical_frame(seq.vertices[:, glb.source], "m", "y")  # (T, m, 3) Y-up
     base = frames[0].astype(np.float32)
     attrs = gl.Attributes(POSITION=b.add(base, "VEC3", target=_ARRAY_BUFFER, bounds=True))
     if glb.uvs is not None:
@@ -145,7 +152,8 @@ def _add_mesh(b: _Builder, seq: MeshSequence, role: str) -> tuple[int, int]:
         b.gltf.accessors[acc].min = lo[k].tolist()
         b.gltf.accessors[acc].max = hi[k].tolist()
         targets.append(gl.Attributes(POSITION=acc))
-    extras: dict[str, Any] = {"fps": seq.fps, "nVertices": seq.n_vertices, "role": role}
+    extras: dict[str, Any] = {"fps": seq.fps, "nVertices": seq.n_vertices, "role": role,
+                              "upAxis": "Y"}
     if len(glb.source) > seq.n_vertices:
         extras["duplicateOf"] = b.add(glb.source[seq.n_vertices:].astype(np.uint32), "SCALAR")
     names = [f"frame_{k:04d}" for k in range(seq.n_frames)]
@@ -241,8 +249,9 @@ def read_glb_meshes(source: PathLike | bytes, *, name: str | None = None
                     ) -> dict[str, MeshSequence]:
     """Read the morph-animated meshes of a ``.glb`` written by :func:`encode_glb`.
 
-    Frames are rebuilt as base + target ``k``; seam duplicates are folded back, so the
-    vertex order and count are the original sequence's.
+    Frames are rebuilt as base + target ``k`` and turned from glTF's Y-up back to the
+    library's metres, Z-up; seam duplicates are folded back, so the vertex order and count are
+    the original sequence's.
 
     Returns
     -------
@@ -278,7 +287,10 @@ def read_glb_meshes(source: PathLike | bytes, *, name: str | None = None
         base = _read_accessor(g, blob, prim.attributes.POSITION, label).astype(np.float64)
         deltas = [_read_accessor(g, blob, _target_position(t, label), label)
                   for t in prim.targets or []]
-        frames = base[None] + np.asarray(deltas, dtype=np.float64) if deltas else base[None]
+        frames: FloatArray = (base[None] + np.asarray(deltas, dtype=np.float64) if deltas
+                              else base[None])
+        if extras.get("upAxis") == "Y":  # else an older file: the library's Z-up as stored
+            frames = to_canonical_frame(frames, "m", "y")
         if prim.indices is None:
             raise FormatError("mesh has no indices", file=label, field=f"meshes[{i}]")
         faces = _read_accessor(g, blob, prim.indices, label).astype(np.int64).reshape(-1, 3)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from clothlayer.formats import write_sequence
-from clothlayer.sequence import MeshSequence
+from clothlayer.sequence import MeshSequence, from_canonical_frame
 
 FRONTEND = Path(__file__).resolve().parents[2] / "frontend"
 
@@ -45,4 +45,6 @@ def test_three_js_plays_the_morph_target_animation(tmp_path: Path) -> None:
     assert "clothing" in played["meshes"] and len(played["meshes"]) == 2
     for f in frames:
         got = np.asarray(played["frames"][str(f)]).reshape(-1, 3)
-        np.testing.assert_allclose(got, seq.vertices[f], atol=1e-5)
+        # three.js draws the file's glTF frame (Y-up): the library's (x, y, z) is (x, z, -y)
+        np.testing.assert_allclose(got, from_canonical_frame(seq.vertices[f], "m", "y"),
+                                   atol=1e-5)
