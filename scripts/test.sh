@@ -3,6 +3,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# Blender (GPL, a test tool) in its own .venv-blender, for the test that plays our .glb and
+# .usdc in it; here, not in setup.sh, which serve.sh and demo.sh run too
+bash scripts/setup_blender.sh
 export CLOTHLAYER_CACHE_DIR=${CLOTHLAYER_CACHE_DIR:-$HOME/.cache/clothlayer}
 echo "== ruff" && .venv/bin/ruff check .
 echo "== mypy" && .venv/bin/mypy
