@@ -23,6 +23,7 @@ from scipy import sparse
 
 from clothlayer.body.anny_rig import SHAPE_DEFAULT, SHAPE_RANGE
 from clothlayer.errors import ValidationError
+from clothlayer.sequence import BodySequence, MeshSequence
 from clothlayer.typed import FloatArray, IntArray
 
 #: Topologies shipped by anny: the default one and the small ones that make fast tests.
@@ -234,3 +235,33 @@ class AnnyBody:
 def load_body_model(name: str = "anny:anny") -> AnnyBody:
     """Return the (cached) body model for an identifier such as ``"anny:notoes_collapse10pc"``."""
     return AnnyBody(parse_body_model_name(name))
+
+
+def posed_body_mesh(body: BodySequence, fps: float) -> MeshSequence:
+    """The body of a sequence as meshes, for showing it beside the clothing.
+
+    Parameters
+    ----------
+    body : BodySequence
+        With a pose (posed here by its body model) or stored ``vertices`` (taken as they are:
+        they are in the body model's topology).
+    fps : float
+        The sequence's frame rate.
+
+    Returns
+    -------
+    MeshSequence
+        ``vertices (T, V, 3)`` metres, Z-up, ``faces (G, 3)`` the body model's triangles.
+    """
+    model = load_body_model(body.model)
+    if body.vertices is not None:
+        vertices = body.vertices
+    elif body.pose is not None and body.translation is not None:
+        vertices = model.posed_vertices(body.shape, body.pose, body.translation)
+    else:  # pragma: no cover - BodySequence refuses a body with neither
+        raise ValidationError("a body needs a pose or vertices", field="pose")
+    if vertices.shape[1] != model.n_vertices:
+        raise ValidationError(f"the body has {vertices.shape[1]} vertices, {body.model} has "
+                              f"{model.n_vertices}", file=body.source or None,
+                              field="vertices", value=int(vertices.shape[1]))
+    return MeshSequence(vertices, model.faces, fps=fps, source=body.source or body.model)

@@ -79,3 +79,25 @@ def test_dominant_joints_name_the_body_part_of_each_vertex(small_body) -> None: 
     assert names[int(rest[:, 0].argmin())].endswith(".R")
     assert names[int(rest[:, 2].argmin())].startswith(("foot", "toe"))
     assert names[int(rest[:, 2].argmax())].startswith("head")
+
+
+def test_posed_body_mesh_poses_a_pose_and_keeps_stored_vertices(small_body) -> None:  # type: ignore[no-untyped-def]
+    """The dashboard's body preview: a pose is posed with the body model's triangles, stored
+    vertices are kept as they are, and vertices of another topology are refused by name."""
+    from clothlayer.body import posed_body_mesh
+    from clothlayer.sequence import BodySequence
+
+    pose, translation = _random_pose(small_body, 3, seed=2)
+    shape = {"height": 0.7}
+    posed = BodySequence(shape=shape, pose=pose, translation=translation, model=small_body.name)
+    mesh = posed_body_mesh(posed, 24.0)
+    assert_allclose(mesh.vertices, small_body.posed_vertices(shape, pose, translation))
+    np.testing.assert_array_equal(mesh.faces, small_body.faces)
+    assert mesh.fps == 24.0
+    stored = BodySequence(shape={}, pose=None, translation=None, vertices=mesh.vertices + 1.0,
+                          model=small_body.name)
+    assert_allclose(posed_body_mesh(stored, 24.0).vertices, mesh.vertices + 1.0)
+    wrong = BodySequence(shape={}, pose=None, translation=None,
+                         vertices=mesh.vertices[:, :10], model=small_body.name)
+    with pytest.raises(ValidationError, match="10 vertices"):
+        posed_body_mesh(wrong, 24.0)
