@@ -373,9 +373,15 @@ def result_preview(session: Session, settings: Settings, scope: Scope, result_id
     data = PreviewData(title=f"{record.name} v{version.number} — result {result.id[:8]}",
                        fps=float(clothing.fps), clothing_vertices=_f32(clothing.vertices),
                        clothing_faces=_u32(clothing.faces))
-    if (directory / "body.npz").is_file():
-        body = formats.read_mesh_sequence(directory / "body.npz")
-        data.body_vertices, data.body_faces = _f32(body.vertices), _u32(body.faces)
+    # the body the request asked for, else the one the worker kept for this preview (results
+    # made before it kept one have neither)
+    for name in (synthesis.BODY_FILE, synthesis.PREVIEW_BODY_FILE):
+        if (directory / name).is_file():
+            body = formats.read_mesh_sequence(directory / name)
+            data.body_vertices, data.body_faces = _f32(body.vertices), _u32(body.faces)
+            break
+    else:
+        data.notes.append("this result has no body mesh (made before results kept one)")
     job = jobs_repo.get_job(session, Scope("", all_studios=True), result.job_id)
     motion = ((job.params.get("request") or {}).get("motion") or {}) if job else {}
     seq_id = motion.get("sequence_id")
@@ -404,10 +410,15 @@ def sequence_preview(session: Session, settings: Settings, scope: Scope, sequenc
     data = PreviewData(title=f"sequence {row.name}", fps=float(seq.clothing.fps),
                        clothing_vertices=_f32(seq.clothing.vertices),
                        clothing_faces=_u32(seq.clothing.faces))
-    if seq.body.vertices is not None:
+    body_file = datasets.body_mesh_file(datasets.canonical_path(settings, row))
+    if body_file.is_file():  # posed from the sequence's pose (or its vertices) at ingest
+        body = formats.read_mesh_sequence(body_file)
+        data.body_vertices, data.body_faces = _f32(body.vertices), _u32(body.faces)
+    elif seq.body.vertices is not None:
         data.body_vertices = _f32(seq.body.vertices)
     else:
-        data.notes.append("this sequence stores the body as pose parameters only (no mesh)")
+        data.notes.append("this sequence was stored before ingest posed its body for the "
+                          "preview: its body is pose parameters only (no mesh)")
     return data
 
 

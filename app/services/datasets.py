@@ -466,6 +466,8 @@ def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
     Shared by the ingest and simulate jobs.
     """
     from clothlayer import formats
+    from clothlayer.body import posed_body_mesh
+    from clothlayer.errors import ValidationError
 
     out_dir = ctx.settings.sequences_dir / studio_id / dataset_id
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -476,11 +478,23 @@ def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
             ctx.progress("writing", i / max(len(ready), 1))
             final = out_dir / f"{_new_id()}.npz"
             tmp = out_dir / f".{final.stem}.tmp.npz"
-            formats.write_sequence_npz(tmp, seq)
-            os.replace(tmp, final)
+            try:
+                # the body's meshes for the dashboard's preview, posed here: the web
+                # process never loads the body model (torch). A preview never fails an ingest
+                try:
+                    body = posed_body_mesh(seq.body, seq.clothing.fps)
+                except ValidationError as exc:
+                    ctx.log(f"{seq.name}: no body preview ({exc})")
+                else:
+                    formats.write_sequence(body_mesh_file(final), body)
+                formats.write_sequence_npz(tmp, seq)
+                os.replace(tmp, final)
+            except BaseException:
+                _remove([body_mesh_file(final), tmp])
+                raise
             written.append((seq, final, sha256_file(final), metadata))
     except BaseException:
-        _remove([p for _, p, _, _ in written])
+        _remove([p for _, p, _, _ in written] + [body_mesh_file(p) for _, p, _, _ in written])
         raise
 
     def record(session: Session) -> dict[str, Any]:
@@ -503,7 +517,8 @@ def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
                     source={"parameters": dict(seq.parameters), **metadata},
                 )))
         except BaseException:
-            _remove([p for _, p, _, _ in written])
+            _remove([p for _, p, _, _ in written]
+                    + [body_mesh_file(p) for _, p, _, _ in written])
             raise
         return {"dataset_id": dataset_id, "sequences": [r.id for r in rows],
                 "names": [r.name for r in rows]}
@@ -555,6 +570,12 @@ def canonical_path(settings: Settings, sequence: DatasetSequence) -> Path:
     if sequence.canonical_path is None:
         raise Conflict(f"sequence {sequence.name!r} has no canonical arrays")
     return settings.sequences_dir / sequence.canonical_path
+
+
+def body_mesh_file(canonical: Path) -> Path:
+    """Where the body meshes of the sequence stored at ``canonical`` are (``<id>.body.npz``,
+    a mesh-sequence ``.npz``): the dashboard previews the body from it."""
+    return canonical.with_name(f"{canonical.stem}.body.npz")
 
 
 def get_sequence(session: Session, scope: Scope, sequence_id: str) -> DatasetSequence:

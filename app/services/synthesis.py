@@ -113,6 +113,11 @@ def result_dir(settings: Settings, result: SynthesisResultRecord) -> Path:
     return settings.results_dir / result.studio_id / result.id
 
 
+#: A result's files: the clothing, the body when the request asked for it (downloads carry
+#: it then), else the body kept for the dashboard's preview only.
+CLOTHING_FILE, BODY_FILE, PREVIEW_BODY_FILE = "clothing.npz", "body.npz", "preview-body.npz"
+
+
 # --- the synthesis job ------
 
 _MODEL_CACHE: OrderedDict[tuple[str, str, int], Any] = OrderedDict()
@@ -204,7 +209,7 @@ def synthesize(ctx: JobContext) -> Recorder:
     ctx.progress("synthesizing", 0.3)
     out = core_synthesize(model, pose=pose, translation=translation, shape=request["shape"],
                           parameters=request["parameters"], fps=fps,
-                          include_body=request.get("include_body", False),
+                          include_body=True,  # the preview shows it when not asked for
                           extrapolation=request.get("extrapolation", "bounded"),
                           resolve_collisions=request.get("resolve_collisions", True))
     quality = out.quality.to_dict() if out.quality is not None else None
@@ -218,9 +223,10 @@ def synthesize(ctx: JobContext) -> Recorder:
     directory = result_dir(ctx.settings, result)
     directory.mkdir(parents=True, exist_ok=True)
     ctx.progress("writing", 0.9)
-    _write_atomic(directory / "clothing.npz", lambda p: formats.write_sequence(p, out.clothing))
+    _write_atomic(directory / CLOTHING_FILE, lambda p: formats.write_sequence(p, out.clothing))
     if out.body is not None:
-        _write_atomic(directory / "body.npz", lambda p: formats.write_sequence(p, out.body))
+        body_file = BODY_FILE if request.get("include_body", False) else PREVIEW_BODY_FILE
+        _write_atomic(directory / body_file, lambda p: formats.write_sequence(p, out.body))
 
     def record(session: Session) -> dict[str, Any]:
         repo.add_result(session, result)

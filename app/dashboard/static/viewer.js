@@ -1,5 +1,6 @@
 // The 3D preview: three.js (vendored by scripts/setup_dashboard.sh, never from a CDN).
-// Plays the clothing over the body (orbit, play/pause, scrub, speed) and, when the server found
+// Plays the clothing over the body (orbit, play/pause, scrub, speed; the body, when the sequence
+// has one, semi-transparent grey with its own toggle) and, when the server found
 // a ground truth, colours each clothing vertex by its error: blue 0 mm → red ≥ 50 mm.
 import * as THREE from "./vendor/three.module.js";
 import { OrbitControls } from "./vendor/OrbitControls.js";
@@ -58,7 +59,9 @@ async function main() {
   clothGeometry.setAttribute("color", new THREE.BufferAttribute(colours, 3));
   const clothMaterial = new THREE.MeshStandardMaterial({ color: 0xd9825b, roughness: 0.8, side: THREE.DoubleSide });
   const clothMesh = new THREE.Mesh(clothGeometry, clothMaterial);
+  clothMesh.name = "clothing";
   scene.add(clothMesh);
+  state.scene = scene; // the browser tests read the drawn meshes from it
 
   let body = null;
   if (arrays.body_vertices) {
@@ -67,14 +70,21 @@ async function main() {
     geometry.setAttribute("position", new THREE.BufferAttribute(new Float32Array(nBody * 3), 3));
     if (arrays.body_faces) {
       geometry.setIndex(new THREE.BufferAttribute(arrays.body_faces.data, 1));
-      body = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({ color: 0x9aa5b1, roughness: 0.9 }));
+      // semi-transparent, so that the clothing around it (and its inside) stays visible:
+      // three.js draws it after the opaque clothing, depth-tested against it, and without
+      // writing depth so that its own far side shows through
+      body = new THREE.Mesh(geometry, new THREE.MeshStandardMaterial({
+        color: 0x9aa5b1, roughness: 0.9, transparent: true, opacity: 0.55, depthWrite: false,
+        side: THREE.DoubleSide }));
     } else {
       body = new THREE.Points(geometry, new THREE.PointsMaterial({ color: 0x9aa5b1, size: 0.008 }));
     }
     body.userData.n = nBody;
+    body.name = "body";
     scene.add(body);
   } else {
     $("show-body").disabled = true;
+    $("show-body").checked = false;
   }
 
   const errors = arrays.error_mm;
