@@ -55,7 +55,8 @@ def denv(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceEnv]:
 @pytest.fixture(scope="module")
 def world(denv: ServiceEnv, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """A studio with a dataset (and a refused ingest), model ``skirt`` v1 (production) and v2,
-    and a synthesis result whose motion is a stored sequence (so it has a ground truth)."""
+    and two synthesis results whose motion is a stored sequence (so they have a ground truth),
+    one asked with its body, one without; ``generated`` is the dataset the sequences are."""
     from clothlayer import formats
     from clothlayer.synthetic import generate_dataset
 
@@ -97,9 +98,16 @@ def world(denv: ServiceEnv, tmp_path_factory: pytest.TempPathFactory) -> dict[st
         })
         assert r.status_code == 200, r.text
         result = r.json()
+        # the same without the body: downloads leave it out, the preview still shows it
+        r = a.post("/v1/models/skirt/versions/1/synthesize", json={
+            "motion": {"sequence_id": sequences[0]["id"]}, "shape": ds.sequences[0].body.shape,
+        })
+        assert r.status_code == 200, r.text
+        plain = r.json()
     member = denv.new_studio("studio-m")
     return {"key": key, "member": member, "dataset": dataset["id"], "sequences": sequences,
-            "result": result["id"]}
+            "result": result["id"], "result_without_body": plain["id"],
+            "generated": ds}
 
 
 @pytest.fixture(scope="module")

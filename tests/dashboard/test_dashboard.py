@@ -252,3 +252,107 @@ def test_workers_studios_and_keys(browser: Any, denv: ServiceEnv, world: dict[st
     with denv.client(key) as c:
         assert c.get("/v1/me").status_code == 401
     context.close()
+
+
+MESHES = """() => {
+  const out = [];
+  window.__viewer.scene.traverse((o) => {
+    if (!o.isMesh && !o.isPoints) return;
+    out.push({name: o.name, points: Boolean(o.isPoints), visible: o.visible,
+              count: o.geometry.attributes.position.count,
+              triangles: o.geometry.index ? o.geometry.index.count / 3 : 0,
+              transparent: o.material.transparent,
+              positions: o.name === 'body' ? Array.from(o.geometry.attributes.position.array)
+                                           : null});
+  });
+  return out;
+}"""
+
+
+def _place_result_without_body(denv: ServiceEnv, like: str) -> str:
+    """A result row and its clothing only, as results made before results kept their body."""
+    import shutil
+
+    from app.db import unit_of_work
+    from app.models import SynthesisResultRecord, new_id
+    from app.services.synthesis import result_dir
+
+    with unit_of_work(denv.runtime.session_factory) as s:
+        model = s.get(SynthesisResultRecord, like)
+        assert model is not None
+        result = SynthesisResultRecord(studio_id=model.studio_id,
+                                       model_version_id=model.model_version_id,
+                                       job_id=new_id(), n_frames=model.n_frames,
+                                       n_vertices=model.n_vertices, warnings=[])
+        s.add(result)
+        s.flush()
+        source, directory, result_id = (result_dir(denv.runtime.settings, model),
+                                        result_dir(denv.runtime.settings, result), result.id)
+    directory.mkdir(parents=True)
+    shutil.copy(source / "clothing.npz", directory / "clothing.npz")
+    return result_id
+
+
+def _show(page: Any, url: str, frame: int) -> list[dict[str, Any]]:
+    """Open a preview, pause it at ``frame`` and return the scene's meshes."""
+    page.goto(url)
+    page.wait_for_function("() => window.__viewer && (window.__viewer.rendered > 5 || "
+                           "window.__viewer.error)", timeout=30000)
+    assert page.evaluate("() => window.__viewer.error") is None
+    page.click("#play")  # pause, then scrub
+    page.eval_on_selector(
+        "#scrub", f"s => {{ s.value = '{frame}'; s.dispatchEvent(new Event('input')); }}")
+    page.wait_for_function(f"() => window.__viewer.frame === {frame}")
+    meshes: list[dict[str, Any]] = page.evaluate(MESHES)
+    return meshes
+
+
+def test_preview_draws_the_body_when_the_sequence_has_a_pose(
+        browser: Any, denv: ServiceEnv, world: dict[str, Any], shots: Path) -> None:
+    """A stored sequence (its body uploaded as pose parameters) and a result synthesized
+    without asking for the body both show the posed body: a second, semi-transparent mesh with
+    the body model's vertices and triangles at the sequence's positions; a result without a
+    body mesh shows the clothing alone."""
+    import numpy as np
+
+    from clothlayer.body import load_body_model
+
+    truth = world["generated"].sequences[0].body
+    assert truth.vertices is None and truth.pose is not None  # the upload is a pose only
+    model = load_body_model(truth.model)
+    frame = 17
+    posed = model.posed_vertices(truth.shape, truth.pose[frame:frame + 1],
+                                 truth.translation[frame:frame + 1])[0]
+    context, page, _ = admin_session(browser, denv)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    for kind, item in (("sequences", world["sequences"][0]["id"]),
+                       ("results", world["result_without_body"])):
+        meshes = _show(page, f"{denv.url}/dashboard/preview/{kind}/{item}", frame)
+        assert sorted(m["name"] for m in meshes) == ["body", "clothing"], (kind, meshes)
+        body = next(m for m in meshes if m["name"] == "body")
+        assert not body["points"] and body["visible"] and body["transparent"], (kind, body)
+        assert body["count"] == model.n_vertices, (kind, body["count"])
+        assert body["triangles"] == len(model.faces), (kind, body["triangles"])
+        drawn = np.asarray(body["positions"]).reshape(-1, 3)
+        np.testing.assert_allclose(drawn, posed, atol=1e-5)  # float32 on the wire
+        assert page.is_enabled("#show-body") and page.is_checked("#show-body")
+        page.wait_for_timeout(200)
+        with_body = page.evaluate(COUNT_DRAWN)
+        page.screenshot(path=str(shots / f"preview-{kind}-body.png"))
+        page.uncheck("#show-body")
+        page.wait_for_function("() => { let v = null; window.__viewer.scene.traverse("
+                               "(o) => { if (o.name === 'body') v = o.visible; }); "
+                               "return v === false; }")
+        page.wait_for_timeout(200)
+        without = page.evaluate(COUNT_DRAWN)
+        # the body's head, arms and legs stand out of the skirt: more of the canvas is drawn
+        assert with_body["drawn"] > without["drawn"], (kind, with_body, without)
+
+    bare = _place_result_without_body(denv, world["result"])
+    meshes = _show(page, f"{denv.url}/dashboard/preview/results/{bare}", frame)
+    assert [m["name"] for m in meshes] == ["clothing"], meshes
+    assert not page.is_enabled("#show-body")
+    assert "no body mesh" in (page.text_content("#viewer-notes") or "")
+    assert not errors, errors
+    context.close()
