@@ -3,16 +3,17 @@
 Runs in ``.venv-blender``'s interpreter (PyPI ``bpy``, GPL: a test tool, never imported by the
 project's packages), started by ``tests/clothlayer/test_blender_playback.py``::
 
-    .venv-blender/bin/python blender_play.py FILE OUT.npz FRAME [FRAME ...]
+    BLENDER_PLAY_FPS=30 .venv-blender/bin/python blender_play.py FILE OUT.npz FRAME [FRAME ...]
 
 ``FILE`` is a ``.glb`` (``bpy.ops.import_scene.gltf``) or a ``.usdc`` / ``.usd``
-(``bpy.ops.wm.usd_import``), imported into an empty scene with the importers' defaults. For
-every imported mesh object and every ``FRAME`` (``scene.frame_set``), the positions of the
-mesh as evaluated by the depsgraph (shape keys, modifiers, cache readers applied), times the
-object's world matrix (the importers' Y-up to Z-up rotation, when it sits on an object or a
-parent), in Blender's world frame: ``OUT.npz`` holds ``<name>/<frame>`` (n, 3) float64 and
-``<name>/rest`` (the undeformed mesh's vertices) for the caller to match vertices by, and
-``meta`` a JSON string with the scene's frame range and rate.
+(``bpy.ops.wm.usd_import``), imported into an empty scene with the importers' defaults, the
+scene's frame rate set to ``BLENDER_PLAY_FPS`` (an integer) first when it is given. For every
+imported mesh object and every ``FRAME`` (``scene.frame_set``), the positions of the mesh as
+evaluated by the depsgraph (shape keys, modifiers, cache readers applied), times the object's
+world matrix (the importers' Y-up to Z-up rotation, when it sits on an object or a parent), in
+Blender's world frame: ``OUT.npz`` holds ``<name>/<frame>`` (n, 3) float64 and ``meta``, a JSON
+string with the objects' names, the scene's frame range and rate, the shape-key counts and
+modifiers (what the importers made) and Blender's version.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from pathlib import Path
 import bpy  # type: ignore[import-not-found]
 import numpy as np
 
-FPS_ENV = 'BLENDER_PLAY_FPS'
+FPS_ENV = "BLENDER_PLAY_FPS"
 
 
 def _positions(mesh: object) -> np.ndarray:
@@ -55,8 +56,6 @@ def main(argv: list[str]) -> None:
     scene = bpy.context.scene
     objects = [o for o in scene.objects if o.type == "MESH"]
     arrays: dict[str, np.ndarray] = {}
-    for obj in objects:
-        arrays[f"{obj.name}/rest"] = _positions(obj.data)
     for frame in frames:
         scene.frame_set(frame)
         depsgraph = bpy.context.evaluated_depsgraph_get()

@@ -86,7 +86,9 @@ def result(walk_model: ClothingModel) -> tuple[MeshSequence, MeshSequence]:
 
 
 def _play(path: Path, out: Path, frames: list[int]) -> tuple[dict, dict[str, np.ndarray]]:
-    env = {**os.environ, "BLENDER_PLAY_FPS": str(FPS)}
+    # Blender's own interpreter and its own numpy (< 2): nothing of ours on its path
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env["BLENDER_PLAY_FPS"] = str(FPS)
     done = subprocess.run([str(BLENDER_PYTHON), str(PLAY), str(path), str(out),
                            *map(str, frames)], capture_output=True, text=True, env=env,
                           timeout=300)
