@@ -50,3 +50,12 @@ def small_body():  # type: ignore[no-untyped-def]
     from clothlayer.body import load_body_model
 
     return load_body_model(f"anny:{SMALL_TOPOLOGY}")
+
+
+@pytest.fixture(scope="session")
+def s3_server():  # type: ignore[no-untyped-def]
+    """moto's S3 server (a real HTTP endpoint) in its own process, with one bucket."""
+    from tests.s3server import moto_server
+
+    with moto_server() as server:
+        yield server
