@@ -39,7 +39,17 @@ class Runtime:
 
     @cached_property
     def store(self) -> ModelStore:
-        return ModelStore(self.settings.resolved_store_dir)
+        """On S3 when ``s3_bucket`` is set (``store_dir`` then caches versions), else the folder."""
+        s = self.settings
+        if s.s3_bucket is None:
+            return ModelStore(s.resolved_store_dir)
+        from models_store.s3 import S3Storage  # boto3 loads only where S3 is used
+
+        return ModelStore(S3Storage.connect(
+            s.s3_bucket, cache_dir=s.resolved_store_dir, prefix=s.s3_prefix,
+            endpoint_url=s.s3_endpoint_url, region=s.s3_region,
+            access_key_id=s.s3_access_key_id, secret_access_key=s.s3_secret_access_key,
+        ))
 
     def ensure_dirs(self) -> None:
         s = self.settings

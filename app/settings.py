@@ -26,9 +26,22 @@ class Settings(BaseSettings):
     #: Everything the service writes (uploads, canonical arrays, results) lives under here.
     data_dir: Path = _DEFAULT_DATA_DIR
     #: Versioned model store root; on a shared filesystem when workers run on several machines.
+    #: With ``s3_bucket`` set it holds only a local cache of the versions read (and staging).
     store_dir: Path | None = None
     database_url: str | None = None
     broker_url: str | None = None
+
+    # --- the model store on S3-compatible object storage --------------------------------------
+    #: Set, the model store lives in this bucket (models_store.s3); unset, in ``store_dir``.
+    s3_bucket: str | None = None
+    #: Key prefix inside the bucket, so that several deployments can share one bucket.
+    s3_prefix: str = ""
+    #: The S3 endpoint (MinIO, Ceph, ...: ``http://minio:9000``); unset, AWS's for the region.
+    s3_endpoint_url: str | None = None
+    s3_region: str | None = None
+    #: Credentials; unset, boto3's usual chain (``AWS_*`` variables, profile, instance role).
+    s3_access_key_id: str | None = Field(default=None, repr=False)
+    s3_secret_access_key: str | None = Field(default=None, repr=False)
 
     # --- uploads (tus) ---------------------------------------------------------------------
     #: Largest accepted upload, bytes (announced as Tus-Max-Size).
@@ -85,6 +98,11 @@ class Settings(BaseSettings):
                 raise ValueError("production needs CLOTHLAYER_DATABASE_URL on a server database")
             if self.broker_url is None:
                 raise ValueError("production needs CLOTHLAYER_BROKER_URL")
+        if (self.s3_access_key_id is None) != (self.s3_secret_access_key is None):
+            raise ValueError("set CLOTHLAYER_S3_ACCESS_KEY_ID and CLOTHLAYER_S3_SECRET_ACCESS_KEY"
+                             " together (or neither, for boto3's own credential chain)")
+        if self.s3_bucket is None and self.s3_endpoint_url is not None:
+            raise ValueError("CLOTHLAYER_S3_ENDPOINT_URL is set but CLOTHLAYER_S3_BUCKET is not")
         if self.job_heartbeat_seconds >= self.job_lease_seconds:
             raise ValueError("job_heartbeat_seconds must be shorter than job_lease_seconds")
         return self

@@ -253,3 +253,30 @@ def test_a_publisher_killed_mid_publish_leaves_no_version(backend: Backend) -> N
         assert backend.object_keys() == []
     assert _publish(store, "job1") == 1
     assert backend.store().get("studio", "skirt", 1, verify=True).manifest["key"] == "job1"
+
+
+def test_s3_refuses_a_second_manifest_for_one_number(s3_server: S3Server,
+                                                     tmp_path: Path) -> None:
+    """The conditional write the numbering stands on, as this S3 endpoint honours it."""
+    backend = Backend("s3", tmp_path, s3_server)
+    store = backend.store()
+    store.check_writable()  # probes If-None-Match itself, and refuses an endpoint ignoring it
+    _publish(store, "a")
+    staged = tmp_path / "unused"
+    assert not store.storage.create_version("studio/skirt/versions/1", staged, b"{}")
+    assert store.read_manifest("studio", "skirt", 1)["key"] == "a"
+    assert not [k for k in backend.object_keys() if k.startswith(".ready/")]
+
+
+def test_s3_cleaning_keeps_published_files(s3_server: S3Server, tmp_path: Path) -> None:
+    backend = Backend("s3", tmp_path, s3_server)
+    store = backend.store()
+    _publish(store, "a")
+    with store.staging("b") as staged:  # uploaded, then the publisher died
+        (staged / "arrays.npz").write_bytes(b"orphan")
+        store.storage.upload(staged, "studio/skirt")
+    assert len([k for k in backend.object_keys() if "/objects/" in k]) == 3
+    assert store.clean_staging(older_than_seconds=3600) == 0  # too recent: may be in flight
+    assert store.clean_staging() == 1
+    assert len([k for k in backend.object_keys() if "/objects/" in k]) == 2
+    backend.store().get("studio", "skirt", 1, verify=True)
