@@ -25,6 +25,7 @@ import json
 import os
 import shutil
 import tempfile
+import time
 import uuid
 from collections.abc import Iterator
 from datetime import UTC, datetime
@@ -56,13 +57,17 @@ class S3Storage(Storage):
     """Versions and aliases in ``bucket`` under ``prefix``; ``cache_dir`` holds local copies."""
 
     def __init__(self, client: Any, bucket: str, *, prefix: str = "",
-                 cache_dir: Path | str) -> None:
+                 cache_dir: Path | str, sweep_interval_seconds: float = 3600.0) -> None:
         self.client = client
         self.bucket = bucket
         self.prefix = prefix.strip("/")
         self.root = Path(cache_dir)
         self.staging_root = self.root / ".staging"
         self._conditional_checked = False
+        #: A sweep of the whole bucket (``clean_staging`` without a key, which the reaper calls
+        #: every few seconds) lists every object: done at most this often per process.
+        self.sweep_interval_seconds = sweep_interval_seconds
+        self._last_sweep: float | None = None
 
     @classmethod
     def connect(cls, bucket: str, *, cache_dir: Path | str, prefix: str = "",
@@ -189,9 +194,16 @@ class S3Storage(Storage):
 
     def clean_staging(self, *, older_than_seconds: float, key: str | None) -> int:
         """Local staging folders, and ``objects/`` trees that no manifest names (those of a
-        publisher killed before its manifest), untouched for ``older_than_seconds``."""
+        publisher killed before its manifest), untouched for ``older_than_seconds``; the
+        bucket-wide sweep (no ``key``) at most once per ``sweep_interval_seconds``."""
         removed = clean_local_staging(self.staging_root, older_than_seconds=older_than_seconds,
                                       key=key)
+        if key is None:
+            now_m = time.monotonic()
+            if (self._last_sweep is not None
+                    and now_m - self._last_sweep < self.sweep_interval_seconds):
+                return removed
+            self._last_sweep = now_m
         trees: dict[str, list[dict[str, Any]]] = {}
         named: set[str] = set()
         for obj in self._keys(""):

@@ -43,7 +43,7 @@ class Backend:
         self._stores += 1
         root = root or self.tmp_path / f"cache{self._stores}"
         return ModelStore(S3Storage(self.client, self.s3.bucket, prefix=self.prefix,
-                                    cache_dir=root))
+                                    cache_dir=root, sweep_interval_seconds=0.0))
 
     def object_keys(self) -> list[str]:
         """Every object of this test on S3, relative to its prefix."""
@@ -280,3 +280,21 @@ def test_s3_cleaning_keeps_published_files(s3_server: S3Server, tmp_path: Path) 
     assert store.clean_staging() == 1
     assert len([k for k in backend.object_keys() if "/objects/" in k]) == 2
     backend.store().get("studio", "skirt", 1, verify=True)
+
+
+def test_s3_bucket_sweeps_are_rate_limited(s3_server: S3Server, tmp_path: Path) -> None:
+    """The reaper cleans every few seconds; listing the whole bucket that often would cost
+    more than the orphans it finds, so a keyless sweep runs at most once an interval (a
+    job's own retry, with its key, always cleans)."""
+    from models_store.s3 import S3Storage
+
+    backend = Backend("s3", tmp_path, s3_server)
+    store = ModelStore(S3Storage(backend.client, s3_server.bucket, prefix=backend.prefix,
+                                 cache_dir=tmp_path / "c", sweep_interval_seconds=3600))
+    for key in ("a", "b"):
+        with store.staging(key) as staged:
+            (staged / "arrays.npz").write_bytes(b"orphan")
+            store.storage.upload(staged, "studio/skirt")
+        assert store.clean_staging() == (1 if key == "a" else 0)
+    assert store.clean_staging(key="b") == 1
+    assert backend.object_keys() == []
