@@ -21,6 +21,7 @@ against the manifest's sha256, :class:`IntegrityError` otherwise) and renamed in
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -149,13 +150,27 @@ class S3Storage(Storage):
             if _code(exc) in _CONFLICT:  # another publisher took this number
                 return False
             raise
+        # the staged files are the version's: they become its cached copy, not fetched again
+        (staged / VERSION_FILE).write_bytes(manifest)
+        target = self.root / version_key
+        target.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.rename(staged, target)
+        except OSError:  # already cached by a reader: the staging folder is removed as usual
+            pass
         return True
 
     def local_path(self, version_key: str, manifest: dict[str, Any]) -> Path:
         target = self.root / version_key
-        if (target / VERSION_FILE).is_file():
+        if self._cached(target) == manifest:
             return target  # published versions never change: the copy made earlier stands
         self.staging_root.mkdir(parents=True, exist_ok=True)
+        if target.exists():  # a copy of another version under this number (a bucket emptied
+            # and refilled, or another prefix on the same cache folder): set aside, fetch anew
+            stale = Path(tempfile.mkdtemp(prefix="stale-", dir=self.staging_root))
+            with contextlib.suppress(FileNotFoundError):
+                os.rename(target, stale / "v")
+            shutil.rmtree(stale, ignore_errors=True)
         tmp = Path(tempfile.mkdtemp(prefix="fetch-", dir=self.staging_root))
         try:
             model_key = version_key.rsplit("/versions/", 1)[0]
@@ -186,11 +201,19 @@ class S3Storage(Storage):
             try:
                 os.rename(tmp, target)
             except OSError:  # another reader put the same version in place first
-                if not (target / VERSION_FILE).is_file():
+                if self._cached(target) != manifest:
                     raise
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
         return target
+
+    @staticmethod
+    def _cached(target: Path) -> dict[str, Any] | None:
+        try:
+            cached: dict[str, Any] = json.loads((target / VERSION_FILE).read_text())
+        except (FileNotFoundError, ValueError):
+            return None
+        return cached
 
     def clean_staging(self, *, older_than_seconds: float, key: str | None) -> int:
         """Local staging folders, and ``objects/`` trees that no manifest names (those of a

@@ -298,3 +298,17 @@ def test_s3_bucket_sweeps_are_rate_limited(s3_server: S3Server, tmp_path: Path) 
         assert store.clean_staging() == (1 if key == "a" else 0)
     assert store.clean_staging(key="b") == 1
     assert backend.object_keys() == []
+
+
+def test_s3_cache_follows_the_bucket(s3_server: S3Server, tmp_path: Path) -> None:
+    """A cached copy is used only while it is the stored version: the same cache folder on a
+    bucket emptied and published again (or on another prefix) fetches the new version 1."""
+    first, second = Backend("s3", tmp_path, s3_server), Backend("s3", tmp_path, s3_server)
+    cache = tmp_path / "shared-cache"
+    _publish(first.store(cache), "a", b"first")
+    assert (first.store(cache).version_dir("studio", "skirt", 1) / "arrays.npz"
+            ).read_bytes() == b"first"
+    _publish(second.store(tmp_path / "elsewhere"), "b", b"second")
+    info = second.store(cache).get("studio", "skirt", 1, verify=True)
+    assert info.manifest["key"] == "b" and (info.path / "arrays.npz").read_bytes() == b"second"
+    assert list((cache / ".staging").iterdir()) == []
