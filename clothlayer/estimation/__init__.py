@@ -6,7 +6,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
 
 - **Initialisation** (automatic): the clothing is expected in the library frame (metres, Z-up:
   see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
-  (its widest axis is the shoulders, Anny's X): both facings along that axis, each also
+  (its widest axis is the shoulders, Anny's X; the chest's axis too when a stride makes the
+  whole body widest front to back): both facings along that axis, each also
   turned by ±20° (:func:`facing_candidates`), upright, and those on the better facing also
   tilted forward by 10°, get a global and a first pose fit without the arms, and the lowest
   loss wins; the root starts at the clothing's horizontal centre with the soles on the

@@ -27,6 +27,15 @@ INIT_YAW_OFFSETS = (-20.0, 0.0, 20.0)
 #: the pelvis tilted forward and the spine bent back (CMU 131: root pitch 0.18 rad), and from
 #: an upright start the fit bends the spine instead.
 INIT_PITCHES = (0.0, 10.0)
+#: Heights, as shares of the clothing's height above its lowest point, of the band whose
+#: widest horizontal axis is the shoulders' even when the legs stride (:func:`facing_candidates`):
+#: chest to shoulders on a standing adult (Anny: armpits at about 0.72, shoulders 0.82). On
+#: the known-truth dance 005_02 and walk 002_01 (Character Creator clips) the whole body's
+#: axis lay 70-90 degrees off the true facing and this band's 6-18 degrees.
+CHEST_BAND = (0.65, 0.85)
+#: Degrees: the chest's axis adds facing candidates only when it lies farther than this from
+#: the whole body's (the offsets around one axis already cover a turn this small).
+DISTINCT_AXES_DEG = 20.0
 #: Starts of the legs: the X component (a bend about the hip's and the knee's sideways axis)
 #: of each thigh's and shin's rotation vector, (left, right); a negative thigh value swings
 #: the knee forward, a positive shin value bends the knee. The winning facing candidate is
@@ -61,6 +70,14 @@ FRAME0_LEARNING_RATE = 0.005
 Facing = tuple[float, FloatArray, FloatArray, float, float]
 
 
+def _widest_axis(points: FloatArray) -> float:
+    """Angle (radians) of the widest horizontal axis of ``points`` ``(n, 3)``, modulo pi."""
+    xy = points[:, :2] - points[:, :2].mean(0)
+    _, vecs = np.linalg.eigh(xy.T @ xy)
+    wide = vecs[:, -1]
+    return float(np.arctan2(wide[1], wide[0]))
+
+
 def facing_candidates(points: FloatArray, offsets_deg: tuple[float, ...] = (0.0,),
                       ) -> FloatArray:
     """Root yaws (radians, in (-pi, pi]) a body inside ``points`` may face.
@@ -68,7 +85,10 @@ def facing_candidates(points: FloatArray, offsets_deg: tuple[float, ...] = (0.0,
     The widest horizontal axis of a standing person is the shoulders (Anny's X at yaw 0): a
     body turned by yaw ``a`` about Z has it at angle ``a`` modulo pi, so its facing is ``a``
     or ``a + pi``. The axis can sit 10-15 degrees off the shoulders (arms, a skirt's hem),
-    so each facing is also tried turned by ``offsets_deg``.
+    so each facing is also tried turned by ``offsets_deg``. A long stride spreads the legs
+    along the facing and makes the whole body widest front to back, so the widest axis of
+    the chest (:data:`CHEST_BAND`) is tried too when it differs from the whole body's by more
+    than :data:`DISTINCT_AXES_DEG`.
 
     Parameters
     ----------
@@ -79,14 +99,21 @@ def facing_candidates(points: FloatArray, offsets_deg: tuple[float, ...] = (0.0,
 
     Returns
     -------
-    (2 * len(offsets_deg),) float64
-        Both facings for the first offset, then both for the next, and so on.
+    (2 * len(offsets_deg) * k,) float64
+        For the whole body's axis, then (``k = 2``) the chest's: both facings for the first
+        offset, then both for the next, and so on.
     """
-    xy = points[:, :2] - points[:, :2].mean(0)
-    _, vecs = np.linalg.eigh(xy.T @ xy)
-    wide = vecs[:, -1]
-    axis = float(np.arctan2(wide[1], wide[0]))
-    yaws = np.array([axis + np.radians(d) + flip for d in offsets_deg for flip in (0.0, np.pi)])
+    z = points[:, 2]
+    low, high = z.min() + np.multiply(CHEST_BAND, np.ptp(z))
+    axes = [_widest_axis(points)]
+    chest = points[(z > low) & (z < high)]
+    if len(chest) >= 3:
+        other = _widest_axis(chest)
+        apart = abs(np.angle(np.exp(2j * (other - axes[0])))) / 2  # modulo pi
+        if np.degrees(apart) > DISTINCT_AXES_DEG:
+            axes.append(other)
+    yaws = np.array([axis + np.radians(d) + flip for axis in axes for d in offsets_deg
+                     for flip in (0.0, np.pi)])
     return np.asarray(np.pi - np.mod(np.pi - yaws, 2 * np.pi))
 
 
@@ -172,17 +199,19 @@ def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: 
     """
     best: Facing | None = None
     yaws = facing_candidates(cloth0, INIT_YAW_OFFSETS)  # the two facings alternate
-    side = 0
+    # a candidate's group: its axis (whole body, chest) and which of that axis's facings
+    group = [(i // (2 * len(INIT_YAW_OFFSETS)), i % 2) for i in range(len(yaws))]
+    won = group[0]
     for k, pitch in enumerate(INIT_PITCHES):
         for i, yaw in enumerate(yaws):  # a few candidates: inherent
-            if k > 0 and i % 2 != side:  # a further tilt: only on the facing that won
+            if k > 0 and group[i] != won:  # a further tilt: only on the facing that won
                 continue
             loss, p, t = _facing_fit(objective, f0, yaw, pitch, trans, logits, o)
             say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
                 f"-> loss {loss:.4f}")
             if best is None or loss < best[0]:
                 best = (loss, p, t, float(yaw), float(pitch))
-                side = i % 2
+                won = group[i]
     assert best is not None
     return best
 
