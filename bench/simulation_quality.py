@@ -1,0 +1,208 @@
+"""Simulation quality under fast motion: does every simulation stay within the report's limits?
+
+Simulates the default skirt and dress (``clothlayer simulate``'s garments and resolution) on
+the small body (``anny:notoes_collapse10pc``) under windows of fast mocap clips (a run, a
+jump, a dance, a dribble with turns, the two CMU 131 takes) and one procedural walk, the
+reference, and prints one row per sequence:
+
+- ``s/frame``: simulation wall time per frame, preroll included;
+- ``stretch``: mean and max edge length over its rest length (limit
+  ``simulated_report.POOR_STRETCH``, 1.5x);
+- ``pen``: deepest cloth vertex inside the body, mm (limit
+  ``simulated_report.POOR_PENETRATION_MM``, 2 mm), and the share of vertex-frames deeper
+  than that limit;
+- ``exploded``: the first frame :func:`clothlayer.simulation.simulate_garment` would have
+  refused (it raises :class:`~clothlayer.simulation.SimulationExploded`); here the check only
+  records, so the row still has the whole sequence's figures;
+- ``body m/s``: the body's fastest vertex (any vertex, hands included) between two frames;
+- ``pin mm``: the deepest a waistband target sits inside the body (the kinematic pins cannot
+  be pushed out by the solver);
+- ``arm mm``: the deepest a forearm or hand vertex of the posed body lies inside its trunk and
+  legs (the retargeted clip's own self-intersection, which no cloth can be outside of).
+
+Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
+
+    OMP_NUM_THREADS=1 nice -n 19 .venv/bin/python bench/simulation_quality.py
+    ... bench/simulation_quality.py --garments skirt --only jump,walk --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import SHARED
+from simulated_report import POOR_PENETRATION_MM, POOR_STRETCH
+
+import clothlayer.simulation as simulation
+from clothlayer.body import load_body_model
+from clothlayer.body.anny_model import AnnyBody
+from clothlayer.body.skinning import skin
+from clothlayer.cli_simulate import _clip_motions
+from clothlayer.garment_sizes import DEFAULT_SIZES, sized_garment
+from clothlayer.motion import WalkParameters, walk
+from clothlayer.synthesis.collision import BodySurface
+from clothlayer.typed import FloatArray
+
+TOPOLOGY = "notoes_collapse10pc"
+FPS = 30.0
+#: ``clothlayer simulate``'s defaults: ring-grid resolution, solver settings.
+RINGS, AROUND = 16, 48
+SIM = {"substeps": 10, "iterations": 5, "preroll_frames": 20}
+MOTION = SHARED / "data/motion"
+#: name -> BVH window (``clothlayer simulate --bvh`` syntax) or ``walk:<speed>``. Windows of
+#: 2-3 s with the clip's fastest stretch in them.
+SEQUENCES: dict[str, str] = {
+    "walk": "walk:1.0",
+    "run_002_03": f"{MOTION}/cmu-cc/002_03.bvh",
+    "jump_002_04": f"{MOTION}/cmu-cc/002_04.bvh:0.5s-3.5s",
+    "dance_005_02": f"{MOTION}/cmu-cc/005_02.bvh:2s-5s",
+    "dribble_006_10": f"{MOTION}/cmu-cc/006_10.bvh:3s-6s",
+    "cmu_131_01a": f"{MOTION}/cmu/scaled_131_01.bvh:0s-2.5s",
+    "cmu_131_01b": f"{MOTION}/cmu/scaled_131_01.bvh:2.5s-5s",
+    "cmu_131_02": f"{MOTION}/cmu/scaled_131_02.bvh:3s-5.5s",
+}
+WALK_FRAMES = 60
+_ARM = ("lowerarm", "wrist", "finger", "metacarpal", "hand")
+_ANY_ARM = ("clavicle", "shoulder", "upperarm", *_ARM)
+
+
+def motion(body: AnnyBody, spec: str) -> tuple[FloatArray, FloatArray]:
+    """Pose ``(T, J, 3)`` and translation ``(T, 3)`` of a :data:`SEQUENCES` entry at 30 fps."""
+    if spec.startswith("walk:"):
+        return walk(body.joint_names, WALK_FRAMES, FPS, WalkParameters(speed=float(spec[5:])))
+    _, pose, translation, _ = _clip_motions(spec, body, FPS, 0, "auto", False)[0]
+    return pose, translation
+
+
+@contextmanager
+def recorded_explosions() -> Iterator[list[tuple[int, str]]]:
+    """While active, :func:`simulate_garment`'s explosion check records (frame, reason)
+    instead of raising, so an exploding sequence still gets its figures."""
+    found: list[tuple[int, str]] = []
+    check = simulation._check_frame
+
+    def record(x: FloatArray, frame: int, *args: Any) -> None:
+        try:
+            check(x, frame, *args)
+        except simulation.SimulationExploded as exc:
+            found.append((frame, exc.message))
+
+    simulation._check_frame = record  # type: ignore[assignment]
+    try:
+        yield found
+    finally:
+        simulation._check_frame = check  # type: ignore[assignment]
+
+
+def arm_depth_mm(body: AnnyBody, frames: FloatArray) -> float:
+    """Deepest forearm or hand vertex inside the rest of the body (trunk, legs, head), mm.
+
+    The sign is the winding number's (the trunk without its arms is open at the shoulders,
+    where a pseudo-normal sign is meaningless; the forearms and hands that matter here are at
+    the hips, far from those holes).
+    """
+    import warp as wp
+
+    dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+    names = np.asarray(body.joint_names)
+    arm = np.array([any(k in n for k in _ANY_ARM) for n in names])[dominant]
+    lower = np.flatnonzero(np.array([any(k in n for k in _ARM) for n in names])[dominant])
+    faces = body.faces[~arm[body.faces].any(axis=1)]
+    points = np.ascontiguousarray(frames, dtype=np.float32)
+    mesh = wp.Mesh(points=wp.array(points[0], dtype=wp.vec3, device="cpu"),
+                   indices=wp.array(faces.ravel().astype(np.int32), dtype=wp.int32,
+                                    device="cpu"))
+    depth = wp.zeros(lower.size, dtype=float, device="cpu")
+    deepest = 0.0
+    for frame in points:
+        mesh.points.assign(frame)
+        mesh.refit()
+        wp.launch(simulation._depth_kernel(), dim=lower.size, device="cpu",
+                  inputs=[mesh.id, wp.array(frame[lower], dtype=wp.vec3, device="cpu"), 0.5,
+                          depth])
+        deepest = max(deepest, float(depth.numpy().max()))
+    return 1000.0 * deepest
+
+
+def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
+    """Simulate one garment under one sequence and measure it."""
+    rest = body.rest_vertices({})
+    garment = sized_garment(kind, body, rest, DEFAULT_SIZES[kind], n_rings=RINGS,
+                            n_around=AROUND)
+    pose, translation = motion(body, spec)
+    frames = skin(body.skinning_weights, body.joint_transforms({}, pose, translation), rest)
+    with recorded_explosions() as explosions:
+        result = simulation.simulate_garment(body, garment, pose=pose, translation=translation,
+                                             fps=FPS, name=name, **SIM)
+    cloth = result.clothing.vertices
+    depth = BodySurface(frames, body.faces).query(cloth).depth_mm
+    pinned = np.flatnonzero(garment.hang == 0)
+    pin = float(BodySurface(frames, body.faces).query(cloth[:, pinned]).depth_mm.max())
+    speed = float(np.linalg.norm(np.diff(frames, axis=0), axis=2).max() * FPS)
+    report = result.report()
+    return {
+        "garment": kind, "sequence": name, "frames": len(pose),
+        "s_per_frame": round(result.seconds_per_frame, 3),
+        "stretch_mean": round(report["stretch_mean"], 4),
+        "stretch_max": round(report["stretch_max"], 3),
+        "penetration_mm_max": round(float(depth.max()), 2),
+        "deeper_than_limit": round(float((depth > POOR_PENETRATION_MM).mean()), 5),
+        "exploded_frame": explosions[0][0] if explosions else None,
+        "exploded": explosions[0][1] if explosions else None,
+        "body_max_speed": round(speed, 2),
+        "pin_depth_mm": round(pin, 2),
+        "arm_depth_mm": round(arm_depth_mm(body, frames), 1),
+        "poor": bool(report["stretch_max"] > POOR_STRETCH
+                     or depth.max() > POOR_PENETRATION_MM or explosions),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--garments", default="skirt,dress",
+                        help="comma-separated procedural garments (default skirt,dress)")
+    parser.add_argument("--only", default="",
+                        help="comma-separated substrings of sequence names to run")
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    args = parser.parse_args()
+    body = load_body_model(f"anny:{TOPOLOGY}")
+    wanted = [w for w in args.only.split(",") if w]
+    sequences = {n: s for n, s in SEQUENCES.items() if not wanted or any(w in n for w in wanted)}
+    header = (f"{'garment':7s} {'sequence':15s} {'frames':>6s} {'s/frame':>7s} "
+              f"{'stretch':>7s} {'max':>6s} {'pen mm':>7s} {'>2mm %':>7s} {'body m/s':>8s} "
+              f"{'pin mm':>6s} {'arm mm':>6s}  exploded")
+    print(header, flush=True)
+    rows = []
+    started = time.perf_counter()
+    for kind in args.garments.split(","):
+        for name, spec in sequences.items():
+            r = run_one(body, kind, name, spec)
+            rows.append(r)
+            boom = "-" if r["exploded_frame"] is None else f"frame {r['exploded_frame']}"
+            print(f"{kind:7s} {name:15s} {r['frames']:6d} {r['s_per_frame']:7.3f} "
+                  f"{r['stretch_mean']:7.4f} {r['stretch_max']:6.2f} "
+                  f"{r['penetration_mm_max']:7.2f} {100 * r['deeper_than_limit']:7.3f} "
+                  f"{r['body_max_speed']:8.2f} {r['pin_depth_mm']:6.1f} "
+                  f"{r['arm_depth_mm']:6.1f}  {boom}{'  POOR' if r['poor'] else ''}",
+                  flush=True)
+    poor = [f"{r['garment']}/{r['sequence']}" for r in rows if r["poor"]]
+    print(f"{len(rows) - len(poor)} of {len(rows)} within the limits (stretch <= "
+          f"{POOR_STRETCH:g}x, penetration <= {POOR_PENETRATION_MM:g} mm, no explosion)"
+          + (f"; outside: {', '.join(poor)}" if poor else "")
+          + f"; {time.perf_counter() - started:.0f} s", flush=True)
+    if args.json is not None:
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
