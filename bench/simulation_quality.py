@@ -57,7 +57,7 @@ TOPOLOGY = "notoes_collapse10pc"
 FPS = 30.0
 #: ``clothlayer simulate``'s defaults: ring-grid resolution, solver settings.
 RINGS, AROUND = 16, 48
-SIM = {"substeps": 10, "iterations": 5, "preroll_frames": 20}
+SUBSTEPS, ITERATIONS, PREROLL = 10, 5, 20
 MOTION = SHARED / "data/motion"
 #: name -> BVH window (``clothlayer simulate --bvh`` syntax) or ``walk:<speed>``. Windows of
 #: 2-3 s with the clip's fastest stretch in them.
@@ -143,7 +143,9 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
     frames = skin(body.skinning_weights, body.joint_transforms({}, pose, translation), rest)
     with recorded_explosions() as explosions:
         result = simulation.simulate_garment(body, garment, pose=pose, translation=translation,
-                                             fps=FPS, name=name, **SIM)
+                                             fps=FPS, substeps=SUBSTEPS,
+                                             iterations=ITERATIONS, preroll_frames=PREROLL,
+                                             name=name)
     cloth = result.clothing.vertices
     depth = BodySurface(frames, body.faces).query(cloth).depth_mm
     pinned = np.flatnonzero(garment.hang == 0)

@@ -16,8 +16,10 @@ How a garment is simulated (:func:`simulate_garment`):
   body walks out of its first-frame bounds;
 - the waistband (or any pinned vertices) is kinematic (zero mass) and follows the *average*
   blended transform of all pinned vertices' anchors: a per-vertex pin transform tears edges;
-- a preroll blends the body from the standard pose into frame 0 so the cloth settles before
-  the recorded frames start.
+- a preroll turns the body from the standard pose into frame 0, every joint along its shortest
+  arc, so the cloth settles before the recorded frames start (a blend along straight lines
+  between rest and posed vertex positions drove limbs through the garment: CMU 006_10 from
+  3 s, a hand at the hip, began at 2.1x edge stretch).
 
 The substep loop is inherent to time integration and stays in Python; everything inside a
 substep is a warp kernel or a vectorised numpy write into warp's (zero-copy, CPU) arrays.
@@ -519,6 +521,49 @@ def _pin_indices(binding: GarmentBinding, rest: FloatArray,
     return idx
 
 
+def _preroll_motion(body: AnnyBody, shape: Mapping[str, float], pose0: FloatArray,
+                    translation0: FloatArray, blend: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The preroll's motion from the standard pose into a clip's first frame.
+
+    Every joint turns along its shortest arc (its rotation vector scaled by ``blend``) and the
+    root moves in a straight line from where the standard pose has it, so a limb swings
+    round the body into the first pose instead of cutting through it on the straight path
+    between rest and posed vertex positions (which also shrinks a body whose first frame is
+    turned about its axis: at 120 degrees of yaw half-way vertices are at half their radius).
+
+    Parameters
+    ----------
+    body : AnnyBody
+    shape : mapping
+    pose0 : (J, 3) float
+        Frame 0's local joint rotations.
+    translation0 : (3,) float
+        Frame 0's root translation.
+    blend : (P,) float
+        0 (the standard pose) to 1 (frame 0).
+
+    Returns
+    -------
+    pose : (P, J, 3) float64
+    translation : (P, 3) float64
+    """
+    zero = body.joint_transforms(shape, np.zeros((1, *pose0.shape)), np.zeros((1, 3)))
+    rest_translation = -zero[0, 0, :3, 3]  # the root translation of the standard pose
+    b = blend[:, None]
+    return (b[:, :, None] * pose0[None], (1 - b) * rest_translation[None]
+            + b * translation0[None])
+
+
+def _from_rest(posed: FloatArray, rest: FloatArray, blend: FloatArray) -> FloatArray:
+    """Preroll positions ``(P, n, 3)`` corrected to start exactly at ``rest`` ``(n, 3)``.
+
+    The zero pose is Anny's standard pose to within millimetres (8 mm at most on its
+    1,229-vertex topology): the difference fades out over the preroll, so the track starts at
+    the cloth's rest placement and ends at frame 0 without a jump.
+    """
+    return posed + (1 - blend)[:, None, None] * (rest - posed[0])[None]
+
+
 def simulate_garment(
     body: AnnyBody,
     garment: GarmentBinding,
@@ -563,7 +608,8 @@ def simulate_garment(
         1.5 cm, the top 1.5 cm of each separate piece (a MakeHuman suit: the jacket's collar
         and the trousers' waistband), nothing, or explicit indices.
     preroll_frames : int
-        Unrecorded frames that blend the body from the standard pose into frame 0.
+        Unrecorded frames that turn the body from the standard pose into frame 0 (every joint's
+        rotation blended along its shortest arc, the root moved in a straight line).
     contact_stiffness : float
         Normal contact stiffness cloth-body, N/m.
     garment_body : AnnyBody, optional
@@ -624,13 +670,22 @@ def simulate_garment(
         pin_frames = skin(pin_weights, g_transforms, cloth_rest[pinned])  # (T, k, 3)
     else:
         pin_frames = np.zeros((n_frames, 0, 3))
-    # preroll: the standard pose blended into frame 0 (rest -> posed, linear in positions)
-    blend = np.linspace(0.0, 1.0, preroll_frames + 1)[:, None, None] if preroll_frames else \
-        np.ones((1, 1, 1))
-    body_track = np.concatenate([body_rest[None] * (1 - blend) + body_frames[:1] * blend,
-                                 body_frames[1:]])
-    pin_track = np.concatenate([cloth_rest[pinned][None] * (1 - blend)
-                                + pin_frames[:1] * blend, pin_frames[1:]])
+    # preroll: the standard pose blended into frame 0 along the joints' rotations
+    if preroll_frames:
+        blend = np.linspace(0.0, 1.0, preroll_frames + 1)
+        pre_pose, pre_translation = _preroll_motion(body, shape, pose[0], translation[0],
+                                                    blend)
+        pre_t = body.joint_transforms(shape, pre_pose, pre_translation)
+        pre_gt = pre_t if gbody is body else gbody.joint_transforms(shape, pre_pose,
+                                                                    pre_translation)
+        body_pre = _from_rest(skin(body.skinning_weights, pre_t, body_rest), body_rest, blend)
+        pin_pre = _from_rest(skin(pin_weights, pre_gt, cloth_rest[pinned]), cloth_rest[pinned],
+                             blend) if pinned.size else np.zeros((len(blend), 0, 3))
+    else:
+        blend = np.ones(1)
+        body_pre, pin_pre = body_frames[:1], pin_frames[:1]
+    body_track = np.concatenate([body_pre, body_frames[1:]])
+    pin_track = np.concatenate([pin_pre, pin_frames[1:]])
     first_recorded = len(blend) - 1  # index into the tracks of recorded frame 0
 
     # --- the newton model

@@ -301,3 +301,49 @@ def test_on_frame_reports_every_recorded_frame_and_a_raise_stops_the_simulation(
                            on_frame=lambda case, f, n: seen.append((case, f, n)))
     assert seen == [(c, f, 3) for c in ("c0", "c1") for f in range(3)]
     assert [s.clothing.n_frames for s in sim.dataset.sequences] == [3, 3]
+
+
+def test_preroll_turns_the_body_rigidly_into_a_first_frame_turned_about_its_axis(
+        small_body) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.body.skinning import skin
+    from clothlayer.simulation import _from_rest, _preroll_motion
+
+    rest = small_body.rest_vertices({})
+    pose0 = np.zeros((small_body.n_joints, 3))
+    pose0[0] = [0.0, 0.0, np.radians(120.0)]  # the root turned 120 degrees about the vertical
+    blend = np.linspace(0.0, 1.0, 11)
+    pose, translation = _preroll_motion(small_body, {}, pose0, np.zeros(3), blend)
+    track = _from_rest(skin(small_body.skinning_weights,
+                            small_body.joint_transforms({}, pose, translation), rest), rest,
+                       blend)
+    np.testing.assert_allclose(track[0], rest, atol=1e-9)
+    end = skin(small_body.skinning_weights,
+               small_body.joint_transforms({}, pose0[None], np.zeros((1, 3))), rest)[0]
+    np.testing.assert_allclose(track[-1], end, atol=1e-9)
+    # every preroll frame is the body turned, not squashed: half-way along straight lines
+    # between rest and turned positions it is half as wide (cos 60 degrees)
+    def width(frames: np.ndarray) -> np.ndarray:
+        centre = frames[:, :, :2].mean(axis=1, keepdims=True)
+        return np.linalg.norm(frames[..., :2] - centre, axis=-1).mean(axis=1)
+
+    assert width(track).min() > 0.98 * width(rest[None])[0]
+    straight = rest[None] * (1 - blend[:, None, None]) + end[None] * blend[:, None, None]
+    assert width(straight).min() < 0.6 * width(rest[None])[0]
+
+
+def test_a_window_that_starts_with_a_hand_at_the_skirt_starts_within_quality_limits(
+        small_body, rest, shared_dir) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.cli_simulate import _clip_motions
+
+    # CMU 006_10 (dribble with turns) from 3 s: the left hand hangs at the hip, the skirt's
+    # default size and resolution (clothlayer simulate's). A preroll along straight lines from
+    # rest positions drove the hand through the skirt: frame 0 stretched an edge 2.13x its
+    # rest length and held cloth 2.7 mm inside the body
+    clip = shared_dir / "data/motion/cmu-cc/006_10.bvh"
+    _, pose, translation, _ = _clip_motions(f"{clip}:3s-6s", small_body, FPS, 2, "auto",
+                                            False)[0]
+    skirt = sized_skirt(small_body, rest, length=0.45, width=1.6, n_rings=16, n_around=48)
+    result = simulate_garment(small_body, skirt, pose=pose, translation=translation, fps=FPS,
+                              **SIM)
+    assert result.stretch[:, 2].max() < 1.5
+    assert result.penetration_mm.max() < 2.0
