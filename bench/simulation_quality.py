@@ -20,6 +20,18 @@ reference, and prints one row per sequence:
 - ``arm mm``: the deepest a forearm or hand vertex of the posed body lies inside its trunk and
   legs (the retargeted clip's own self-intersection, which no cloth can be outside of).
 
+What it found (December 2026, 16 sequences, 2 within the limits, both walks): substeps are not
+the cause (CMU 131_01 0-2.5 s at 10, 20, 40 substeps: 3.51x, 3.35x, 3.48x stretch; 16, 16,
+25 mm), nor the collider's refit (it is refitted every substep). Where the deepest cloth vertex
+is 2 mm or more inside, it is the pinned band in 10 of 14 sequences (``pin mm`` equals ``pen
+mm``): the kinematic band follows a blended transform, and a crouch, a bend or an arm brings
+the body through it (skirt 8-19 mm, dress 15-30 mm). The stretch sits on the first rings under
+the band, where a forearm or hand of the retargeted clip lies inside the hips or belly (``arm
+mm``: up to 91 mm on CMU 131_01) and takes the cloth with it. The preroll's straight-line
+blend drove a hand through the skirt (006_10 from 3 s: 2.13x at frame 0); the preroll now
+turns the joints. Pushing the band's targets out of the body was tried three ways and made
+the stretch worse: a band buried by a crouch cannot come out without stretching.
+
 Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
 
     OMP_NUM_THREADS=1 nice -n 19 .venv/bin/python bench/simulation_quality.py
