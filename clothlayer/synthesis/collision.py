@@ -405,8 +405,12 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
     query : SurfaceQuery, optional
         ``surface.query(garment, edges=unique_edges(faces))``, when the caller has it.
     pretest : bool
-        The two-pass inside test (:meth:`BodySurface.query` with the garment's edges); False
-        queries every vertex unbounded, the reference it is checked against.
+        The first query by the two-pass inside test (:meth:`BodySurface.query` with the
+        garment's edges); False queries every vertex unbounded, the reference it is checked
+        against. The frames pushed had something inside and are queried again whole either
+        way: on a self-intersecting body (an arm on the hip) the bounded pass of a pushed frame
+        handed some vertices a side that the unbounded query's pseudo-normal sign did not
+        give them, and the push differed by up to 8 mm on one machine's CMU 131_01 frames.
 
     Returns
     -------
@@ -417,8 +421,8 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
     """
     out = np.array(garment, dtype=np.float64, copy=True)
     adjacency = garment_adjacency(faces, out.shape[1])
-    edges = unique_edges(np.asarray(faces)) if pretest else None
-    query = surface.query(out, edges=edges) if query is None else query
+    if query is None:
+        query = surface.query(out, edges=unique_edges(np.asarray(faces)) if pretest else None)
     for _ in range(rounds):
         inside = query.signed_distance < 0
         if not inside.any():
@@ -426,11 +430,12 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
         active = np.flatnonzero(inside.any(axis=1))  # the frames with something to push
         push = query.nearest[active] + margin * query.outward[active] - out[active]
         out[active] += spread_push(push, inside[active], adjacency, rings)
-        query = surface.requery(query, out, active, edges)
+        # a pushed frame had something inside: queried whole again (see BodySurface._pretested)
+        query = surface.requery(query, out, active)
     for _ in range(rounds):  # the stragglers, alone: being outside matters more than smoothness
         inside = query.signed_distance < 0
         if not inside.any():
             break
         out[inside] = query.nearest[inside] + margin * query.outward[inside]
-        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)), edges)
+        query = surface.requery(query, out, np.flatnonzero(inside.any(axis=1)))
     return out, query

@@ -65,14 +65,17 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     assert est.body.pose is not None and est.body.pose.shape == (8, small_body.n_joints, 3)
     assert any(line.startswith("done") for line in lines)
     assert any(line.startswith("low-pass: pose and translation averaged over 5") for line in lines)
-    # both facings upright, then the tilted candidates on the facing that won only
+    # both facings upright (along the chest's axis too where it differs), then the tilted
+    # candidates on the facing that won only
     facing = [re.match(r"init: facing (\S+) deg, pitch (\S+) deg -> loss (\S+)", line)
               for line in lines if line.startswith("init: facing")]
     yaw_, pitch_, loss_ = (np.array([float(m[g]) for m in facing if m]) for g in (1, 2, 3))
     from clothlayer.estimation.start import _LEG_STARTS, INIT_PITCHES, INIT_YAW_OFFSETS
 
     n_off, pitches = len(INIT_YAW_OFFSETS), INIT_PITCHES
-    assert len(yaw_) == 2 * n_off + n_off * (len(pitches) - 1)
+    upright_count = len(facing_candidates(clothing.vertices[0], INIT_YAW_OFFSETS))
+    assert upright_count in (2 * n_off, 4 * n_off)
+    assert len(yaw_) == upright_count + n_off * (len(pitches) - 1)
     upright = pitch_ == pitches[0]
     won = yaw_[upright][np.argmin(loss_[upright])]
     assert (np.abs(np.angle(np.exp(1j * np.radians(yaw_[~upright] - won)))) < np.pi / 2).all()

@@ -227,7 +227,11 @@ def test_bounded_extrapolation_moves_no_vertex_faster_than_training(
     free = synthesize(walk_model, pose=pose, translation=translation, extrapolation="free")
     bounded = synthesize(walk_model, pose=pose, translation=translation)
     assert free.quality is not None and bounded.quality is not None
-    assert free.quality.max_vertex_speed > envelope.max_vertex_speed, free.quality
+    # the bound changes the answer: the free network moves the garment faster. Whether it also
+    # passes the training's fastest vertex depends on the trained weights, which differ between
+    # machines (float rounding in training): 3.8 against 2.70 m/s where this test was written,
+    # 2.0 against 2.70 on another machine, so the test asks only that bounding slows it
+    assert free.quality.max_vertex_speed > bounded.quality.max_vertex_speed, free.quality
     assert bounded.quality.max_vertex_speed <= envelope.max_vertex_speed, bounded.quality
     # the coefficients stay inside the training range (plus the soft margin)
     span = envelope.coef_max - envelope.coef_min
