@@ -3,6 +3,7 @@ transport), the API over HTTP (uvicorn on a free port) and real Celery worker pr
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import os
 import shutil
@@ -47,6 +48,23 @@ FAST_JOB_SETTINGS: dict[str, Any] = {
     "log_json": True,
     "log_level": "INFO",
 }
+
+
+#: The tus protocol header of every upload request.
+TUS = {"Tus-Resumable": "1.0.0"}
+
+
+def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
+    """Create a tus upload named ``name`` with ``c`` and send ``data`` in one PATCH; its id."""
+    meta = f"filename {base64.b64encode(name.encode()).decode()}"
+    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data)),
+                                       "Upload-Metadata": meta})
+    assert r.status_code == 201, r.text
+    uid = r.headers["Location"].rsplit("/", 1)[1]
+    r = c.patch(f"/v1/uploads/{uid}", content=data, headers={
+        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+    assert r.status_code == 204, r.text
+    return uid
 
 
 def group_alive(pgid: int) -> bool:

@@ -5,7 +5,6 @@ worker fetches the version from the bucket, checksummed). Settings decide the ba
 
 from __future__ import annotations
 
-import base64
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -13,7 +12,7 @@ from typing import Any
 
 import httpx
 import pytest
-from service_env import ServiceEnv, service_env, wait_job
+from service_env import ServiceEnv, service_env, upload_bytes, wait_job
 
 from app.runtime import Runtime
 from app.settings import Settings
@@ -22,7 +21,6 @@ from tests.s3server import CREDENTIALS, S3Server
 
 pytestmark = pytest.mark.slow
 
-TUS = {"Tus-Resumable": "1.0.0"}
 TOPOLOGY = "notoes_collapse10pc"
 
 
@@ -57,17 +55,8 @@ def s3env(s3_server: S3Server, tmp_path_factory: pytest.TempPathFactory
         yield env, prefix
 
 
-def _upload(c: httpx.Client, path: Path) -> str:
-    data = path.read_bytes()
-    meta = f"filename {base64.b64encode(path.name.encode()).decode()}"
-    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data)),
-                                       "Upload-Metadata": meta})
-    assert r.status_code == 201, r.text
-    uid = r.headers["Location"].rsplit("/", 1)[1]
-    r = c.patch(f"/v1/uploads/{uid}", content=data, headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
-    assert r.status_code == 204, r.text
-    return uid
+def _upload_file(c: httpx.Client, path: Path) -> str:
+    return upload_bytes(c, path.name, path.read_bytes())
 
 
 def test_train_and_synthesize_on_s3(s3env: tuple[ServiceEnv, str], s3_server: S3Server,
@@ -86,8 +75,8 @@ def test_train_and_synthesize_on_s3(s3env: tuple[ServiceEnv, str], s3_server: S3
     with env.client(key) as a:
         d = a.post("/v1/datasets", json={"name": "skirts"}).json()
         r = a.post(f"/v1/datasets/{d['id']}/sequences", json={"sequences": [{
-            "name": "s0", "clothing_upload_id": _upload(a, tmp_path / "c.zip"),
-            "body_upload_id": _upload(a, tmp_path / "b.npz"),
+            "name": "s0", "clothing_upload_id": _upload_file(a, tmp_path / "c.zip"),
+            "body_upload_id": _upload_file(a, tmp_path / "b.npz"),
             "fps": 30, "units": "m", "up_axis": "z"}]})
         assert r.status_code == 201, r.text
         r = a.post("/v1/models/skirt/versions", json={

@@ -4,7 +4,6 @@ Chromium driven by Playwright."""
 
 from __future__ import annotations
 
-import base64
 import os
 import shutil
 import sys
@@ -12,12 +11,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "app"))
 
-from service_env import ServiceEnv, service_env, wait_job
+from service_env import ServiceEnv, service_env, upload_bytes, wait_job
 
 ROOT = Path(__file__).resolve().parents[2]
 SCREENSHOTS = Path(os.environ.get("CLOTHLAYER_SCREENSHOTS", ROOT / "ci-artifacts" / "screenshots"))
@@ -30,21 +28,6 @@ CHROMIUM_ARGS = [
 ]
 TOPOLOGY = "notoes_collapse10pc"
 CONFIG = {"n_components": 8, "max_iterations": 60}
-TUS = {"Tus-Resumable": "1.0.0"}
-
-
-def upload(c: httpx.Client, name: str, data: bytes) -> str:
-    meta = f"filename {base64.b64encode(name.encode()).decode()}"
-    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data)),
-                                       "Upload-Metadata": meta})
-    assert r.status_code == 201, r.text
-    uid = r.headers["Location"].rsplit("/", 1)[1]
-    r = c.patch(f"/v1/uploads/{uid}", content=data, headers={
-        **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
-    assert r.status_code == 204, r.text
-    return uid
-
-
 @pytest.fixture(scope="module")
 def denv(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceEnv]:
     with service_env("sqlite", tmp_path_factory.mktemp("dashboard")) as env:
@@ -70,9 +53,9 @@ def world(denv: ServiceEnv, tmp_path_factory: pytest.TempPathFactory) -> dict[st
             formats.write_body(root / f"{seq.name}_body.npz", seq.body)
             items.append({
                 "name": seq.name,
-                "clothing_upload_id": upload(a, f"{seq.name}.zip",
+                "clothing_upload_id": upload_bytes(a, f"{seq.name}.zip",
                                              (root / f"{seq.name}.zip").read_bytes()),
-                "body_upload_id": upload(a, "body.npz",
+                "body_upload_id": upload_bytes(a, "body.npz",
                                          (root / f"{seq.name}_body.npz").read_bytes()),
                 "fps": 30, "units": "m", "up_axis": "z",
             })
@@ -82,7 +65,7 @@ def world(denv: ServiceEnv, tmp_path_factory: pytest.TempPathFactory) -> dict[st
         sequences = r.json()["dataset"]["sequences"]
         # a refused ingest, for the datasets page's validation problems
         bad = {**items[0], "name": "broken",
-               "clothing_upload_id": upload(a, "broken.zip", b"PK\x03\x04 not a zip")}
+               "clothing_upload_id": upload_bytes(a, "broken.zip", b"PK\x03\x04 not a zip")}
         r = a.post(f"/v1/datasets/{dataset['id']}/sequences", json={"sequences": [bad]})
         assert r.status_code in (201, 202, 422), r.text
         for _ in range(2):
