@@ -59,6 +59,39 @@ def median_of(fn: Callable[[], object], repeat: int = 5) -> float:
     return statistics.median(times)
 
 
+@dataclasses.dataclass(frozen=True)
+class Alternated:
+    """Wall times, seconds, of a candidate and its baseline run in turn, and their last
+    results."""
+
+    candidate: list[float]
+    baseline: list[float]
+    candidate_result: Any = None
+    baseline_result: Any = None
+
+    @property
+    def candidate_median(self) -> float:
+        return statistics.median(self.candidate)
+
+    @property
+    def baseline_median(self) -> float:
+        return statistics.median(self.baseline)
+
+
+def alternated(candidate: Callable[[], Any], baseline: Callable[[], Any],
+               repeat: int = 3) -> Alternated:
+    """Run ``baseline`` and ``candidate`` in turn ``repeat`` times each (B C B C ...), timing
+    each call: on a shared machine a burst of load then hits both alike."""
+    times: tuple[list[float], list[float]] = ([], [])
+    results: list[Any] = [None, None]
+    for _ in range(repeat):
+        for i, fn in ((1, baseline), (0, candidate)):
+            t0 = time.perf_counter()
+            results[i] = fn()
+            times[i].append(time.perf_counter() - t0)
+    return Alternated(times[0], times[1], results[0], results[1])
+
+
 def dense_skirt(body, n_rings: int = 100, n_around: int = 100):  # type: ignore[no-untyped-def]
     """A 10k-vertex skirt bound to ``body`` (n_rings * n_around vertices)."""
     from clothlayer.synthetic import make_garment

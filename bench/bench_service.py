@@ -30,38 +30,50 @@ from service_env import service_env, wait_job  # noqa: E402
 TUS = {"Tus-Resumable": "1.0.0"}
 
 
-def bench_upload(env, key: str, tmp: Path, size_mb: int) -> None:
-    data = os.urandom(size_mb * 1024 * 1024)
+def disk_write_seconds(data: bytes, path: Path) -> float:
+    """Seconds to write ``data`` to ``path`` in 8 MiB writes and fsync it: the upload's bound."""
     t = time.perf_counter()
-    with open(tmp / "disk.bin", "wb") as f:
+    with open(path, "wb") as f:
         for i in range(0, len(data), 8 * 1024 * 1024):
             f.write(data[i:i + 8 * 1024 * 1024])
         f.flush()
         os.fsync(f.fileno())
-    disk = time.perf_counter() - t
-    chunk = 8 * 1024 * 1024
+    return time.perf_counter() - t
+
+
+def tus_upload_seconds(client, data: bytes, checksum: bool = False,
+                       chunk: int = 8 * 1024 * 1024) -> float:
+    """Seconds to send ``data`` as a new tus upload in ``chunk``-byte PATCHes (creation not
+    timed), with a sha256 ``Upload-Checksum`` on each PATCH when ``checksum``."""
+    r = client.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data))})
+    uid = r.headers["Location"].rsplit("/", 1)[1]
+    t = time.perf_counter()
+    for off in range(0, len(data), chunk):
+        piece = data[off:off + chunk]
+        headers = {**TUS, "Upload-Offset": str(off),
+                   "Content-Type": "application/offset+octet-stream"}
+        if checksum:
+            import base64
+            headers["Upload-Checksum"] = "sha256 " + base64.b64encode(
+                hashlib.sha256(piece).digest()).decode()
+        resp = client.patch(f"/v1/uploads/{uid}", content=piece, headers=headers)
+        assert resp.status_code == 204, resp.text
+    return time.perf_counter() - t
+
+
+def bench_upload(env, key: str, tmp: Path, size_mb: int) -> None:
+    data = os.urandom(size_mb * 1024 * 1024)
+    disk = disk_write_seconds(data, tmp / "disk.bin")
     with env.client(key) as c:
         for checksum in (False, True):
-            r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data))})
-            uid = r.headers["Location"].rsplit("/", 1)[1]
-            t = time.perf_counter()
-            for off in range(0, len(data), chunk):
-                piece = data[off:off + chunk]
-                headers = {**TUS, "Upload-Offset": str(off),
-                           "Content-Type": "application/offset+octet-stream"}
-                if checksum:
-                    import base64
-                    headers["Upload-Checksum"] = "sha256 " + base64.b64encode(
-                        hashlib.sha256(piece).digest()).decode()
-                resp = c.patch(f"/v1/uploads/{uid}", content=piece, headers=headers)
-                assert resp.status_code == 204, resp.text
-            took = time.perf_counter() - t
+            took = tus_upload_seconds(c, data, checksum)
             print(f"upload {size_mb} MiB in 8 MiB PATCHes{' + sha256' if checksum else ''}: "
                   f"{size_mb / took:7.1f} MB/s   (disk write+fsync: {size_mb / disk:7.1f} MB/s, "
                   f"ratio {disk / took:.2f})")
 
 
-def make_model(env, key: str, tmp: Path, topology: str) -> tuple[object, dict]:
+def make_model(env, key: str, tmp: Path, topology: str,
+               resolution: tuple[int, int] = (100, 100)) -> tuple[object, dict]:
     """Train a model on generated data through the service; return (core model, request)."""
     import base64
 
@@ -71,7 +83,7 @@ def make_model(env, key: str, tmp: Path, topology: str) -> tuple[object, dict]:
     from clothlayer.synthetic import generate_dataset
 
     ds = generate_dataset(n_sequences=2, n_frames=40, topology=topology, garment="skirt", seed=0,
-                          resolution=(100, 100))  # the 10k-vertex garment of the issue
+                          resolution=resolution)  # (100, 100): the 10k-vertex garment
     with env.client(key) as c:
         items = []
         for seq in ds.sequences:
@@ -117,28 +129,39 @@ def pct(values: list[float], q: float) -> float:
     return values[min(int(q * len(values)), len(values) - 1)]
 
 
-def bench_synthesis(env, key: str, model: object, request: dict, n: int, clients: int,
-                    seconds: float) -> None:
+SYNTHESIZE_URL = "/v1/models/bench/versions/production/synthesize"
+
+
+def core_synthesis_seconds(model: object, request: dict) -> float:
+    """Seconds of the core's own ``synthesize()`` for ``request``, in this process."""
     import numpy as np
 
     from clothlayer.synthesis import synthesize
 
     pose = np.asarray(request["motion"]["arrays"]["pose"])
     translation = np.asarray(request["motion"]["arrays"]["translation"])
-    core = []
-    for _ in range(5):
-        t = time.perf_counter()
-        synthesize(model, pose=pose, translation=translation, shape=request["shape"], fps=30.0)
-        core.append(time.perf_counter() - t)
-    url = "/v1/models/bench/versions/production/synthesize"
+    t = time.perf_counter()
+    synthesize(model, pose=pose, translation=translation, shape=request["shape"],  # type: ignore[arg-type]
+               fps=30.0)
+    return time.perf_counter() - t
+
+
+def http_synthesis_seconds(client, request: dict) -> float:
+    """Seconds of one synchronous synthesis request through HTTP (answer received)."""
+    t = time.perf_counter()
+    r = client.post(SYNTHESIZE_URL, json=request)
+    took = time.perf_counter() - t
+    assert r.status_code == 200, r.text
+    return took
+
+
+def bench_synthesis(env, key: str, model: object, request: dict, n: int, clients: int,
+                    seconds: float) -> None:
+    core = [core_synthesis_seconds(model, request) for _ in range(5)]
+    url = SYNTHESIZE_URL
     with env.client(key) as c:
         c.post(url, json=request)  # warm the worker's model cache
-        lat = []
-        for _ in range(n):
-            t = time.perf_counter()
-            r = c.post(url, json=request)
-            lat.append(time.perf_counter() - t)
-            assert r.status_code == 200, r.text
+        lat = [http_synthesis_seconds(c, request) for _ in range(n)]
     print(f"synthesis 100 frames x {model.n_vertices} garment vertices via HTTP: "  # type: ignore[attr-defined]
           f"p50 {pct(lat, .5) * 1000:.0f} ms, p99 {pct(lat, .99) * 1000:.0f} ms   "
           f"(core alone in-process: p50 {statistics.median(core) * 1000:.0f} ms; "

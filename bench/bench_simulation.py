@@ -55,16 +55,21 @@ def run(frames: int, rings: int, around: int, iterations: int) -> dict[str, obje
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--frames", type=int, default=20)
-    args = parser.parse_args()
+def warm_up() -> None:
+    """Compile the simulation's kernels outside the timings (a tiny skirt, two frames)."""
     body = load_body_model("anny:anny")
     rest = body.rest_vertices({})
     tiny = sized_skirt(body, rest, n_rings=4, n_around=16)
     pose, translation = walk(body.joint_names, 2, 30.0)
     simulate_garment(body, tiny, pose=pose, translation=translation, preroll_frames=1,
-                     substeps=1, iterations=1)  # compile kernels outside the timings
+                     substeps=1, iterations=1)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=20)
+    args = parser.parse_args()
+    warm_up()
     for rings, around, iterations in SIZES:
         print(json.dumps(run(args.frames, rings, around, iterations)), flush=True)
 

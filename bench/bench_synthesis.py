@@ -25,9 +25,14 @@ from clothlayer.synthetic import generate_sequence, training_motions
 from clothlayer.training import TrainingConfig, train_model
 
 
-def main() -> None:
+def synthesis_case(n_frames: int = 1000, n_components: int = 100, n_rings: int = 100,
+                   n_around: int = 100):  # type: ignore[no-untyped-def]
+    """The benchmark's model and motion: a ``n_rings * n_around``-vertex skirt on Anny trained
+    with ``n_components`` components, and an ``n_frames``-frame walk.
+
+    Returns ``(model, body, pose, translation)``."""
     body = load_body_model("anny:anny")
-    binding = dense_skirt(body)
+    binding = dense_skirt(body, n_rings, n_around)
     rng = np.random.default_rng(0)
     seqs = []
     for i, m in enumerate(training_motions(4, seed=0)):
@@ -36,11 +41,16 @@ def main() -> None:
         noisy = seq.clothing.with_vertices(
             seq.clothing.vertices + rng.normal(scale=5e-4, size=seq.clothing.vertices.shape))
         seqs.append(type(seq)(seq.name, noisy, seq.body))
-    model = train_model(Dataset(tuple(seqs)), TrainingConfig(n_components=100, test_fraction=0.0,
-                                                      max_iterations=100))
-    k = model.pca.n_components_
-    n_frames = 1000
+    model = train_model(Dataset(tuple(seqs)), TrainingConfig(
+        n_components=n_components, test_fraction=0.0, max_iterations=100))
     pose, translation = walk(body.joint_names, n_frames, 30.0, WalkParameters(speed=1.2))
+    return model, body, pose, translation
+
+
+def main() -> None:
+    n_frames = 1000
+    model, body, pose, translation = synthesis_case(n_frames)
+    k = model.pca.n_components_
     synthesize(model, pose=pose[:10], translation=translation[:10])  # warm caches
     t_synth = best_of(lambda: synthesize(model, pose=pose, translation=translation))
     t_no_push = best_of(lambda: synthesize(model, pose=pose, translation=translation,

@@ -20,11 +20,19 @@ from clothlayer.synthetic import generate_sequence
 from clothlayer.training import TrainingConfig, train_model
 
 
-def main() -> None:
+def crane_sized_case(n_frames: int = 175, n_rings: int = 100,
+                     n_around: int = 100):  # type: ignore[no-untyped-def]
+    """The benchmark's body and sequence: ``n_frames`` of a ``n_rings * n_around``-vertex
+    skirt on Anny, walking and turning. Returns ``(body, sequence)``."""
     body = load_body_model("anny:anny")
-    binding = dense_skirt(body)
-    seq = generate_sequence(body, binding, name="crane_sized", n_frames=175,
+    binding = dense_skirt(body, n_rings, n_around)
+    seq = generate_sequence(body, binding, name="crane_sized", n_frames=n_frames,
                             motion=WalkParameters(speed=1.2, turn_rate=0.2)).sequence
+    return body, seq
+
+
+def main() -> None:
+    body, seq = crane_sized_case()
     stages: dict[str, float] = {}
     last = [time.perf_counter(), ""]
 
