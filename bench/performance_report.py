@@ -8,7 +8,7 @@ decides how far the figures can be trusted: the machine's cores and load average
 at each row's start, at the end), the BLAS thread setting, the commit and whether the working tree
 was dirty, the date. The text around the table is generated from the figures.
 
-Run (about 12 minutes on the project's 2-core machine; the rows' own times are in the report)::
+Run (5-6 minutes on the project's 2-core machine; the report gives its own run time)::
 
     .venv/bin/python bench/performance_report.py            # -> docs/results/performance.md
     .venv/bin/python bench/performance_report.py --quick    # small sizes, -> /tmp, a smoke check
@@ -25,6 +25,7 @@ import dataclasses
 import datetime
 import os
 import platform
+import resource
 import shlex
 import subprocess
 import sys
@@ -118,6 +119,7 @@ class Row:
     error: str = ""
     seconds: float = 0.0
     load: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    others: float = 0.0  # cores used by other processes, mean over the row
 
     @property
     def passed(self) -> bool | None:
@@ -202,7 +204,7 @@ def row_pca(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
     rows = []
     for i, (frames, vertices) in enumerate(sizes.pca):
         row = Row("PCA at equal error")
-        row.load, t_row = os.getloadavg(), time.perf_counter()
+        meter = Meter()
         try:
             X = offset_matrix(frames, vertices)
             runs = alternated(
@@ -230,7 +232,7 @@ def row_pca(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
                              f"{times_text(runs.baseline)}")
         except Exception as exc:  # one size failing keeps the other's figures
             row.error = error_text(exc)
-        row.seconds = time.perf_counter() - t_row
+        meter.stop(row)
         rows.append(row)
     return rows
 
@@ -356,7 +358,7 @@ def row_association(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
                 ("skirt", lambda: skirt(*sizes.association_skirt)))
     for name, make in garments:
         row = Row(f"association, {name}")
-        row.load, t_row = os.getloadavg(), time.perf_counter()
+        meter = Meter()
         try:
             cv, cf = make()
             fuzzy_times: list[float] = []
@@ -389,7 +391,7 @@ def row_association(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
                              f"{times_text(runs.baseline)}")
         except Exception as exc:
             row.error = error_text(exc)
-        row.seconds = time.perf_counter() - t_row
+        meter.stop(row)
         rows.append(row)
     return rows
 
@@ -427,7 +429,8 @@ def training_peak(frames: int, rings: int, around: int) -> dict[str, float]:
 
 
 def row_training(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
-    """Training, crane-sized: ``train_model`` (40 components) on one sequence of a 10k-vertex
+    """Training, crane-sized: ``train_model`` (``TrainingConfig(n_components=40)``, as in
+    ``bench_training``; the model keeps the components it selects) on one sequence of a 10k-vertex
     skirt, in a fresh process (``bench_training.crane_sized_case``); the figure is the growth of
     the process's resident set during training (its high-water mark, reset once the data is
     made, minus the resident set then) over the float64 offset matrix, frames × 3 n_C × 8 bytes.
@@ -459,7 +462,7 @@ def row_simulation(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
     rows = []
     for i, (rings, around, iterations) in enumerate(sizes.simulation):
         row = Row("simulation ÷ synthesis per frame")
-        row.load, t_row = os.getloadavg(), time.perf_counter()
+        meter = Meter()
         try:
             d = bench_simulation.run(sizes.simulation_frames, rings, around, iterations)
             sim, synth = float(d["sim_s_per_frame"]), float(d["synth_ms_per_frame"]) / 1e3  # type: ignore[arg-type]
@@ -479,7 +482,7 @@ def row_simulation(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
                              f"stretch max {d['stretch_max']}")
         except Exception as exc:
             row.error = error_text(exc)
-        row.seconds = time.perf_counter() - t_row
+        meter.stop(row)
         rows.append(row)
     return rows
 
@@ -503,20 +506,48 @@ def error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}{last}".strip()
 
 
+def _busy_seconds() -> float:
+    """CPU seconds the whole machine has spent busy since boot (``/proc/stat``)."""
+    fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    user, nice, system, _idle, _iowait, irq, softirq, steal = fields[:8]
+    return (user + nice + system + irq + softirq + steal) / os.sysconf("SC_CLK_TCK")
+
+
+def _own_seconds() -> float:
+    """CPU seconds of this process and its reaped children (the training row's child)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+class Meter:
+    """A row's wall time, the load average at its start, and the cores other processes used
+    meanwhile (the machine's busy CPU time minus this process's, over the wall time): the load
+    average lags by a minute and counts this process too, so it cannot say which rows shared
+    the machine."""
+
+    def __init__(self) -> None:
+        self.load = os.getloadavg()
+        self.t0, self.busy0, self.own0 = time.perf_counter(), _busy_seconds(), _own_seconds()
+
+    def stop(self, row: Row) -> None:
+        wall = time.perf_counter() - self.t0
+        others = (_busy_seconds() - self.busy0) - (_own_seconds() - self.own0)
+        row.seconds, row.load, row.others = wall, self.load, max(others, 0.0) / max(wall, 1e-9)
+
+
 def guarded(stage: str, fn: Callable[[], list[Row]]) -> list[Row]:
     """Run one row's function; an exception becomes a row saying why, with the time and the
     load of its start."""
-    load = os.getloadavg()
-    t0 = time.perf_counter()
+    meter = Meter()
     try:
         rows = fn()
     except Exception as exc:
         traceback.print_exc()
         rows = [Row(stage, error=error_text(exc))]
-    took = time.perf_counter() - t0
     for r in rows:
-        if not r.seconds:
-            r.seconds, r.load = took, load
+        if not r.seconds:  # rows of their own (PCA sizes, garments) were metered alone
+            meter.stop(r)
     return rows
 
 
@@ -558,12 +589,19 @@ def summary(rows: Sequence[Row], cores: int) -> list[str]:
         lines.append("")
         lines.append("Met: " + "; ".join(f"{r.stage} ({r.measured}): {r.figure_text}"
                                           for r in passed) + ".")
-    busy = [r for r in rows if r.load[0] > 0.75 * cores]
+    busy = [r for r in rows if r.others > 0.25]
     if busy:
         lines.append("")
-        lines.append(f"The 1-minute load average was above {0.75 * cores:.1f} (0.75 × {cores} "
-                     "cores) when these rows started, so their figures include other work: "
-                     + "; ".join(f"{r.stage} {r.load[0]:.2f}" for r in busy) + ".")
+        lines.append(f"Other processes used more than a quarter of a core (of {cores}) on average "
+                     "while these rows ran, so their figures shared the machine (for the service "
+                     "rows that includes the service's own worker and database): "
+                     + "; ".join(f"{r.stage} ({r.measured}) {r.others:.2f} cores" for r in busy)
+                     + ".")
+    else:
+        lines.append("")
+        lines.append("No row shared the machine: other processes used at most "
+                     f"{max((r.others for r in rows), default=0.0):.2f} cores on average while "
+                     "any row ran.")
     return lines
 
 
@@ -595,8 +633,8 @@ def render(rows: Sequence[Row], info: dict[str, Any], started: datetime.datetime
         [[r.stage, r.measured, r.candidate, r.baseline, r.figure_text,
           r.target.text if r.target else "", r.result] for r in rows])
     details = markdown_table(
-        ["stage", "row time", "load at its start", "notes"],
-        [[r.stage, f"{r.seconds:.0f} s", f"{r.load[0]:.2f}",
+        ["stage", "row time", "load at its start", "other processes' CPU", "notes"],
+        [[r.stage, f"{r.seconds:.0f} s", f"{r.load[0]:.2f}", f"{r.others:.2f} cores",
           "; ".join(([f"**error**: {r.error}"] if r.error else []) + r.notes)] for r in rows])
     method = ["## What each row measures", ""]
     for name in ran:
