@@ -21,6 +21,7 @@ Needs PostgreSQL and Redis for the service rows (``--backend sqlite`` otherwise)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import datetime
 import os
@@ -33,7 +34,7 @@ import tempfile
 import time
 import traceback
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from multiprocessing import get_context
@@ -203,9 +204,7 @@ def row_pca(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
 
     rows = []
     for i, (frames, vertices) in enumerate(sizes.pca):
-        row = Row("PCA at equal error")
-        meter = Meter()
-        try:
+        with measured(Row("PCA at equal error"), rows) as row:
             X = offset_matrix(frames, vertices)
             runs = alternated(
                 partial(OffsetPCA(K).fit, X),
@@ -230,10 +229,6 @@ def row_pca(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
             row.notes += smaller_note("(frames, vertices)", (frames, vertices), full)
             row.notes.append(f"OffsetPCA {times_text(runs.candidate)}; scikit-learn "
                              f"{times_text(runs.baseline)}")
-        except Exception as exc:  # one size failing keeps the other's figures
-            row.error = error_text(exc)
-        meter.stop(row)
-        rows.append(row)
     return rows
 
 
@@ -357,9 +352,7 @@ def row_association(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
     garments = (("shirt", lambda: shirt(body_v, body_f)),
                 ("skirt", lambda: skirt(*sizes.association_skirt)))
     for name, make in garments:
-        row = Row(f"association, {name}")
-        meter = Meter()
-        try:
+        with measured(Row(f"association, {name}"), rows) as row:
             cv, cf = make()
             fuzzy_times: list[float] = []
 
@@ -389,10 +382,6 @@ def row_association(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
             row.notes.append(f"garment vertices reached by a kernel: {reached:.1%}")
             row.notes.append(f"association {times_text(runs.candidate)}; KD-tree "
                              f"{times_text(runs.baseline)}")
-        except Exception as exc:
-            row.error = error_text(exc)
-        meter.stop(row)
-        rows.append(row)
     return rows
 
 
@@ -461,9 +450,7 @@ def row_simulation(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
     bench_simulation.warm_up()
     rows = []
     for i, (rings, around, iterations) in enumerate(sizes.simulation):
-        row = Row("simulation ÷ synthesis per frame")
-        meter = Meter()
-        try:
+        with measured(Row("simulation ÷ synthesis per frame"), rows) as row:
             d = bench_simulation.run(sizes.simulation_frames, rings, around, iterations)
             sim, synth = float(d["sim_s_per_frame"]), float(d["synth_ms_per_frame"]) / 1e3  # type: ignore[arg-type]
             ratio = sim / synth
@@ -480,10 +467,6 @@ def row_simulation(sizes: Sizes, repeat: int, **_: Any) -> list[Row]:
             row.notes += smaller_note("frames", sizes.simulation_frames, FULL.simulation_frames)
             row.notes.append(f"simulation: max penetration {d['penetration_mm_max']} mm, "
                              f"stretch max {d['stretch_max']}")
-        except Exception as exc:
-            row.error = error_text(exc)
-        meter.stop(row)
-        rows.append(row)
     return rows
 
 
@@ -534,6 +517,19 @@ class Meter:
         wall = time.perf_counter() - self.t0
         others = (_busy_seconds() - self.busy0) - (_own_seconds() - self.own0)
         row.seconds, row.load, row.others = wall, self.load, max(others, 0.0) / max(wall, 1e-9)
+
+
+@contextlib.contextmanager
+def measured(row: Row, rows: list[Row]) -> Iterator[Row]:
+    """Meter one row of a row function's loop and append it to ``rows``; an exception inside
+    becomes the row's error, so one size or garment failing keeps the others' figures."""
+    meter = Meter()
+    try:
+        yield row
+    except Exception as exc:
+        row.error = error_text(exc)
+    meter.stop(row)
+    rows.append(row)
 
 
 def guarded(stage: str, fn: Callable[[], list[Row]]) -> list[Row]:

@@ -367,9 +367,9 @@ def result_preview(session: Session, settings: Settings, scope: Scope, result_id
     result = synthesis.get_result(session, scope, result_id)
     record, version = synthesis.result_version(session, result)
     directory = synthesis.result_dir(settings, result)
-    if not (directory / "clothing.npz").is_file():
+    if not (directory / synthesis.CLOTHING_FILE).is_file():
         raise NotFound(f"result {result.id} has no files")
-    clothing = formats.read_mesh_sequence(directory / "clothing.npz")
+    clothing = formats.read_mesh_sequence(directory / synthesis.CLOTHING_FILE)
     data = PreviewData(title=f"{record.name} v{version.number} — result {result.id[:8]}",
                        fps=float(clothing.fps), clothing_vertices=_f32(clothing.vertices),
                        clothing_faces=_u32(clothing.faces))

@@ -10,11 +10,11 @@ from pathlib import Path
 
 from app.errors import InvalidRequest, NotFound
 from app.models import SynthesisResultRecord
-from app.services.synthesis import result_dir
+from app.services.synthesis import BODY_FILE, CLOTHING_FILE, result_dir
 from app.settings import Settings
 
 FORMATS = {
-    "npz": ("clothing.npz", "application/octet-stream"),
+    "npz": (CLOTHING_FILE, "application/octet-stream"),
     "zip": ("clothing_obj.zip", "application/zip"),
     "pc2": ("clothing.pc2", "application/octet-stream"),
     "glb": ("clothing.glb", "model/gltf-binary"),
@@ -36,7 +36,7 @@ def result_file(settings: Settings, result: SynthesisResultRecord, fmt: str) -> 
         raise InvalidRequest({"message": f"unknown format {fmt!r}", "field": "fmt",
                               "value": fmt, "known": [*FORMATS, *ALIASES]})
     directory = result_dir(settings, result)
-    source = directory / "clothing.npz"
+    source = directory / CLOTHING_FILE
     if not source.is_file():
         raise NotFound(f"result {result.id} has no files")
     filename, media = FORMATS[fmt]
@@ -51,10 +51,10 @@ def result_file(settings: Settings, result: SynthesisResultRecord, fmt: str) -> 
 def _convert(directory: Path, target: Path, *, with_body: bool) -> None:
     from clothlayer import formats
 
-    clothing = formats.read_mesh_sequence(directory / "clothing.npz")
+    clothing = formats.read_mesh_sequence(directory / CLOTHING_FILE)
     body = None
-    if with_body and (directory / "body.npz").is_file():
-        body = formats.read_mesh_sequence(directory / "body.npz")
+    if with_body and (directory / BODY_FILE).is_file():
+        body = formats.read_mesh_sequence(directory / BODY_FILE)
     suffix = ".zip" if target.name.endswith(".zip") else target.suffix
     tmp = directory / f".{os.getpid()}.tmp{suffix}"
     # a .pc2 is written with its rest mesh beside it (<stem>.obj), which no download serves

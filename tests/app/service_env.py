@@ -76,6 +76,13 @@ def group_alive(pgid: int) -> bool:
     return True
 
 
+def kill_group(proc: subprocess.Popen[Any]) -> None:
+    """SIGKILL what is left of the process group ``proc`` leads, then reap ``proc``."""
+    if group_alive(proc.pid):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(30)
+
+
 def wait_until(condition: Callable[[], Any], timeout: float = 30.0, interval: float = 0.05,
                message: str = "condition") -> Any:
     deadline = time.monotonic() + timeout

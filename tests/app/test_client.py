@@ -38,6 +38,7 @@ from clothlayer.client import (
 )
 from clothlayer.client.errors import api_error
 from clothlayer.client.upload import zip_folder
+from tests.imports import modules_loaded
 
 pytestmark = pytest.mark.slow
 
@@ -541,17 +542,12 @@ def test_a_killed_cli_upload_resumes_when_run_again(cenv: ServiceEnv, data: dict
 
 
 def test_the_client_imports_no_service_code_and_the_core_no_client() -> None:
-    code = ("import sys, clothlayer.client, clothlayer.cli_remote, clothlayer.cli;"
-            "import clothlayer.cli as cli; cli.build_parser();"
-            "bad = [m for m in ('fastapi', 'sqlalchemy', 'celery', 'app', 'workers', 'torch')"
-            " if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr
-    code = ("import sys, clothlayer, clothlayer.cli; clothlayer.cli.build_parser();"
-            "bad = [m for m in ('httpx', 'tusclient', 'requests') if m in sys.modules];"
-            "print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr
+    code = ("import clothlayer.client, clothlayer.cli_remote, clothlayer.cli;"
+            "import clothlayer.cli as cli; cli.build_parser()")
+    assert modules_loaded(code, ("fastapi", "sqlalchemy", "celery", "app", "workers",
+                                 "torch")) == []
+    code = "import clothlayer, clothlayer.cli; clothlayer.cli.build_parser()"
+    assert modules_loaded(code, ("httpx", "tusclient", "requests")) == []
 
 
 def test_http_base_url_is_required() -> None:

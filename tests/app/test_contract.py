@@ -3,13 +3,12 @@ say what they claim (no Docker engine here, so the compose file is checked by pa
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import yaml
 
 from app.openapi_export import dump, openapi_document
+from tests.imports import modules_loaded
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,25 +32,17 @@ def test_every_error_response_uses_the_error_schema() -> None:
 
 
 def test_web_layer_never_imports_torch() -> None:
-    code = (
-        "import sys, tempfile; from pathlib import Path;"
-        "from app.main import create_app; from app.runtime import Runtime;"
-        "from app.settings import Settings; import app.services.job_handlers;"
-        "import workers.celery_app;"
-        "create_app(Runtime(Settings(data_dir=Path(tempfile.mkdtemp()))));"
-        "bad = [m for m in ('torch', 'anny', 'warp') if m in sys.modules];"
-        "print(bad); sys.exit(1 if bad else 0)"
-    )
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr
+    code = ("import tempfile; from pathlib import Path;"
+            "from app.main import create_app; from app.runtime import Runtime;"
+            "from app.settings import Settings; import app.services.job_handlers;"
+            "import workers.celery_app;"
+            "create_app(Runtime(Settings(data_dir=Path(tempfile.mkdtemp()))))")
+    assert modules_loaded(code, ("torch", "anny", "warp")) == []
 
 
 def test_clothlayer_cli_serve_imports_no_service_code_at_module_level() -> None:
-    code = ("import sys, clothlayer.cli_serve;"
-            "bad = [m for m in ('fastapi', 'sqlalchemy', 'celery', 'app') if m in sys.modules];"
-            "print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr
+    assert modules_loaded("import clothlayer.cli_serve",
+                          ("fastapi", "sqlalchemy", "celery", "app")) == []
 
 
 def test_docker_compose_describes_production() -> None:

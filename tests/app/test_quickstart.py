@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -23,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from service_env import ROOT, free_port, group_alive, wait_until
+from service_env import ROOT, free_port, group_alive, kill_group, wait_until
 
 QUICKSTART = ROOT / "docs" / "quickstart.md"
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```$", re.DOTALL | re.MULTILINE)
@@ -79,9 +78,7 @@ def test_quickstart_runs_as_written(tmp_path: Path) -> None:
             wait_until(lambda: not group_alive(proc.pid), 30, 0.1,
                        message="the server and its worker to stop")
         finally:
-            if group_alive(proc.pid):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(30)
+            kill_group(proc)
     print(f"quickstart: {seconds:.1f} s")
 
     from clothlayer.formats import read_bundle, read_glb_sequence, read_mesh_sequence

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import httpx
-from service_env import ROOT, free_port, group_alive, wait_until
+from service_env import ROOT, free_port, group_alive, kill_group, wait_until
 
 
 def test_serve_runs_everything_on_one_machine(tmp_path: Path) -> None:
@@ -56,9 +56,7 @@ def test_serve_runs_everything_on_one_machine(tmp_path: Path) -> None:
         wait_until(lambda: not group_alive(proc.pid), 30, 0.1,
                    message="the worker started by serve to stop with it")
     finally:
-        if group_alive(proc.pid):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(30)
+        kill_group(proc)
         out.close()
 
 

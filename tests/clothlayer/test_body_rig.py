@@ -3,9 +3,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -19,8 +16,7 @@ from clothlayer.body.anny_rig import (
     describe_body_model,
 )
 from clothlayer.errors import ValidationError
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.imports import modules_loaded
 
 
 def test_tables_are_the_loaded_models(small_body: Any) -> None:
@@ -66,9 +62,6 @@ def test_describe_body_model() -> None:
 
 
 def test_describing_loads_no_torch() -> None:
-    code = ("import sys; from clothlayer.body.anny_rig import describe_body_model;"
-            "describe_body_model('anny:anny');"
-            "bad = [m for m in ('torch', 'anny', 'warp') if m in sys.modules];"
-            "print(bad); sys.exit(1 if bad else 0)")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr
+    code = ("from clothlayer.body.anny_rig import describe_body_model;"
+            "describe_body_model('anny:anny')")
+    assert modules_loaded(code, ("torch", "anny", "warp")) == []
