@@ -63,6 +63,10 @@ class Upload(Base):
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     expires_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
     completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    #: What the file storage needs to resume the upload, recorded with each offset
+    #: (``models_store.files``: nothing for a folder; on S3 the multipart upload's id, the
+    #: part size, the recorded parts' ETags and the staged tail's token).
+    storage: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
 
 
 class Dataset(Base):

@@ -47,11 +47,25 @@ from models_store.storage import (
 )
 
 _MISSING = {"NoSuchKey", "404", "NotFound"}
+#: Top-level folders of the service's files (models_store.s3files) beside the studios' models:
+#: the store's sweep leaves them alone (studio names are the service's hex ids).
+FILE_AREAS = frozenset({"uploads", "sequences", "results"})
 _CONFLICT = {"PreconditionFailed", "412", "ConditionalRequestConflict", "409"}
 
 
 def _code(exc: ClientError) -> str:
     return str(exc.response.get("Error", {}).get("Code", ""))
+
+
+def make_client(*, endpoint_url: str | None = None, region: str | None = None,
+                access_key_id: str | None = None, secret_access_key: str | None = None) -> Any:
+    """A boto3 S3 client (thread-safe; path-style addressing on a custom endpoint)."""
+    return boto3.session.Session().client(
+        "s3", endpoint_url=endpoint_url, region_name=region,
+        aws_access_key_id=access_key_id, aws_secret_access_key=secret_access_key,
+        config=Config(retries={"max_attempts": 5, "mode": "standard"},
+                      s3={"addressing_style": "path"} if endpoint_url else None),
+    )
 
 
 class S3Storage(Storage):
@@ -77,12 +91,8 @@ class S3Storage(Storage):
                 secret_access_key: str | None = None) -> S3Storage:
         """A store on ``bucket`` at ``endpoint_url`` (AWS when None). Credentials left None
         come from boto3's usual chain (``AWS_*`` variables, profile, instance role)."""
-        client = boto3.session.Session().client(
-            "s3", endpoint_url=endpoint_url, region_name=region,
-            aws_access_key_id=access_key_id, aws_secret_access_key=secret_access_key,
-            config=Config(retries={"max_attempts": 5, "mode": "standard"},
-                          s3={"addressing_style": "path"} if endpoint_url else None),
-        )
+        client = make_client(endpoint_url=endpoint_url, region=region,
+                             access_key_id=access_key_id, secret_access_key=secret_access_key)
         return cls(client, bucket, prefix=prefix, cache_dir=cache_dir)
 
     def _key(self, key: str) -> str:
@@ -99,6 +109,18 @@ class S3Storage(Storage):
         for page in pages:
             for obj in page.get("Contents", []):
                 yield {**obj, "Key": self._unkey(obj["Key"])}
+
+    def _studios(self) -> list[str]:
+        """The top-level folders of the store (studios), not the service's file areas."""
+        names = []
+        pages = self.client.get_paginator("list_objects_v2").paginate(
+            Bucket=self.bucket, Prefix=f"{self.prefix}/" if self.prefix else "", Delimiter="/")
+        for page in pages:
+            for common in page.get("CommonPrefixes", []):
+                name = common["Prefix"].rstrip("/").rsplit("/", 1)[-1]
+                if name not in FILE_AREAS:
+                    names.append(name)
+        return names
 
     # --- small objects ----------------------------------------------------------------------
     def read(self, key: str) -> bytes:
@@ -229,7 +251,7 @@ class S3Storage(Storage):
             self._last_sweep = now_m
         trees: dict[str, list[dict[str, Any]]] = {}
         named: set[str] = set()
-        for obj in self._keys(""):
+        for obj in (o for top in self._studios() for o in self._keys(top)):
             parts = obj["Key"].split("/")
             if len(parts) >= 5 and parts[2] == "objects":
                 tree = "/".join(parts[:4])

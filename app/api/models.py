@@ -1,7 +1,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, StreamingResponse
 
 from app.api.deps import (
     CurrentPrincipal,
@@ -153,8 +153,16 @@ def job_result(job_id: str, session: SessionDep, principal: CurrentPrincipal) ->
 @router.get("/v1/results/{result_id}/files/{fmt}", response_class=FileResponse,
             responses={200: {"content": {"application/octet-stream": {}}}})
 def download(result_id: str, fmt: str, session: SessionDep, settings: SettingsDep,
-             principal: CurrentPrincipal) -> FileResponse:
+             principal: CurrentPrincipal) -> Response:
     """``npz``, ``zip`` (OBJ per frame), ``pc2``, ``glb`` or ``usdc`` (also as ``usd``)."""
     result = synthesis.get_result(session, principal.scope, result_id)
-    path, media = results.result_file(settings, result, fmt)
-    return FileResponse(path, media_type=media, filename=f"{result.id}-{path.name}")
+    out = results.download(settings, result, fmt)
+    # From a folder the file is sent as it is; from S3 the object is streamed through the API,
+    # not redirected to a presigned URL: the client (clothlayer.client, httpx) does not follow
+    # redirects, and the bucket's endpoint may not be reachable from where the client runs.
+    if out.path is not None:
+        return FileResponse(out.path, media_type=out.media, filename=out.filename)
+    assert out.blocks is not None
+    return StreamingResponse(out.blocks, media_type=out.media, headers={
+        "Content-Length": str(out.size),
+        "Content-Disposition": f'attachment; filename="{out.filename}"'})

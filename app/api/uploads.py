@@ -1,5 +1,5 @@
-"""tus 1.0 endpoints at /v1/uploads. The body of a PATCH is streamed to disk in ~1 MiB writes
-made in the thread pool; nothing of an upload is held in memory."""
+"""tus 1.0 endpoints at /v1/uploads. The body of a PATCH is streamed to the file storage in
+~1 MiB writes made in the thread pool (on S3 at most one part, 8 MiB, is held per PATCH)."""
 
 from __future__ import annotations
 
@@ -124,12 +124,12 @@ def _discard(session: SessionDep, principal: CurrentPrincipal, settings: Setting
 
 @router.head("/v1/uploads/{upload_id}", response_class=Response, name="tus_head",
              openapi_extra=TUS_ONLY)
-def tus_head(upload_id: str, request: Request, session: SessionDep,
+def tus_head(upload_id: str, request: Request, session: SessionDep, settings: SettingsDep,
              principal: CurrentPrincipal) -> Response:
     _require_tus(request)
     upload = uploads.get_upload(session, principal.scope, upload_id)
     headers = {
-        "Upload-Offset": str(upload.offset),
+        "Upload-Offset": str(uploads.stored_offset(session, settings, upload)),
         "Upload-Length": str(upload.length),
         "Cache-Control": "no-store",
         **tus_headers(),

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any
 
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
@@ -21,15 +22,26 @@ def get_upload(session: Session, scope: Scope, upload_id: str) -> Upload | None:
 
 
 def advance_offset(
-    session: Session, upload_id: str, *, old: int, new: int, now: datetime, expires_at: datetime
+    session: Session, upload_id: str, *, old: int, new: int, now: datetime, expires_at: datetime,
+    storage: dict[str, Any] | None = None,
 ) -> bool:
-    """Move the offset from ``old`` to ``new``; False if somebody else moved it first."""
+    """Move the offset from ``old`` to ``new`` (with the storage's state for it); False if
+    somebody else moved it first."""
     result = session.execute(
         update(Upload)
         .where(Upload.id == upload_id, Upload.offset == old, Upload.state == "uploading")
-        .values(offset=new, updated_at=now, expires_at=expires_at)
+        .values(offset=new, updated_at=now, expires_at=expires_at, storage=storage)
     )
     return bool(result.rowcount)  # type: ignore[attr-defined]
+
+
+def lower_offset(session: Session, upload_id: str, *, old: int, new: int) -> None:
+    """Move the offset back to what the stored bytes hold (a folder that lost unsynced pages)."""
+    session.execute(
+        update(Upload)
+        .where(Upload.id == upload_id, Upload.offset == old, Upload.state == "uploading")
+        .values(offset=new)
+    )
 
 
 def mark_complete(session: Session, upload_id: str, now: datetime) -> None:

@@ -27,7 +27,6 @@ import dataclasses
 import hashlib
 import math
 import os
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +36,7 @@ from sqlalchemy.orm import Session
 
 from app.db import utcnow
 from app.errors import AppError, Conflict, InvalidRequest, NotFound
+from app.files import files_for
 from app.models import Dataset, DatasetSequence, Job
 from app.queue import JobQueue
 from app.repositories import datasets as repo
@@ -103,8 +103,8 @@ def content_hash(sequences: list[DatasetSequence]) -> str | None:
 
 
 def _upload_size(session: Session, scope: Scope, settings: Settings, upload_id: str) -> int:
-    path = uploads.completed_upload(session, scope, settings, upload_id)
-    return path.stat().st_size
+    return files_for(settings).size(uploads.completed_upload(session, scope, settings,
+                                                             upload_id))
 
 
 def estimation_options(values: dict[str, Any]) -> Any:
@@ -212,22 +212,22 @@ def add_bundle(
 # --- the ingest job (runs in a worker) ------
 
 @contextlib.contextmanager
-def _named(path: Path, filename: str) -> Iterator[Path]:
-    """The upload under a name with the right extension (the core's readers go by extension)."""
-    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
-        target = Path(tmp) / filename
-        try:
-            os.link(path, target)
-        except OSError:
-            os.symlink(path, target)
+def _named(settings: Settings, key: str, filename: str) -> Iterator[Path]:
+    """The upload as a local file named with the right extension (the core's readers go by
+    extension): linked from the folder, or fetched from S3, into a temporary folder."""
+    files = files_for(settings)
+    with files.tmp_dir() as tmp:
+        target = tmp / filename
+        files.materialize(key, target)
         yield target
 
 
-def _upload_path(session: Session, ctx: JobContext, upload_id: str) -> tuple[Path, str]:
+def _upload_path(session: Session, ctx: JobContext, upload_id: str) -> tuple[str, str]:
+    """The storage key and filename of a finished upload."""
     upload = uploads_repo.get_upload(session, Scope(ctx.studio_id), upload_id)
     if upload is None or upload.state != "complete":
         raise NotFound(f"no finished upload {upload_id!r}")
-    return uploads.final_path(ctx.settings, upload), upload.filename
+    return uploads.upload_key(upload), upload.filename
 
 
 def _clothing_name(spec: dict[str, Any], filename: str) -> str:
@@ -303,12 +303,14 @@ def _read_spec_files(session: Session, ctx: JobContext, spec: dict[str, Any],
 
     def named(stack: contextlib.ExitStack, upload_id: str,
               as_name: str | Callable[[str], str]) -> tuple[Path, str]:
-        path, filename = _upload_path(session, ctx, upload_id)
+        key, filename = _upload_path(session, ctx, upload_id)
         shown = _display_name(filename, upload_id)
-        linked = stack.enter_context(_named(path, as_name(filename) if callable(as_name)
-                                            else as_name))
+        linked = stack.enter_context(_named(ctx.settings, key, as_name(filename)
+                                            if callable(as_name) else as_name))
         names[str(linked)] = shown
-        names[str(path)] = shown
+        own = files_for(ctx.settings).local_file(key)
+        if own is not None:
+            names[str(own)] = shown
         return linked, shown
 
     units, up_axis = spec.get("units") or "auto", spec.get("up_axis") or "auto"
@@ -359,10 +361,13 @@ def _read_bundle(session: Session, ctx: JobContext, upload_id: str) -> list[Any]
     from clothlayer.errors import ClothlayerError
     from clothlayer.units import resolve_on_body
 
-    path, filename = _upload_path(session, ctx, upload_id)
+    key, filename = _upload_path(session, ctx, upload_id)
     shown = _display_name(filename, upload_id)
-    with _named(path, "bundle.zip") as named:
-        names = {str(named): shown, str(path): shown}
+    with _named(ctx.settings, key, "bundle.zip") as named:
+        names = {str(named): shown}
+        own = files_for(ctx.settings).local_file(key)
+        if own is not None:
+            names[str(own)] = shown
         try:
             sequences = list(formats.read_bundle(named).sequences)
             for i, seq in enumerate(sequences):
@@ -469,16 +474,22 @@ def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
     from clothlayer.body import posed_body_mesh
     from clothlayer.errors import ValidationError
 
-    out_dir = ctx.settings.sequences_dir / studio_id / dataset_id
-    out_dir.mkdir(parents=True, exist_ok=True)
-    written: list[tuple[Any, Path, str, dict[str, Any]]] = []
+    files = files_for(ctx.settings)
+    folder = f"{studio_id}/{dataset_id}"
+    written: list[tuple[Any, str, str, dict[str, Any]]] = []  # seq, canonical path, sha256, ...
+    stored: list[str] = []  # keys, removed again if anything fails
+
+    def remove() -> None:
+        for key in stored:
+            files.delete(key)
+
     try:
-        for i, (seq, metadata) in enumerate(ready):
-            ctx.check()
-            ctx.progress("writing", i / max(len(ready), 1))
-            final = out_dir / f"{_new_id()}.npz"
-            tmp = out_dir / f".{final.stem}.tmp.npz"
-            try:
+        with files.tmp_dir() as tmp:
+            for i, (seq, metadata) in enumerate(ready):
+                ctx.check()
+                ctx.progress("writing", i / max(len(ready), 1))
+                rel = f"{folder}/{_new_id()}.npz"
+                arrays = tmp / Path(rel).name
                 # the body's meshes for the dashboard's preview, posed here: the web
                 # process never loads the body model (torch). A preview never fails an ingest
                 try:
@@ -486,15 +497,17 @@ def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
                 except ValidationError as exc:
                     ctx.log(f"{seq.name}: no body preview ({exc})")
                 else:
-                    formats.write_sequence(body_mesh_file(final), body)
-                formats.write_sequence_npz(tmp, seq)
-                os.replace(tmp, final)
-            except BaseException:
-                _remove([body_mesh_file(final), tmp])
-                raise
-            written.append((seq, final, sha256_file(final), metadata))
+                    preview = body_mesh_file(arrays)
+                    formats.write_sequence(preview, body)
+                    stored.append(sequence_key(body_mesh_file(Path(rel)).as_posix()))
+                    files.put(stored[-1], preview)
+                formats.write_sequence_npz(arrays, seq)
+                digest = sha256_file(arrays)
+                stored.append(sequence_key(rel))
+                files.put(stored[-1], arrays)
+                written.append((seq, rel, digest, metadata))
     except BaseException:
-        _remove([p for _, p, _, _ in written] + [body_mesh_file(p) for _, p, _, _ in written])
+        remove()
         raise
 
     def record(session: Session) -> dict[str, Any]:
@@ -507,18 +520,17 @@ def store_sequences(ctx: JobContext, dataset_id: str, studio_id: str,
                 raise IngestRejected({"message": "sequence names already used; nothing was "
                                       "stored", "problems": clash})
             rows = []
-            for seq, final, digest, metadata in written:
+            for seq, rel, digest, metadata in written:
                 rows.append(repo.add_sequence(session, DatasetSequence(
-                    id=final.stem, studio_id=studio_id, dataset_id=dataset_id, name=seq.name,
-                    state="valid", ingest_job_id=ctx.job_id, created_at=utcnow(),
-                    canonical_path=str(final.relative_to(ctx.settings.sequences_dir)),
+                    id=Path(rel).stem, studio_id=studio_id, dataset_id=dataset_id,
+                    name=seq.name, state="valid", ingest_job_id=ctx.job_id,
+                    created_at=utcnow(), canonical_path=rel,
                     sha256=digest, n_frames=int(seq.clothing.n_frames),
                     n_vertices=int(seq.clothing.n_vertices),
                     source={"parameters": dict(seq.parameters), **metadata},
                 )))
         except BaseException:
-            _remove([p for _, p, _, _ in written]
-                    + [body_mesh_file(p) for _, p, _, _ in written])
+            remove()
             raise
         return {"dataset_id": dataset_id, "sequences": [r.id for r in rows],
                 "names": [r.name for r in rows]}
@@ -554,22 +566,32 @@ def _estimate_bodies(ctx: JobContext, loaded: list[Any]) -> list[tuple[Any, dict
     return out
 
 
-def _remove(paths: list[Path]) -> None:
-    for path in paths:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
-
-
 def _new_id() -> str:
     from app.models import new_id
 
     return new_id()
 
 
+def sequence_key(canonical: str) -> str:
+    """The storage key of a sequence's file from its ``canonical_path`` (relative to the
+    sequences' folder: ``<studio>/<dataset>/<id>.npz``)."""
+    return f"sequences/{canonical}"
+
+
 def canonical_path(settings: Settings, sequence: DatasetSequence) -> Path:
+    """A local path of the sequence's canonical arrays, its body meshes beside it when stored
+    (:func:`body_mesh_file`): the files themselves in a folder, copies fetched once on S3."""
     if sequence.canonical_path is None:
         raise Conflict(f"sequence {sequence.name!r} has no canonical arrays")
-    return settings.sequences_dir / sequence.canonical_path
+    files = files_for(settings)
+    key = sequence_key(sequence.canonical_path)
+    own = files.local_file(key)
+    if own is not None:
+        return own
+    path = files.local(key)
+    with contextlib.suppress(FileNotFoundError):
+        files.local(sequence_key(body_mesh_file(Path(sequence.canonical_path)).as_posix()))
+    return path
 
 
 def body_mesh_file(canonical: Path) -> Path:

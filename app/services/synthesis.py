@@ -10,7 +10,6 @@ first download.
 from __future__ import annotations
 
 import contextlib
-import os
 import threading
 from collections import OrderedDict
 from pathlib import Path
@@ -19,6 +18,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.errors import InvalidRequest, NotFound
+from app.files import files_for
 from app.models import ClothingModelRecord, Job, ModelVersion, SynthesisResultRecord
 from app.queue import JobQueue
 from app.repositories import models as repo
@@ -109,13 +109,25 @@ def result_version(
     return record, version
 
 
-def result_dir(settings: Settings, result: SynthesisResultRecord) -> Path:
-    return settings.results_dir / result.studio_id / result.id
-
-
 #: A result's files: the clothing, the body when the request asked for it (downloads carry
 #: it then), else the body kept for the dashboard's preview only.
 CLOTHING_FILE, BODY_FILE, PREVIEW_BODY_FILE = "clothing.npz", "body.npz", "preview-body.npz"
+
+
+def result_key(result: SynthesisResultRecord, name: str) -> str:
+    """The storage key of one of a result's files (``results/<studio>/<id>/<name>``)."""
+    return f"results/{result.studio_id}/{result.id}/{name}"
+
+
+def result_dir(settings: Settings, result: SynthesisResultRecord) -> Path:
+    """A local folder with the result's NPZ files (clothing, and body or preview body when
+    stored): the result's own folder, or on S3 the copies fetched once into the cache."""
+    files = files_for(settings)
+    if files.local_file(result_key(result, CLOTHING_FILE)) is None:
+        for name in (CLOTHING_FILE, BODY_FILE, PREVIEW_BODY_FILE):
+            with contextlib.suppress(FileNotFoundError):
+                files.local(result_key(result, name))
+    return files.local_path(result_key(result, CLOTHING_FILE)).parent
 
 
 # --- the synthesis job ------
@@ -220,13 +232,16 @@ def synthesize(ctx: JobContext) -> Recorder:
         n_frames=int(out.clothing.n_frames), n_vertices=int(out.clothing.n_vertices),
         warnings=list(out.warnings), quality=quality,
     )
-    directory = result_dir(ctx.settings, result)
-    directory.mkdir(parents=True, exist_ok=True)
     ctx.progress("writing", 0.9)
-    _write_atomic(directory / CLOTHING_FILE, lambda p: formats.write_sequence(p, out.clothing))
-    if out.body is not None:
-        body_file = BODY_FILE if request.get("include_body", False) else PREVIEW_BODY_FILE
-        _write_atomic(directory / body_file, lambda p: formats.write_sequence(p, out.body))
+    files = files_for(ctx.settings)
+    with files.tmp_dir() as tmp:  # each file written whole, then put in one step
+        if out.body is not None:
+            body_file = BODY_FILE if request.get("include_body", False) else PREVIEW_BODY_FILE
+            formats.write_sequence(tmp / body_file, out.body)
+            files.put(result_key(result, body_file), tmp / body_file)
+        # the clothing last: a result whose clothing file exists is whole
+        formats.write_sequence(tmp / CLOTHING_FILE, out.clothing)
+        files.put(result_key(result, CLOTHING_FILE), tmp / CLOTHING_FILE)
 
     def record(session: Session) -> dict[str, Any]:
         repo.add_result(session, result)
@@ -234,12 +249,3 @@ def synthesize(ctx: JobContext) -> Recorder:
 
     return record
 
-
-def _write_atomic(path: Path, write: Any) -> None:
-    tmp = path.with_name(f".{os.getpid()}.{path.name}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()

@@ -1,26 +1,25 @@
 """Resumable uploads, the tus 1.0 protocol's rules (creation, offsets, checksum, termination,
-expiration). HTTP framing is in ``app/api/uploads.py``; this module holds the rules and the files.
+expiration). HTTP framing is in ``app/api/uploads.py``; this module holds the rules, and the
+bytes go through the file storage (``app.files``: a folder, or S3's multipart uploads).
 
-Bytes go straight into ``<id>.part`` at the upload's offset under an exclusive ``flock`` (so two
-PATCHes to one upload cannot interleave, even from two API processes). The database offset is the
-truth: a crash mid-write leaves extra bytes past it, cut off by the next PATCH. A chunk whose
-``Upload-Checksum`` does not match is cut off the same way, keeping everything before it. When the
-last byte arrives, ``.part`` is renamed to its final name in one step: nothing half-written is
-ever visible as a finished upload.
+The database offset is the truth, recorded (with the storage's state for it) only after the
+storage holds the chunk's bytes: a crash mid-write leaves bytes past it, dropped by the next
+PATCH. A chunk whose ``Upload-Checksum`` does not match is dropped the same way, keeping
+everything before it. When the last byte arrives the finished file is made to exist in one
+step (a folder: fsync, then rename; S3: the multipart upload completed): nothing half-written
+is ever visible as a finished upload. How each backend keeps chunks is in
+``models_store/files.py`` and ``models_store/s3files.py``.
 """
 
 from __future__ import annotations
 
 import base64
 import binascii
-import contextlib
-import fcntl
 import hashlib
 import os
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 from sqlalchemy.orm import Session
 
@@ -35,10 +34,12 @@ from app.errors import (
     PayloadTooLarge,
     UnsupportedMediaType,
 )
+from app.files import files_for
 from app.models import Upload
 from app.repositories import uploads as repo
 from app.repositories.scope import Scope
 from app.settings import Settings
+from models_store.files import Appender, UploadBusy
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,creation-with-upload,termination,checksum,expiration"
@@ -80,16 +81,9 @@ def parse_checksum(header: str | None) -> tuple[str, bytes] | None:
         raise InvalidUpload("Upload-Checksum: the digest is not base64") from None
 
 
-def studio_dir(settings: Settings, studio_id: str) -> Path:
-    return settings.uploads_dir / studio_id
-
-
-def part_path(settings: Settings, upload: Upload) -> Path:
-    return studio_dir(settings, upload.studio_id) / f"{upload.id}.part"
-
-
-def final_path(settings: Settings, upload: Upload) -> Path:
-    return studio_dir(settings, upload.studio_id) / upload.id
+def upload_key(upload: Upload) -> str:
+    """The upload's key in the file storage (``uploads/<studio>/<id>``, its finished file)."""
+    return f"uploads/{upload.studio_id}/{upload.id}"
 
 
 def create_upload(
@@ -113,11 +107,10 @@ def create_upload(
         expires_at=now + timedelta(seconds=settings.upload_expiry_seconds),
     )
     repo.add_upload(session, upload)
-    directory = studio_dir(settings, scope.studio_id)
-    directory.mkdir(parents=True, exist_ok=True)
-    part_path(settings, upload).touch()
+    files = files_for(settings)
+    upload.storage = files.begin(upload_key(upload), length)
     if length == 0:
-        os.replace(part_path(settings, upload), final_path(settings, upload))
+        files.finish(upload_key(upload), upload.storage)
         upload.state, upload.completed_at = "complete", now
     return upload
 
@@ -131,24 +124,38 @@ def get_upload(session: Session, scope: Scope, upload_id: str) -> Upload:
     return upload
 
 
-def completed_upload(session: Session, scope: Scope, settings: Settings, upload_id: str) -> Path:
-    """The file of a finished upload (for datasets and motion input)."""
+def stored_offset(session: Session, settings: Settings, upload: Upload) -> int:
+    """The upload's offset, moved back (and recorded) if the stored bytes hold fewer: a folder
+    whose unsynced pages a crash of the machine lost (``LocalFiles``)."""
+    if upload.state != "uploading":
+        return upload.offset
+    actual = files_for(settings).recorded_offset(upload_key(upload), upload.storage or {},
+                                                 upload.offset)
+    if actual < upload.offset:
+        repo.lower_offset(session, upload.id, old=upload.offset, new=actual)
+        session.commit()
+        session.refresh(upload)
+    return upload.offset
+
+
+def completed_upload(session: Session, scope: Scope, settings: Settings, upload_id: str) -> str:
+    """The storage key of a finished upload's file (for datasets and motion input)."""
     upload = get_upload(session, scope, upload_id)
     if upload.state != "complete":
         raise Conflict(f"upload {upload_id} is not complete ({upload.offset}/{upload.length})")
-    return final_path(settings, upload)
+    return upload_key(upload)
 
 
 @dataclass
 class ChunkWriter:
-    """Appends one PATCH body to an upload's ``.part`` file (holds its lock until closed)."""
+    """Appends one PATCH body to an upload (holds the upload until closed)."""
 
     upload_id: str
+    key: str
     start: int
     length: int
-    path: Path
     checksum: tuple[str, bytes] | None
-    file: BinaryIO
+    appender: Appender
     written: int = 0
     hasher: Any = None
 
@@ -161,7 +168,7 @@ class ChunkWriter:
             raise PayloadTooLarge(
                 f"the chunk goes past Upload-Length {self.length} (offset {self.start})"
             )
-        self.file.write(data)
+        self.appender.write(data)
         self.hasher.update(data)
         self.written += len(data)
 
@@ -178,24 +185,20 @@ def open_chunk(
     upload = get_upload(session, scope, upload_id)
     if upload.state != "uploading":
         raise Conflict(f"upload {upload_id} is already complete", headers=_offset(upload.offset))
-    if offset != upload.offset:
+    current = stored_offset(session, settings, upload)
+    if offset != current:
         raise Conflict(
-            f"Upload-Offset {offset} does not match the upload's offset {upload.offset}",
-            headers=_offset(upload.offset),
+            f"Upload-Offset {offset} does not match the upload's offset {current}",
+            headers=_offset(current),
         )
-    path = part_path(settings, upload)
-    f = open(path, "r+b")
+    key = upload_key(upload)
     try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.close()
+        appender = files_for(settings).append(key, upload.storage or {}, offset, upload.length)
+    except UploadBusy:
         raise Conflict("another PATCH to this upload is in progress",
                        headers=_offset(upload.offset)) from None
-    # The database offset is the truth: bytes past it are leftovers of a crashed or refused chunk.
-    f.truncate(offset)
-    f.seek(offset)
-    return ChunkWriter(upload_id=upload.id, start=offset, length=upload.length, path=path,
-                       checksum=checksum, file=f)
+    return ChunkWriter(upload_id=upload.id, key=key, start=offset, length=upload.length,
+                       checksum=checksum, appender=appender)
 
 
 def _offset(offset: int) -> dict[str, str]:
@@ -213,8 +216,13 @@ def close_chunk(
     session: Session, settings: Settings, writer: ChunkWriter, *, body_complete: bool,
     error: BaseException | None = None,
 ) -> ChunkOutcome:
-    """Verify and keep (or cut off) the chunk, advance the offset, finish the upload if full."""
-    f = writer.file
+    """Verify and keep (or drop) the chunk, record the offset, finish the upload if full.
+
+    The offset (and the storage's state for it) is recorded and committed only after the
+    storage holds the chunk's bytes; the last chunk makes the finished file exist (durably, in
+    one step) before the upload is marked complete.
+    """
+    appender = writer.appender
     keep = writer.written
     try:
         if error is not None:
@@ -223,53 +231,48 @@ def close_chunk(
             if not body_complete:
                 keep = 0  # a partial chunk cannot be verified against its checksum
             elif writer.hasher.digest() != writer.checksum[1]:
-                f.truncate(writer.start)
+                appender.commit(False)
                 raise ChecksumMismatch(
                     "the chunk's sha256 does not match Upload-Checksum; it was discarded and "
                     f"the upload stays at offset {writer.start}",
                     headers=_offset(writer.start),
                 )
-        f.truncate(writer.start + keep)
-        f.flush()
-        os.fsync(f.fileno())
+        state = appender.commit(bool(keep))
         new_offset = writer.start + keep
         now = utcnow()
         expires = now + timedelta(seconds=settings.upload_expiry_seconds)
         if keep and not repo.advance_offset(
             session, writer.upload_id, old=writer.start, new=new_offset, now=now,
-            expires_at=expires,
+            expires_at=expires, storage=state,
         ):
-            f.truncate(writer.start)
+            appender.rollback()
             raise Conflict("the upload's offset moved during this PATCH")
         metrics.UPLOAD_BYTES.inc(keep)
         complete = new_offset == writer.length
         if complete:
-            final = writer.path.with_suffix("")
-            os.replace(writer.path, final)
+            files_for(settings).finish(writer.key, state)
             repo.mark_complete(session, writer.upload_id, now)
+        session.commit()
         return ChunkOutcome(offset=new_offset, expires_at=expires, complete=complete)
     finally:
-        with contextlib.suppress(OSError):
-            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-        f.close()
+        appender.close()
 
 
 def terminate(session: Session, scope: Scope, settings: Settings, upload_id: str) -> None:
     upload = repo.get_upload(session, scope, upload_id)
     if upload is None:
         raise NotFound(f"no upload {upload_id!r}")
-    for path in (part_path(settings, upload), final_path(settings, upload)):
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
+    files_for(settings).abort(upload_key(upload), upload.storage or {})
     repo.delete_upload(session, upload)
 
 
 def expire_uploads(session: Session, settings: Settings) -> int:
-    """Delete abandoned uploads (rows and bytes) whose expiry has passed."""
+    """Delete abandoned uploads (rows and bytes; on S3 their multipart uploads are aborted)
+    whose expiry has passed."""
     expired = repo.expired_uploads(session, utcnow())
+    files = files_for(settings)
     for upload in expired:
-        with contextlib.suppress(FileNotFoundError):
-            part_path(settings, upload).unlink()
+        files.abort(upload_key(upload), upload.storage or {})
         repo.delete_upload(session, upload)
     return len(expired)
 
@@ -290,16 +293,17 @@ def bvh_upload(session: Session, scope: Scope, settings: Settings, upload_id: st
     from clothlayer.errors import ValidationError
 
     try:
-        path = completed_upload(session, scope, settings, upload_id)
+        key = completed_upload(session, scope, settings, upload_id)
         filename = get_upload(session, scope, upload_id).filename or upload_id
     except (NotFound, Gone, Conflict) as exc:
         raise type(exc)({"message": str(exc.detail), "field": field,
                          "value": upload_id}) from None
-    size = path.stat().st_size
+    files = files_for(settings)
+    size = files.size(key)
     if size > MAX_BVH_BYTES:
         raise ValidationError(f"the BVH upload {filename!r} holds {size} bytes; at most "
                               f"{MAX_BVH_BYTES} are read", field=field, value=upload_id)
-    return path.read_bytes(), filename
+    return files.read_bytes(key), filename
 
 
 def named_after_upload(exc: Exception, filename: str) -> Exception:
