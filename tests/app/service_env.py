@@ -67,6 +67,16 @@ def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
     return uid
 
 
+def s3_settings(s3: Any, prefix: str) -> dict[str, Any]:
+    """The settings of the service's storage on ``s3`` (a ``tests.s3server.S3Server``)."""
+    from tests.s3server import CREDENTIALS
+
+    return {"s3_bucket": s3.bucket, "s3_prefix": prefix, "s3_endpoint_url": s3.endpoint_url,
+            "s3_region": CREDENTIALS["region_name"],
+            "s3_access_key_id": CREDENTIALS["aws_access_key_id"],
+            "s3_secret_access_key": CREDENTIALS["aws_secret_access_key"]}
+
+
 def group_alive(pgid: int) -> bool:
     """Whether any process of a process group (``serve`` and the workers it started) lives."""
     try:

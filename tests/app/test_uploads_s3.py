@@ -15,25 +15,18 @@ from typing import Any
 
 import httpx
 import pytest
-from service_env import ApiProcess, ServiceEnv, service_env
+from service_env import ApiProcess, ServiceEnv, s3_settings, service_env
 
 from app.db import unit_of_work, utcnow
 from app.models import Upload
 from app.services import uploads
 from models_store.s3files import PART_SIZE
-from tests.s3server import CREDENTIALS, S3Server
+from tests.s3server import S3Server
 
 pytestmark = pytest.mark.slow
 
 TUS = {"Tus-Resumable": "1.0.0"}
 MIB = 1024 * 1024
-
-
-def s3_settings(s3: S3Server, prefix: str) -> dict[str, Any]:
-    return {"s3_bucket": s3.bucket, "s3_prefix": prefix, "s3_endpoint_url": s3.endpoint_url,
-            "s3_region": CREDENTIALS["region_name"],
-            "s3_access_key_id": CREDENTIALS["aws_access_key_id"],
-            "s3_secret_access_key": CREDENTIALS["aws_secret_access_key"]}
 
 
 @pytest.fixture(scope="module")
