@@ -1,0 +1,68 @@
+"""tus on the local folder: chunks are written without an fsync each, the finished file is
+fsynced once and renamed; a ``.part`` shorter than the recorded offset (pages the machine lost
+in a crash) moves the offset back, so the client resends what was lost."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import pytest
+from service_env import TUS, ServiceEnv
+
+from models_store import files as files_module
+from models_store.files import LocalFiles
+
+
+def test_chunks_are_not_fsynced_the_finished_file_is(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    synced: list[int] = []
+    real_fsync = os.fsync
+
+    def counting_fsync(fd: int) -> None:
+        synced.append(os.fstat(fd).st_ino)
+        real_fsync(fd)
+
+    monkeypatch.setattr(files_module.os, "fsync", counting_fsync)
+    files = LocalFiles(tmp_path)
+    key = "uploads/studio/u1"
+    data = os.urandom(3 * 100_000)
+    state = files.begin(key, len(data))
+    part_inode = (tmp_path / "uploads/studio/u1.part").stat().st_ino
+    for start in range(0, len(data), 100_000):
+        chunk = files.append(key, state, start, len(data))
+        chunk.write(data[start:start + 100_000])
+        state = chunk.commit(True)
+        chunk.close()
+    assert synced == []
+    files.finish(key, state)
+    final = tmp_path / key
+    # the data once (the .part renamed keeps its inode), then the folder holding the new name
+    assert synced == [part_inode, final.parent.stat().st_ino]
+    assert final.stat().st_ino == part_inode and not (tmp_path / f"{key}.part").exists()
+    assert hashlib.sha256(final.read_bytes()).digest() == hashlib.sha256(data).digest()
+
+
+def test_a_part_shorter_than_the_offset_moves_the_offset_back(env: ServiceEnv) -> None:
+    key = env.new_studio(f"tus-lost-{env.backend}")
+    data = os.urandom(300_000)
+    headers = {**TUS, "Content-Type": "application/offset+octet-stream"}
+    with env.client(key) as c:
+        r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data))})
+        uid = r.headers["Location"].rsplit("/", 1)[1]
+        r = c.patch(f"/v1/uploads/{uid}", content=data[:200_000],
+                    headers={**headers, "Upload-Offset": "0"})
+        assert r.status_code == 204 and r.headers["Upload-Offset"] == "200000"
+        # the machine crashed before the page cache reached the disk: 50 kB of it are lost
+        (part,) = env.runtime.settings.uploads_dir.rglob(f"{uid}.part")
+        os.truncate(part, 150_000)
+        r = c.patch(f"/v1/uploads/{uid}", content=data[200_000:],
+                    headers={**headers, "Upload-Offset": "200000"})
+        assert r.status_code == 409 and r.headers["Upload-Offset"] == "150000"
+        assert c.head(f"/v1/uploads/{uid}", headers=TUS).headers["Upload-Offset"] == "150000"
+        r = c.patch(f"/v1/uploads/{uid}", content=data[150_000:],
+                    headers={**headers, "Upload-Offset": "150000"})
+        assert r.status_code == 204 and r.headers["Upload-Offset"] == str(len(data))
+    (final,) = env.runtime.settings.uploads_dir.rglob(uid)
+    assert final.read_bytes() == data
