@@ -1,9 +1,9 @@
 """The cost of the file storage for a tus upload: the same random bytes sent in 8 MiB PATCHes
 to the API on the local folder and on S3 (moto's server, on this machine), against the bytes
-written to a file in 8 MiB writes and fsynced, run in turn (disk, local, S3, ...) so a burst of
-load on a shared machine hits all alike. With ``--baseline-tree`` (a checkout of another
-commit, e.g. ``git archive <commit> | tar -x -C /tmp/base``) its API on the local folder joins
-the rotation: before against after, in one run.
+written to a file in 8 MiB writes and fsynced (once, and after every write), run in turn (disk,
+local, S3, ...) so a burst of load on a shared machine hits all alike. With
+``--baseline-tree`` (a checkout of another commit, e.g. ``git archive <commit> | tar -x -C
+/tmp/base``) its API on the local folder joins the rotation: before against after, in one run.
 
 Each API is its own process (``uvicorn --factory app.main:create_app``) on its own PostgreSQL
 database; the figures are medians of ``--repeat`` rotations. moto keeps objects in its own
@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "app"))
 
-from bench_service import disk_write_seconds, tus_upload_seconds  # noqa: E402
+from bench_service import tus_upload_seconds  # noqa: E402
 from service_env import ApiProcess, postgres_database, s3_settings, settings_env  # noqa: E402
 
 from tests.s3server import moto_server  # noqa: E402
@@ -44,6 +44,21 @@ _BOOTSTRAP = ("import sys; from app.migrate import upgrade; from app.db import u
               "from app.services import auth; s = Settings(); upgrade(s.resolved_database_url); "
               "r = Runtime(s)\nwith unit_of_work(r.session_factory) as db: "
               "print(auth.bootstrap_admin(db, studio_name='bench', pepper=s.secret_key).secret)")
+
+
+def disk_write_seconds(data: bytes, path: Path, fsync_every: bool = False) -> float:
+    """Seconds to write ``data`` to ``path`` in 8 MiB writes and fsync it (after every write
+    with ``fsync_every``, as the tus PATCH path did before it fsynced once at completion)."""
+    t = time.perf_counter()
+    with open(path, "wb") as f:
+        for i in range(0, len(data), 8 * 1024 * 1024):
+            f.write(data[i:i + 8 * 1024 * 1024])
+            if fsync_every:
+                f.flush()
+                os.fsync(f.fileno())
+        f.flush()
+        os.fsync(f.fileno())
+    return time.perf_counter() - t
 
 
 @contextlib.contextmanager
@@ -89,7 +104,9 @@ def main() -> int:
             clients[label] = stack.enter_context(httpx.Client(
                 base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=600))
         runs: dict[str, Callable[[], float]] = {
-            "disk write + fsync": lambda: disk_write_seconds(data, tmp / "disk.bin")}
+            "disk write + fsync": lambda: disk_write_seconds(data, tmp / "disk.bin"),
+            "disk write + fsync every 8 MiB": lambda: disk_write_seconds(
+                data, tmp / "disk.bin", fsync_every=True)}
         for label, c in clients.items():
             runs[label] = functools.partial(tus_upload_seconds, c, data)
         for c in clients.values():
