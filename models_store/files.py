@@ -33,6 +33,11 @@ class UploadBusy(Exception):
     """Another write to this upload is in progress."""
 
 
+class UploadCorrupted(Exception):
+    """An upload's stored bytes no longer match what was recorded (on S3: a recorded part
+    overwritten by a concurrent chunk); it cannot be resumed."""
+
+
 class Appender(ABC):
     """One chunk of a resumable upload being written at ``start``.
 

@@ -44,17 +44,13 @@ from typing import Any
 
 from botocore.exceptions import ClientError
 
-from models_store.files import STREAM_BLOCK, Appender, Files
+from models_store.files import STREAM_BLOCK, Appender, Files, UploadCorrupted
 from models_store.s3 import _MISSING, _code, make_client
 
 #: Part size of an upload's multipart upload: S3 takes 5 MiB to 5 GiB per part (but the last)
 #: and 10,000 parts; 8 MiB keeps a chunk's buffer small and covers uploads up to 78 GiB.
 PART_SIZE = 8 * 1024 * 1024
 MAX_PARTS = 10_000
-
-
-class UploadCorrupted(Exception):
-    """A recorded part of an upload was overwritten by a concurrent chunk."""
 
 
 def part_size_for(length: int) -> int:

@@ -39,7 +39,7 @@ from app.models import Upload
 from app.repositories import uploads as repo
 from app.repositories.scope import Scope
 from app.settings import Settings
-from models_store.files import Appender, UploadBusy
+from models_store.files import Appender, UploadBusy, UploadCorrupted
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,creation-with-upload,termination,checksum,expiration"
@@ -197,8 +197,15 @@ def open_chunk(
     except UploadBusy:
         raise Conflict("another PATCH to this upload is in progress",
                        headers=_offset(upload.offset)) from None
+    except UploadCorrupted as exc:
+        raise _corrupted(upload_id, exc) from None
     return ChunkWriter(upload_id=upload.id, key=key, start=offset, length=upload.length,
                        checksum=checksum, appender=appender)
+
+
+def _corrupted(upload_id: str, exc: Exception) -> Conflict:
+    return Conflict(f"upload {upload_id} cannot be resumed ({exc}): delete it and upload the "
+                    "file again")
 
 
 def _offset(offset: int) -> dict[str, str]:
@@ -250,7 +257,10 @@ def close_chunk(
         metrics.UPLOAD_BYTES.inc(keep)
         complete = new_offset == writer.length
         if complete:
-            files_for(settings).finish(writer.key, state)
+            try:
+                files_for(settings).finish(writer.key, state)
+            except UploadCorrupted as exc:
+                raise _corrupted(writer.upload_id, exc) from None
             repo.mark_complete(session, writer.upload_id, now)
         session.commit()
         return ChunkOutcome(offset=new_offset, expires_at=expires, complete=complete)
