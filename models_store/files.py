@@ -144,8 +144,15 @@ class Files(ABC):
         """The offset the stored bytes support (at most ``offset``, the recorded one)."""
 
     @abstractmethod
+    def seal(self, key: str, state: dict[str, Any]) -> None:
+        """Every byte is in: make them durable and check them against ``state``
+        (:class:`UploadCorrupted`), before the upload is recorded complete."""
+
+    @abstractmethod
     def finish(self, key: str, state: dict[str, Any]) -> None:
-        """Every byte is in: make the object at ``key`` exist, durably, in one step."""
+        """Make the sealed upload's object at ``key`` exist, in one step. Idempotent: called
+        once the upload is recorded complete, and again by readers that find no object (the
+        process that recorded it died before finishing it)."""
 
     @abstractmethod
     def abort(self, key: str, state: dict[str, Any]) -> None:
@@ -168,8 +175,8 @@ class LocalFiles(Files):
     recorded after the bytes are written, so a crashed process leaves bytes past the offset
     (cut off by the next chunk), and an operating system that lost unsynced pages leaves a
     ``.part`` shorter than the offset, which :meth:`recorded_offset` reports so that the client
-    resumes from there. The last chunk fsyncs the file once, renames it to its final name and
-    fsyncs the folder: a finished upload is whole and durable.
+    resumes from there. The last chunk fsyncs the file once (:meth:`seal`); once the upload
+    is recorded complete, :meth:`finish` renames it to its final name and fsyncs the folder.
     """
 
     def __init__(self, root: Path | str) -> None:
@@ -251,11 +258,18 @@ class LocalFiles(Files):
         except FileNotFoundError:
             return offset  # finished (renamed) meanwhile, or terminated: nothing to correct
 
+    def seal(self, key: str, state: dict[str, Any]) -> None:
+        with open(self._part(key), "rb") as f:
+            os.fsync(f.fileno())
+
     def finish(self, key: str, state: dict[str, Any]) -> None:
         part, target = self._part(key), self.path(key)
-        with open(part, "rb") as f:
-            os.fsync(f.fileno())
-        os.replace(part, target)
+        try:
+            os.replace(part, target)
+        except FileNotFoundError:
+            if target.is_file():
+                return  # finished already
+            raise
         _fsync_dir(target.parent)
 
     def abort(self, key: str, state: dict[str, Any]) -> None:

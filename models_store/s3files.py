@@ -199,6 +199,21 @@ class S3Files(Files):
                 if keep is None or obj["Key"] != self._tail_key(key, keep):
                     self.client.delete_object(Bucket=self.bucket, Key=obj["Key"])
 
+    def seal(self, key: str, state: dict[str, Any]) -> None:
+        """The parts S3 holds are the recorded ones (a racing chunk may have overwritten one)."""
+        if not state.get("multipart"):
+            return
+        stored: dict[int, str] = {}
+        pages = self.client.get_paginator("list_parts").paginate(
+            Bucket=self.bucket, Key=self._key(key), UploadId=state["multipart"])
+        for page in pages:
+            for part in page.get("Parts", []):
+                stored[int(part["PartNumber"])] = part["ETag"]
+        for number, etag in enumerate(state["etags"], start=1):
+            if stored.get(number) != etag:
+                raise UploadCorrupted(f"part {number} of upload {key} was overwritten by a "
+                                      "concurrent chunk")
+
     def finish(self, key: str, state: dict[str, Any]) -> None:
         if not state.get("multipart"):  # an empty upload
             self.client.put_object(Bucket=self.bucket, Key=self._key(key), Body=b"")
@@ -209,10 +224,13 @@ class S3Files(Files):
                 Bucket=self.bucket, Key=self._key(key), UploadId=state["multipart"],
                 MultipartUpload={"Parts": parts})
         except ClientError as exc:
-            if _code(exc) in ("InvalidPart", "InvalidPartOrder"):
-                raise UploadCorrupted(
-                    f"a part of upload {key} was overwritten by a concurrent chunk") from None
-            raise
+            code = _code(exc)
+            if code in ("NoSuchUpload", "404") and self.exists(key):
+                pass  # finished already (by another reader, or before a crash)
+            elif code in ("InvalidPart", "InvalidPartOrder", "NoSuchUpload", "404"):
+                raise UploadCorrupted(f"upload {key} cannot be completed ({code})") from None
+            else:
+                raise
         self._drop_tails(key)
 
     def abort(self, key: str, state: dict[str, Any]) -> None:

@@ -227,7 +227,7 @@ def _upload_path(session: Session, ctx: JobContext, upload_id: str) -> tuple[str
     upload = uploads_repo.get_upload(session, Scope(ctx.studio_id), upload_id)
     if upload is None or upload.state != "complete":
         raise NotFound(f"no finished upload {upload_id!r}")
-    return uploads.upload_key(upload), upload.filename
+    return uploads.finished_key(ctx.settings, upload), upload.filename
 
 
 def _clothing_name(spec: dict[str, Any], filename: str) -> str:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import base64
 import binascii
 import hashlib
+import logging
 import os
 from dataclasses import dataclass
 from datetime import datetime, timedelta
@@ -40,6 +41,8 @@ from app.repositories import uploads as repo
 from app.repositories.scope import Scope
 from app.settings import Settings
 from models_store.files import Appender, UploadBusy, UploadCorrupted
+
+logger = logging.getLogger("clothlayer.uploads")
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,creation-with-upload,termination,checksum,expiration"
@@ -110,6 +113,7 @@ def create_upload(
     files = files_for(settings)
     upload.storage = files.begin(upload_key(upload), length)
     if length == 0:
+        files.seal(upload_key(upload), upload.storage)
         files.finish(upload_key(upload), upload.storage)
         upload.state, upload.completed_at = "complete", now
     return upload
@@ -143,7 +147,20 @@ def completed_upload(session: Session, scope: Scope, settings: Settings, upload_
     upload = get_upload(session, scope, upload_id)
     if upload.state != "complete":
         raise Conflict(f"upload {upload_id} is not complete ({upload.offset}/{upload.length})")
-    return upload_key(upload)
+    return finished_key(settings, upload)
+
+
+def finished_key(settings: Settings, upload: Upload) -> str:
+    """The storage key of a complete upload, whose object is made to exist if the process
+    that recorded it complete died before finishing it (see :func:`close_chunk`)."""
+    key = upload_key(upload)
+    files = files_for(settings)
+    if not files.exists(key):
+        try:
+            files.finish(key, upload.storage or {})
+        except UploadCorrupted as exc:
+            raise _corrupted(upload.id, exc) from None
+    return key
 
 
 @dataclass
@@ -226,8 +243,9 @@ def close_chunk(
     """Verify and keep (or drop) the chunk, record the offset, finish the upload if full.
 
     The offset (and the storage's state for it) is recorded and committed only after the
-    storage holds the chunk's bytes; the last chunk makes the finished file exist (durably, in
-    one step) before the upload is marked complete.
+    storage holds the chunk's bytes. The last chunk seals the bytes (durable and checked),
+    records the upload complete, then makes the finished file exist in one step; a process
+    dying in between leaves that to the first reader (:func:`finished_key`).
     """
     appender = writer.appender
     keep = writer.written
@@ -256,13 +274,20 @@ def close_chunk(
             raise Conflict("the upload's offset moved during this PATCH")
         metrics.UPLOAD_BYTES.inc(keep)
         complete = new_offset == writer.length
+        files = files_for(settings)
         if complete:
             try:
-                files_for(settings).finish(writer.key, state)
+                files.seal(writer.key, state)
             except UploadCorrupted as exc:
                 raise _corrupted(writer.upload_id, exc) from None
             repo.mark_complete(session, writer.upload_id, now)
         session.commit()
+        if complete:
+            try:
+                files.finish(writer.key, state)
+            except Exception:  # recorded complete: the first reader finishes it
+                logger.exception("upload %s: finishing its file failed; its first reader "
+                                 "will", writer.upload_id)
         return ChunkOutcome(offset=new_offset, expires_at=expires, complete=complete)
     finally:
         appender.close()

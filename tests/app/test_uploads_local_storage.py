@@ -1,6 +1,7 @@
 """tus on the local folder: chunks are written without an fsync each, the finished file is
 fsynced once and renamed; a ``.part`` shorter than the recorded offset (pages the machine lost
-in a crash) moves the offset back, so the client resends what was lost."""
+in a crash) moves the offset back, so the client resends what was lost; an upload recorded
+complete whose rename never happened is finished by its first reader."""
 
 from __future__ import annotations
 
@@ -36,7 +37,9 @@ def test_chunks_are_not_fsynced_the_finished_file_is(tmp_path: Path,
         state = chunk.commit(True)
         chunk.close()
     assert synced == []
+    files.seal(key, state)
     files.finish(key, state)
+    files.finish(key, state)  # idempotent: a reader finishing it again changes nothing
     final = tmp_path / key
     # the data once (the .part renamed keeps its inode), then the folder holding the new name
     assert synced == [part_inode, final.parent.stat().st_ino]
@@ -66,3 +69,33 @@ def test_a_part_shorter_than_the_offset_moves_the_offset_back(env: ServiceEnv) -
         assert r.status_code == 204 and r.headers["Upload-Offset"] == str(len(data))
     (final,) = env.runtime.settings.uploads_dir.rglob(uid)
     assert final.read_bytes() == data
+
+
+def test_a_reader_finishes_an_upload_whose_api_died_before_the_rename(
+        env: ServiceEnv, monkeypatch: pytest.MonkeyPatch) -> None:
+    from app.db import unit_of_work
+    from app.repositories.scope import Scope
+    from app.services import uploads
+
+    key = env.new_studio(f"tus-unfinished-{env.backend}")
+    data = os.urandom(100_000)
+
+    def dies(self: LocalFiles, key: str, state: dict[str, object]) -> None:
+        raise OSError("the process died here")
+
+    with env.client(key) as c:
+        r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data))})
+        uid = r.headers["Location"].rsplit("/", 1)[1]
+        studio = c.get("/v1/me").json()["studio_id"]
+        with monkeypatch.context() as m:
+            m.setattr(LocalFiles, "finish", dies)
+            r = c.patch(f"/v1/uploads/{uid}", content=data, headers={
+                **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
+        assert r.status_code == 204, r.text
+        assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
+    folder = env.runtime.settings.uploads_dir / studio
+    assert (folder / f"{uid}.part").is_file() and not (folder / uid).exists()
+    with unit_of_work(env.runtime.session_factory) as session:
+        got = uploads.completed_upload(session, Scope(studio), env.runtime.settings, uid)
+    assert got == f"uploads/{studio}/{uid}"
+    assert (folder / uid).read_bytes() == data and not (folder / f"{uid}.part").exists()

@@ -210,3 +210,33 @@ def test_small_chunks_and_an_empty_upload(s3up: tuple[ServiceEnv, str],
     got = s3_server.client().get_object(Bucket=s3_server.bucket,
                                         Key=f"{prefix}/uploads/{studio}/{uid}")["Body"].read()
     assert got == data
+
+
+def test_a_reader_completes_an_upload_whose_api_died_before_completing_it(
+        s3up: tuple[ServiceEnv, str], s3_server: S3Server,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from app.repositories.scope import Scope
+    from models_store.s3files import S3Files
+
+    env, prefix = s3up
+    key = env.new_studio("s3-unfinished")
+    data = os.urandom(PART_SIZE + MIB)
+
+    def dies(self: S3Files, key: str, state: dict[str, object]) -> None:
+        raise OSError("the process died here")
+
+    with env.client(key) as c:
+        uid = _create(c, len(data))
+        studio = c.get("/v1/me").json()["studio_id"]
+        with monkeypatch.context() as m:
+            m.setattr(S3Files, "finish", dies)
+            r = _patch(c, uid, 0, data)
+        assert r.status_code == 204, r.text
+        assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
+    obj = f"{prefix}/uploads/{studio}/{uid}"
+    assert f"uploads/{studio}/{uid}" not in _objects(s3_server, prefix)
+    assert _parts(s3_server, obj) == [PART_SIZE, MIB]
+    with unit_of_work(env.runtime.session_factory) as session:
+        uploads.completed_upload(session, Scope(studio), env.runtime.settings, uid)
+    got = s3_server.client().get_object(Bucket=s3_server.bucket, Key=obj)["Body"].read()
+    assert got == data and _multipart(s3_server, obj) == []
