@@ -67,6 +67,16 @@ def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
     return uid
 
 
+def s3_settings(s3: Any, prefix: str) -> dict[str, Any]:
+    """The settings of the service's storage on ``s3`` (a ``tests.s3server.S3Server``)."""
+    from tests.s3server import CREDENTIALS
+
+    return {"s3_bucket": s3.bucket, "s3_prefix": prefix, "s3_endpoint_url": s3.endpoint_url,
+            "s3_region": CREDENTIALS["region_name"],
+            "s3_access_key_id": CREDENTIALS["aws_access_key_id"],
+            "s3_secret_access_key": CREDENTIALS["aws_secret_access_key"]}
+
+
 def group_alive(pgid: int) -> bool:
     """Whether any process of a process group (``serve`` and the workers it started) lives."""
     try:
@@ -194,6 +204,47 @@ class Worker:
 
     def log(self) -> str:
         return self.log_path.read_text(errors="replace") if self.log_path.exists() else ""
+
+
+@dataclass
+class ApiProcess:
+    """The API as its own process (``uvicorn --factory app.main:create_app``), its settings
+    from the environment: it can be killed and started again like a deployed API."""
+
+    env: dict[str, str]
+    log_path: Path
+    port: int = field(default_factory=free_port)
+    proc: subprocess.Popen[bytes] | None = None
+    #: The code to run (another checkout, for a before/after benchmark).
+    cwd: Path = ROOT
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self) -> ApiProcess:
+        log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "uvicorn", "--factory", "app.main:create_app",
+             "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"],
+            cwd=self.cwd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        log.close()
+
+        def up() -> bool:
+            assert self.proc is not None and self.proc.poll() is None, self.log_path.read_text()
+            with contextlib.suppress(httpx.HTTPError):
+                return httpx.get(f"{self.url}/healthz", timeout=2).status_code == 200
+            return False
+
+        wait_until(up, 60, 0.2, message="the API process to start")
+        return self
+
+    def kill(self) -> None:
+        """SIGKILL: the API dies mid-request, as in a crash."""
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(10)
 
 
 @dataclass
