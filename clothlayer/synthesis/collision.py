@@ -51,7 +51,6 @@ from typing import Any
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse import csgraph
 
 from clothlayer.body.anny_model import configure_caches
 from clothlayer.constants import (
@@ -61,13 +60,17 @@ from clothlayer.constants import (
     COLLISION_RINGS,
     COLLISION_ROUNDS,
 )
-from clothlayer.simulation import edge_lengths, unique_edges
+from clothlayer.simulation import unique_edges
+from clothlayer.synthesis.kernels import edge_lengths, same_side_parts
 from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 #: Body-surface queries look this far (metres): further is outside, whatever the sign says.
 _QUERY_DISTANCE_M = 1.0e3
-#: Below this distance to the surface the outward direction is the face normal.
-_DIRECTION_EPS_M = 1.0e-7
+#: Below this distance to the surface the outward direction is the face normal: the queries are
+#: float32 (a few 1e-7 m near the body), so the direction of a shorter gap is rounding noise, and
+#: a push of ``margin`` along it moved the garment up to 0.6 mm between two float64 inputs 1e-8 m
+#: apart (0.06 mm with this bound; ``tests/clothlayer/test_synthesis_precision.py``).
+_DIRECTION_EPS_M = 1.0e-5
 #: An edge proves its ends on one side when their distances to the surface exceed its length by
 #: this much (metres): the queries are float32, a few 1e-7 m on a body 2 m tall.
 _SIDE_EPS_M = 1.0e-5
@@ -160,7 +163,12 @@ class BodySurface:
         configure_caches()
         import warp as wp
 
-        self._vertices = np.ascontiguousarray(vertices, dtype=np.float32)
+        v = np.asarray(vertices, dtype=np.float64)
+        # each frame about its own centroid: a walk carries the body tens of metres from the
+        # origin, where float32's spacing is µm (3.8 µm at 60 m) and a vertex that close to
+        # the surface could change side; the queries add the origin back in float64
+        self._origin = v.mean(axis=1)  # (T, 3)
+        self._vertices = np.ascontiguousarray(v - self._origin[:, None, :], dtype=np.float32)
         f = np.asarray(faces, dtype=np.int32)
         tri = self._vertices[0][f].astype(np.float64)
         if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) < 0:
@@ -206,8 +214,9 @@ class BodySurface:
         m = len(points)
         if m == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=bool)
-        pts: Any = wp.array(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3,
-                            device="cpu")
+        origin = self._origin[frames]
+        pts: Any = wp.array(np.ascontiguousarray(points - origin, dtype=np.float32),
+                            dtype=wp.vec3, device="cpu")
         nearest: Any = wp.zeros(m, dtype=wp.vec3, device="cpu")
         normal: Any = wp.zeros(m, dtype=wp.vec3, device="cpu")
         sign: Any = wp.zeros(m, dtype=float, device="cpu")
@@ -220,8 +229,13 @@ class BodySurface:
             wp.launch(kernel, dim=int(stop - start), device="cpu", inputs=[
                 self._at(int(frames[start])), pts, int(start), reach, nearest, normal, sign,
                 hit])
-        return (nearest.numpy().astype(np.float64), normal.numpy().astype(np.float64),
-                sign.numpy().astype(np.float64), hit.numpy().astype(bool))
+        found = nearest.numpy().astype(np.float64)
+        found += origin
+        # where nothing was found the kernel returns the (rounded) point itself: keep it exact
+        missed = ~hit.numpy().astype(bool)
+        found[missed] = points[missed]
+        return (found, normal.numpy().astype(np.float64),
+                sign.numpy().astype(np.float64), ~missed)
 
     def query(self, points: FloatArray, frames: IntArray | None = None,
               edges: IntArray | None = None) -> SurfaceQuery:
@@ -255,18 +269,21 @@ class BodySurface:
             return _surface_query(flat, c, face_normal, s).reshaped(t, n)
         e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         step = max(1, _PRETEST_CHUNK // max(len(e), n))  # frames at a time: bounded memory
-        parts = [self._pretested(p[i:i + step], which[i:i + step], e)
-                 for i in range(0, t, step)]
-        return SurfaceQuery(*(np.concatenate([getattr(q, name) for q in parts])
-                              for name in ("signed_distance", "nearest", "outward")))
+        out = SurfaceQuery(np.empty((t, n)), np.empty((t, n, 3)), np.empty((t, n, 3)))
+        for i in range(0, t, step):
+            self._pretested(p[i:i + step], which[i:i + step], e,
+                            SurfaceQuery(out.signed_distance[i:i + step],
+                                         out.nearest[i:i + step], out.outward[i:i + step]))
+        return out
 
-    def _pretested(self, p: FloatArray, which: IntArray, edges: IntArray) -> SurfaceQuery:
-        """:meth:`query` in two passes on a few frames ``p`` ``(t, n, 3)``."""
+    def _pretested(self, p: FloatArray, which: IntArray, edges: IntArray,
+                   out: SurfaceQuery) -> None:
+        """:meth:`query` in two passes on a few frames ``p`` ``(t, n, 3)``, written to
+        ``out`` (``(t, n)`` views)."""
         t, n = p.shape[:2]
-        length = edge_lengths(p, edges)
         # more than half of nearly every edge: two ends both that far share a side
         # (from a few frames: the reach only decides the cost, never the answer)
-        sample = length[::max(1, t // 4)]
+        sample = edge_lengths(p[::max(1, t // 4)], edges)
         reach = float(np.clip(0.5 * np.quantile(sample, 0.99) + _SIDE_EPS_M, COLLISION_REACH_M,
                               COLLISION_REACH_MAX_M))
         flat, frame_of = p.reshape(-1, 3), np.repeat(which, n)
@@ -278,23 +295,20 @@ class BodySurface:
         c, face_normal, s, hit = self._closest(flat, frame_of, max_dist)
         gap = flat - c
         bound = np.where(hit, np.sqrt(np.einsum("ij,ij->i", gap, gap)), reach).reshape(t, n)
-        # an edge longer than its ends' distances together may cross the surface
-        safe = bound[:, edges[:, 0]] + bound[:, edges[:, 1]] > length + _SIDE_EPS_M
-        frame, edge = np.nonzero(safe)
-        base = frame * n
-        graph = sparse.coo_matrix((np.ones(len(edge), dtype=np.int8),
-                                   (base + edges[edge, 0], base + edges[edge, 1])),
-                                  shape=(t * n, t * n))
-        n_parts, part = csgraph.connected_components(graph, directed=False)
+        # the parts joined by edges that cannot cross the surface (an edge longer than its
+        # ends' distances together may), each labelled by its first vertex
+        part = same_side_parts(p, bound, edges, _SIDE_EPS_M)
+        first = np.flatnonzero(part == np.arange(t * n))
         # a part with no vertex found near the body: one of its vertices queried unbounded
-        seen_in = np.bincount(part[hit & (s < 0)], minlength=n_parts) > 0
-        seen_out = np.bincount(part[hit & (s >= 0)], minlength=n_parts) > 0
-        _, first = np.unique(part, return_index=True)
-        lone = first[~(seen_in | seen_out)]
+        seen_in = np.zeros(t * n, dtype=bool)
+        seen_in[part[hit & (s < 0)]] = True
+        seen = np.zeros(t * n, dtype=bool)
+        seen[part[hit]] = True
+        lone = first[~seen[first]]
         c[lone], face_normal[lone], s[lone], _ = self._closest(flat[lone], frame_of[lone],
                                                               _QUERY_DISTANCE_M)
         hit[lone] = True
-        seen_in[part[lone]] = s[lone] < 0
+        seen_in[lone] = s[lone] < 0
         # a frame with anything inside is queried whole: where the body intersects itself the
         # pseudo-normal sign can differ between vertices on one side, and a side handed on
         # would then differ from the unbounded query's
@@ -304,11 +318,11 @@ class BodySurface:
             flat[again], frame_of[again], _QUERY_DISTANCE_M)
         exact = hit | again
         q = _surface_query(flat[exact], c[exact], face_normal[exact], s[exact])
-        signed = np.full(t * n, reach)
-        nearest = np.full((t * n, 3), np.nan)
-        outward = np.full((t * n, 3), np.nan)
+        signed = out.signed_distance.reshape(t * n)
+        nearest = out.nearest.reshape(t * n, 3)
+        outward = out.outward.reshape(t * n, 3)
+        signed[:], nearest[:], outward[:] = reach, np.nan, np.nan
         signed[exact], nearest[exact], outward[exact] = q.signed_distance, q.nearest, q.outward
-        return SurfaceQuery(signed, nearest, outward).reshaped(t, n)
 
     def requery(self, previous: SurfaceQuery, points: FloatArray, frames: IntArray,
                 edges: IntArray | None = None) -> SurfaceQuery:

@@ -16,13 +16,14 @@ from typing import Any
 import numpy as np
 
 from clothlayer.body.anny_model import load_body_model
-from clothlayer.body.skinning import skin
 from clothlayer.errors import ValidationError
 from clothlayer.model import ClothingModel
 from clothlayer.sequence import MeshSequence
-from clothlayer.simulation import edge_lengths, unique_edges
+from clothlayer.simulation import unique_edges
+from clothlayer.synthesis import posing
 from clothlayer.synthesis.bounds import Extrapolation, predict_coefficients
 from clothlayer.synthesis.collision import BodySurface, push_out
+from clothlayer.synthesis.kernels import edge_lengths
 from clothlayer.synthesis.quality import (
     QualityReport,
     out_of_range,
@@ -59,6 +60,16 @@ class SynthesisResult:
     warnings: list[str] = field(default_factory=list)
     coefficients: FloatArray | None = None
     quality: QualityReport | None = None
+
+
+def _components32(model: ClothingModel) -> FloatArray:
+    """The PCA components as float32 ``(k, 3 n_C)``, cached on the model: the decode's
+    rounding (~1e-7 of an offset of a few cm) is far below the 0.1 mm the synthesis keeps."""
+    cached = getattr(model, "_components32", None)
+    if cached is None or cached.shape != model.pca.components_.shape:
+        cached = np.ascontiguousarray(model.pca.components_, dtype=np.float32)
+        model._components32 = cached  # type: ignore[attr-defined]
+    return cached
 
 
 def range_warnings(model: ClothingModel, inputs: FloatArray,
@@ -146,12 +157,18 @@ def synthesize(
     outside = outside_range(inputs, model.input_columns, model.input_ranges, RANGE_TOLERANCE)
     warnings = range_warnings(model, inputs, outside)
     coefficients = predict_coefficients(model, inputs, extrapolation, RANGE_TOLERANCE)
-    offsets = model.pca.inverse_transform(coefficients).reshape(len(pose), model.n_vertices, 3)
     transforms = body.joint_transforms(shape, pose, translation)
     rest = body.rest_vertices(shape)
-    layer = model.offset_layer()
-    clothing = layer.repose(offsets, transforms, rest, cloth_weights=model.cloth_weights())
-    body_vertices = skin(body.skinning_weights, transforms, rest)
+    w_c = model.cloth_weights()
+    # the PCA decode without its mean in float32 (the mean rides with the anchors): the garment
+    # is LBS(anchors + mean + d_t), the mean garment LBS(anchors + mean) (module posing)
+    displacement = (coefficients.astype(np.float32) @ _components32(model)).reshape(
+        len(pose), model.n_vertices, 3)
+    mean_rest = model.offset_layer().anchors(rest) + model.pca.mean_.reshape(model.n_vertices, 3)
+    # the mean garment carried by the body: what the motion alone does to it
+    clothing, mean_garment = posing.repose(w_c, transforms, mean_rest, displacement)
+    del displacement
+    body_vertices = posing.pose_rest(body.skinning_weights, transforms, rest)
     surface = BodySurface(body_vertices, body.faces)
     query = surface.query(clothing, edges=unique_edges(model.faces))
     before = None
@@ -159,9 +176,6 @@ def synthesize(
         before = query.depth_mm
         clothing, query = push_out(clothing, model.faces, surface, query=query)
     envelope = model.training_envelope()
-    # the mean garment carried by the body: what the motion alone does to it
-    mean = np.broadcast_to(model.pca.mean_.reshape(model.n_vertices, 3), offsets.shape)
-    mean_garment = layer.repose(mean, transforms, rest, cloth_weights=model.cloth_weights())
     reference = envelope.edge_lengths
     if reference is None:  # an older model: the mean garment's, over the synthesized poses
         reference = np.median(edge_lengths(mean_garment, unique_edges(model.faces)), axis=0)

@@ -11,10 +11,11 @@ Five measures, each against a limit named in :mod:`clothlayer.constants`:
   edges between the legs well past 1.5x their median: the procedural walks 2.1-2.7x, and more
   under a motion that spreads the legs further);
 - **jitter**: mean second difference of the vertices (mm per frame²,
-  :func:`~clothlayer.metrics.temporal_jitter_mm`) against the training data's at the same
-  frame rate, or against the motion's own where that is larger (the mean garment carried by
-  the body through the same frames: a CMU clip's body accelerates 2.8x as much as the training
-  walks, and a garment on it cannot be smoother than that);
+  :func:`~clothlayer.metrics.temporal_jitter_mm`, measured here by the fused kernels of
+  :mod:`clothlayer.synthesis.kernels`, as are stretch and speed) against the training data's
+  at the same frame rate, or against the motion's own where that is larger (the mean garment
+  carried by the body through the same frames: a CMU clip's body accelerates 2.8x as much as
+  the training walks, and a garment on it cannot be smoother than that);
 - **speed**: the fastest vertex between two frames against the training data's fastest;
 - **inputs out of range**: per γ column, the share of frames beyond the training range (with the
   range warnings' tolerance).
@@ -42,9 +43,9 @@ from clothlayer.constants import (
     STRETCH_POOR,
     STRETCH_WARNING,
 )
-from clothlayer.envelope import TrainingEnvelope, max_vertex_speed
-from clothlayer.metrics import temporal_jitter_mm
-from clothlayer.simulation import stretch_stats, unique_edges
+from clothlayer.envelope import TrainingEnvelope
+from clothlayer.simulation import unique_edges
+from clothlayer.synthesis.kernels import max_vertex_speed, stretch_stats, temporal_jitter_mm
 from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 Verdict = str  # "ok", "warning" or "poor"
