@@ -18,8 +18,6 @@ from typing import Any
 
 import numpy as np
 
-from clothlayer.metrics import temporal_jitter_mm
-from clothlayer.simulation import edge_lengths
 from clothlayer.subspace import OffsetPCA
 from clothlayer.typed import FloatArray, IntArray
 
@@ -141,16 +139,20 @@ def measure_envelope(coefficients: FloatArray, clothing: Sequence[FloatArray],
     -------
     TrainingEnvelope
     """
+    # the fused kernels: the numpy forms' temporaries held 5x the offset matrix (issue 21)
+    from clothlayer.synthesis import kernels
+
     a = np.asarray(coefficients, dtype=np.float64)
-    speed = max(max_vertex_speed(c, f) for c, f in zip(clothing, fps, strict=True))
+    speed = max(kernels.max_vertex_speed(c, f) for c, f in zip(clothing, fps, strict=True))
     # frames-weighted mean of each sequence's jitter, rescaled to the model's frame rate
     weights = [max(len(c) - 2, 0) for c in clothing]
-    jitters = [temporal_jitter_mm(c) * (f / model_fps) ** 2
+    jitters = [kernels.temporal_jitter_mm(c) * (f / model_fps) ** 2
                for c, f in zip(clothing, fps, strict=True)]
     jitter = float(np.average(jitters, weights=weights)) if sum(weights) else 0.0
-    all_lengths = np.concatenate([edge_lengths(c, edges) for c in clothing])
-    lengths = np.median(all_lengths, axis=0)
-    stretch = float((all_lengths / np.maximum(lengths, 1e-12)).max())
+    all_lengths = np.concatenate([kernels.edge_lengths(c, edges) for c in clothing])
+    longest = all_lengths.max(axis=0)
+    lengths = np.median(all_lengths, axis=0, overwrite_input=True)
+    stretch = float((longest / np.maximum(lengths, 1e-12)).max())
     return TrainingEnvelope(coef_min=a.min(axis=0), coef_max=a.max(axis=0),
                             coef_std=a.std(axis=0), edge_lengths=lengths, stretch_max=stretch,
                             max_vertex_speed=speed, jitter_mm=jitter, fps=float(model_fps))

@@ -85,7 +85,9 @@ class OffsetLayer:
         (T, n_C, 3) float64
         """
         w_c = self.cloth_weights if cloth_weights is None else cloth_weights
-        return unskin(w_c, joint_transforms, clothing) - self.anchors(body_rest)
+        out = unskin(w_c, joint_transforms, clothing)
+        out -= self.anchors(body_rest)  # in place: a second matrix the size of the offsets less
+        return out
 
     def repose(
         self, offsets: FloatArray, joint_transforms: FloatArray, body_rest: FloatArray,

@@ -30,7 +30,6 @@ from clothlayer.features import (
     parameter_columns,
     select_moving_joints,
 )
-from clothlayer.metrics import mean_vertex_error_mm
 from clothlayer.model import ClothingModel
 from clothlayer.offsets import OffsetLayer
 from clothlayer.regression import ClothingRegressor
@@ -337,24 +336,31 @@ def train_model(
         pca = OffsetPCA.from_arrays(_truncate(full, k))  # nested subspaces: no second fit
     curve = full.error_curve(x_train_off)
 
-    def repose_all(offsets_flat: FloatArray, which: list[BoolArray]) -> list[FloatArray]:
-        out, start = [], 0
-        for p, mask in zip(prepared, which, strict=True):
-            count = int(mask.sum())
-            d = offsets_flat[start:start + count].reshape(count, n_c, 3)
-            out.append(layer.repose(d, p.transforms[mask], p.body_rest, cloth_weights=w_c))
-            start += count
-        return out
+    # imported here: clothlayer.synthesis imports this module
+    from clothlayer.synthesis.kernels import posed_error_sum
+
+    anchors = [layer.anchors(p.body_rest) for p in prepared]
+
+    def posed_error_mm(offsets_flat: FloatArray, which: list[BoolArray]) -> float:
+        """Mean vertex error of the garment reposed from offsets ``(Σ frames, 3 n_C)`` of the
+        frames ``which`` picks, against the captured garment: one kernel per sequence, summed
+        without forming the reposed or the captured frames (each would be a copy the size of
+        the offset matrix)."""
+        total, count, start = 0.0, 0, 0
+        for p, rest, mask in zip(prepared, anchors, which, strict=True):
+            frames = np.flatnonzero(mask)
+            d = offsets_flat[start:start + len(frames)].reshape(len(frames), n_c, 3)
+            total += posed_error_sum(w_c, p.transforms, rest, d, p.sequence.clothing.vertices,
+                                     frames)
+            count += len(frames) * n_c
+            start += len(frames)
+        return total / max(count, 1) * 1000.0
 
     train_masks = [~m for m in test_masks]
-    truth_train = [p.sequence.clothing.vertices[m] for p, m in zip(prepared, train_masks,
-                                                                   strict=True)]
 
     def posed_error(k: int) -> float:
         sub = OffsetPCA.from_arrays(_truncate(full, k))
-        recon = sub.inverse_transform(sub.transform(x_train_off))
-        posed = repose_all(recon, train_masks)
-        return mean_vertex_error_mm(np.concatenate(posed), np.concatenate(truth_train))
+        return posed_error_mm(sub.inverse_transform(sub.transform(x_train_off)), train_masks)
 
     table1_ks = sorted({k for k in TABLE1_COMPONENTS if k < full.n_components_}
                        | {full.n_components_, pca.n_components_})
@@ -394,8 +400,7 @@ def train_model(
     regressor.fit(x_train, a_train, progress=reg_progress)
 
     report("evaluation", 0.92)
-    pred_train = repose_all(pca.inverse_transform(regressor.predict(x_train)), train_masks)
-    e_train = mean_vertex_error_mm(np.concatenate(pred_train), np.concatenate(truth_train))
+    e_train = posed_error_mm(pca.inverse_transform(regressor.predict(x_train)), train_masks)
     metrics: dict[str, Any] = {
         "E_train_mm": e_train,
         "pca_error_mm": table1,
@@ -407,18 +412,14 @@ def train_model(
     }
     if any(m.any() for m in test_masks):
         x_test = np.concatenate([x[m] for x, m in zip(inputs, test_masks, strict=True)])
-        pred_test = repose_all(pca.inverse_transform(regressor.predict(x_test)), test_masks)
-        truth_test = [p.sequence.clothing.vertices[m] for p, m in zip(prepared, test_masks,
-                                                                      strict=True)]
-        metrics["E_pred_mm"] = mean_vertex_error_mm(np.concatenate(pred_test),
-                                                    np.concatenate(truth_test))
+        metrics["E_pred_mm"] = posed_error_mm(pca.inverse_transform(regressor.predict(x_test)),
+                                              test_masks)
         # the subspace bound on the held-out frames: what a perfect regressor would reach
         test_off = np.concatenate([p.offsets[m] for p, m in zip(prepared, test_masks,
                                                                 strict=True)])
         flat = test_off.reshape(len(test_off), -1)
-        recon = repose_all(pca.inverse_transform(pca.transform(flat)), test_masks)
-        metrics["E_pca_test_mm"] = mean_vertex_error_mm(np.concatenate(recon),
-                                                        np.concatenate(truth_test))
+        metrics["E_pca_test_mm"] = posed_error_mm(pca.inverse_transform(pca.transform(flat)),
+                                                  test_masks)
     x_all = np.concatenate(inputs)
     ranges = {c: [float(lo), float(hi)] for c, lo, hi in
               zip(columns, x_all.min(axis=0), x_all.max(axis=0), strict=True)}

@@ -114,8 +114,31 @@ def _kernels() -> dict[str, Any]:
         for i in range(n):
             parent[base + i] = find(parent, base + i)
 
+    @wp.kernel
+    def posed_error(  # type: ignore[no-untyped-def]
+        transforms: wp.array2d(dtype=wp.mat44d),  # type: ignore[valid-type]
+        indptr: wp.array(dtype=wp.int32),  # type: ignore[valid-type]
+        joints: wp.array(dtype=wp.int32),  # type: ignore[valid-type]
+        weights: wp.array(dtype=wp.float64),  # type: ignore[valid-type]
+        rest: wp.array(dtype=wp.vec3d),  # type: ignore[valid-type]
+        offsets: wp.array2d(dtype=wp.vec3d),  # type: ignore[valid-type]
+        truth: wp.array2d(dtype=wp.vec3d),  # type: ignore[valid-type]
+        frames: wp.array(dtype=wp.int32),  # type: ignore[valid-type]
+        out: wp.array(dtype=wp.float64),  # type: ignore[valid-type]
+    ):
+        r = wp.tid()
+        f = frames[r]
+        total = wp.float64(0.0)
+        for i in range(offsets.shape[1]):
+            p = rest[i] + offsets[r, i]
+            x = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+            for k in range(indptr[i], indptr[i + 1]):
+                x += weights[k] * wp.transform_point(transforms[f, joints[k]], p)
+            total += wp.length(x - truth[f, i])
+        out[r] = total
+
     return {"edge_lengths": edge_lengths, "stretch": stretch, "jitter": jitter,
-            "speed": speed, "sides": sides}
+            "speed": speed, "sides": sides, "posed_error": posed_error}
 
 
 def _points(vertices: FloatArray) -> Any:
@@ -244,3 +267,57 @@ def same_side_parts(vertices: FloatArray, bound: FloatArray, edges: IntArray,
         wp.launch(_kernels()["sides"], dim=t, device="cpu",
                   inputs=[_points(vertices), b, _edges(edges), float(eps), parent])
     return parent.numpy().astype(np.int64)
+
+
+def posed_error_sum(weights: Any, joint_transforms: FloatArray, rest: FloatArray,
+                    offsets: FloatArray, truth: FloatArray, frames: IntArray) -> float:
+    """Sum over frames and points of ``‖LBS(rest + d_t) − truth_t‖``, metres, without forming
+    the posed points (float64 LBS, :func:`clothlayer.body.skinning.skin`'s to rounding).
+
+    Parameters
+    ----------
+    weights : (n, J) scipy.sparse matrix
+        Skinning weights of the points.
+    joint_transforms : (T, J, 4, 4) float
+        Every frame's transforms.
+    rest : (n, 3) float
+        The points' rest positions (a garment's anchors).
+    offsets : (t, n, 3) float
+        Displacements of the frames measured.
+    truth : (T, n, 3) float
+        The points to compare with, every frame.
+    frames : (t,) int
+        Which frame of ``joint_transforms`` and ``truth`` each row of ``offsets`` is.
+
+    Returns
+    -------
+    float
+    """
+    import warp as wp
+
+    t = len(offsets)
+    if t == 0:
+        return 0.0
+    arrays: list[Any] = [
+        *_skinning_arrays(weights, joint_transforms),
+        wp.array(np.ascontiguousarray(rest, dtype=np.float64), dtype=wp.vec3d, device="cpu"),
+        _points(offsets), _points(truth),
+        wp.array(np.asarray(frames, dtype=np.int32), dtype=wp.int32, device="cpu"),
+    ]
+    return float(_run("posed_error", t, arrays, (t,)).sum())
+
+
+def _skinning_arrays(weights: Any, joint_transforms: FloatArray) -> list[Any]:
+    import warp as wp
+    from scipy import sparse
+
+    w = sparse.csr_matrix(weights)
+    return [
+        wp.array(np.ascontiguousarray(joint_transforms, dtype=np.float64), dtype=wp.mat44d,
+                 device="cpu"),
+        wp.array(w.indptr.astype(np.int32), dtype=wp.int32, device="cpu"),
+        wp.array(w.indices.astype(np.int32), dtype=wp.int32, device="cpu"),
+        wp.array(np.ascontiguousarray(w.data, dtype=np.float64), dtype=wp.float64,
+                 device="cpu"),
+    ]
+

@@ -136,3 +136,22 @@ def test_same_side_parts_are_the_components_of_the_edges_that_cannot_cross() -> 
     assert 1 < n_parts < t * n  # neither everything joined nor nothing
     _, first = np.unique(labels, return_index=True)
     np.testing.assert_array_equal(part, first[labels])  # same parts, labelled by first vertex
+
+
+def test_posed_error_sum_equals_the_reposed_garment_against_the_truth() -> None:
+    """Training's fused error (no reposed copy) against ``skin`` and the norms it replaces."""
+    from clothlayer.synthesis import kernels
+
+    body = load_body_model("anny:notoes_collapse10pc")
+    rng = np.random.default_rng(0)
+    pose = rng.normal(scale=0.3, size=(6, body.n_joints, 3))
+    transforms = body.joint_transforms({}, pose, rng.normal(scale=5.0, size=(6, 3)))
+    rest = body.rest_vertices({})
+    d = rng.normal(scale=0.01, size=(3, len(rest), 3))
+    frames = np.array([1, 4, 5])
+    truth = skin(body.skinning_weights, transforms, rest)
+    truth += rng.normal(scale=0.003, size=truth.shape)
+    ref = np.linalg.norm(skin(body.skinning_weights, transforms[frames], rest[None] + d)
+                         - truth[frames], axis=-1).sum()
+    got = kernels.posed_error_sum(body.skinning_weights, transforms, rest, d, truth, frames)
+    assert got == pytest.approx(ref, rel=1e-12)
