@@ -25,6 +25,15 @@ subtracting the mean on the fly; no centred copy of ``X`` ever exists:
     ``X_c`` or ``X_cᵀ`` and orthonormalised by QR at the end; each product is one pass over
     ``X``. For large ``N`` when only ``k ≪ N`` components are
     wanted.
+``"randomized32"``
+    The subspace found in float32, the answer computed in float64: one float32 copy of the
+    centred ``X`` (half its size), ``k + 30`` probe vectors and one power iteration in float32
+    (three products), then the Rayleigh-Ritz step ``B = Qᵀ X_c`` and the exact projection in
+    float64 (two streamed passes). Float32 rounding only perturbs the span of ``Q`` (by ~1e-7 of
+    ``σ_max``); the singular values, components and coefficients are those of ``X_c`` restricted
+    to that span, exactly. Its mean vertex error stays within 1 % of the exact solver's (on
+    ``bench_pca``'s cloth-like matrices 1.000003x at 2,000 × 30,000; the wider oversampling
+    replaces scikit-learn's 7 float64 power iterations, ``tests/clothlayer/test_subspace.py``).
 ``"auto"``
     ``"gram"`` unless ``n_components`` is given and ``N`` is large (see :func:`_choose_solver`).
 
@@ -44,9 +53,9 @@ import scipy.linalg
 from clothlayer.errors import NotFittedError, ValidationError
 from clothlayer.typed import FloatArray
 
-Solver = Literal["auto", "gram", "randomized"]
+Solver = Literal["auto", "gram", "randomized", "randomized32"]
 
-_SOLVERS = ("auto", "gram", "randomized")
+_SOLVERS = ("auto", "gram", "randomized", "randomized32")
 _EPS = float(np.finfo(np.float64).eps)
 #: Offsets are in metres; the error curve is reported in millimetres like the paper's Table 1.
 _MM_PER_M = 1000.0
@@ -66,16 +75,32 @@ _ORTHO_LOSS_TOL = 1e-13
 _AUTO_GRAM_MAX_FRAMES = 3000
 
 
-def _choose_solver(n_frames: int, n_components: int | None) -> Literal["gram", "randomized"]:
+#: Probe vectors beyond ``k`` and float32 power iterations of ``"randomized32"``: on
+#: ``bench_pca``'s 2,000 × 30,000 matrix (k = 40) the mean vertex error over the exact one was
+#: 1.0073 with 10 probes and 1 iteration, 1.00027 with 20 and 1, 1.000003 with 30 and 1,
+#: 1.0005 with 10 and 2 (an iteration costs two passes over ``X``, 20 more probes less than
+#: one: 30 and 1 is the closest for the price; 175 × 30,006: 0.999997 with 30 and 1).
+_OVERSAMPLES_32 = 30
+_POWER_ITERATIONS_32 = 1
+
+
+def _choose_solver(n_frames: int, n_components: int | None, in_memory: bool = False
+                   ) -> Literal["gram", "randomized", "randomized32"]:
     """Pick the solver of ``solver="auto"``.
 
     The exact Gram solver needs all components when ``n_components`` is None, and is cheapest
     while ``N`` is small or ``k`` is a sizeable fraction of ``N``; beyond that the randomized
-    solver's cost grows with ``N·D·k`` instead of ``N²·D``.
+    solvers' cost grows with ``N·D·k`` instead of ``N²·D``. ``"randomized32"`` holds a float32
+    copy of ``X``, so only for an ``X`` in memory (not a memory map): its five passes over
+    ``l = k + 30`` vectors cost about ``4 l`` of the Gram product's ``N / 2`` multiply-adds
+    per entry of ``X`` (three float32 at half price, two float64), so it is taken from
+    ``N > 8 l``.
     """
-    if n_components is None or n_frames <= _AUTO_GRAM_MAX_FRAMES:
+    if n_components is None:
         return "gram"
-    if 4 * (n_components + _OVERSAMPLES) >= n_frames:
+    if in_memory and n_frames > 8 * (n_components + _OVERSAMPLES_32):
+        return "randomized32"
+    if n_frames <= _AUTO_GRAM_MAX_FRAMES or 4 * (n_components + _OVERSAMPLES) >= n_frames:
         return "gram"
     return "randomized"
 
@@ -93,8 +118,9 @@ class OffsetPCA:
     target_error_mm : float or None, default None
         Keep the smallest ``k`` whose mean vertex position error on the training data is at most
         this many millimetres (see :meth:`fit` for how it is searched).
-    solver : {"auto", "gram", "randomized"}, default "auto"
-        See the module docstring. ``"randomized"`` needs ``n_components``.
+    solver : {"auto", "gram", "randomized", "randomized32"}, default "auto"
+        See the module docstring. ``"randomized"`` and ``"randomized32"`` need
+        ``n_components``.
     block_size : int, default 8192
         Columns of ``X`` read at a time (rounded down to a multiple of 3 so a block holds whole
         vertices). A block of ``N × block_size`` float64 is the largest temporary.
@@ -122,7 +148,7 @@ class OffsetPCA:
         ``N``, the number of training frames.
     n_features_ : int
         ``D``.
-    solver_ : {"gram", "randomized"}
+    solver_ : {"gram", "randomized", "randomized32"}
         The solver that ran.
     clipped_ : bool
         True when ``n_components`` asked for more components than the data hold.
@@ -203,8 +229,8 @@ class OffsetPCA:
         k_req = self.n_components
         solver = self.solver
         if solver == "auto":
-            solver = _choose_solver(n_frames, k_req)
-        if solver == "randomized" and k_req is None:
+            solver = _choose_solver(n_frames, k_req, in_memory=not isinstance(X, np.memmap))
+        if solver in ("randomized", "randomized32") and k_req is None:
             raise ValidationError(
                 "solver='randomized' needs n_components (with target_error_mm, as the largest "
                 "k allowed); use solver='gram' to keep all components",
@@ -215,6 +241,11 @@ class OffsetPCA:
         if solver == "gram":
             mean, coef, comps, sing, total_ss = _fit_gram(
                 X, block, None if self.target_error_mm is not None else k_req
+            )
+        elif solver == "randomized32":
+            assert k_req is not None
+            mean, coef, comps, sing, total_ss = _fit_randomized32(
+                X, block, k_req, self.random_state
             )
         else:
             assert k_req is not None
@@ -768,6 +799,44 @@ def _fit_randomized(
     comps = vt[keep]
     # Q Ũ Σ would skip a pass but is the projection onto span(Q), not onto the components:
     # project exactly so that fit_transform(X) equals fit(X).transform(X).
+    return mean, _project(X, block, mean, comps, check=False), comps, sing[keep], total_ss
+
+
+def _fit_randomized32(
+    X: FloatArray, block: int, k: int, random_state: int | None
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    """The span found in float32, the answer in float64 (module docstring, ``"randomized32"``).
+
+    Returns the same tuple as :func:`_fit_gram`.
+    """
+    n_frames, n_features = X.shape
+    n_probe = min(k + _OVERSAMPLES_32, n_frames, n_features)
+    # Pass 1: mean, sums of squares and the centred float32 copy.
+    mean = np.empty(n_features)
+    x32 = np.empty((n_frames, n_features), dtype=np.float32)
+    raw_ss = total_ss = 0.0
+    for cols, xb in _blocks(X, block):
+        raw_ss += float(np.vdot(xb, xb))
+        mean[cols] = _centre_in_place(xb)
+        total_ss += float(np.vdot(xb, xb))
+        x32[:, cols] = xb
+    if k == 0 or total_ss <= 0.0:
+        return mean, np.zeros((n_frames, 0)), np.zeros((0, n_features)), np.zeros(0), total_ss
+    rng = np.random.default_rng(random_state)
+    y = x32 @ rng.standard_normal((n_features, n_probe), dtype=np.float32)
+    for _ in range(_POWER_ITERATIONS_32):
+        y = x32 @ _orth(x32.T @ _orth(y))
+    del x32
+    q = _orth(y.astype(np.float64))
+    # Rayleigh-Ritz in float64: B = Qᵀ X_c (l × D), whose small SVD gives the components.
+    b = np.empty((q.shape[1], n_features))
+    q_sum = q.sum(axis=0)
+    for cols, xv in _views(X, block, check=False):
+        b[:, cols] = q.T @ xv - np.outer(q_sum, mean[cols])
+    _, sing, vt = scipy.linalg.svd(b, full_matrices=False, lapack_driver="gesdd")
+    keep = sing**2 > _degenerate_eigenvalue(sing[0] ** 2, raw_ss, n_frames, n_features)
+    keep[k:] = False
+    comps = vt[keep]
     return mean, _project(X, block, mean, comps, check=False), comps, sing[keep], total_ss
 
 

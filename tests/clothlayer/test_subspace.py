@@ -346,3 +346,32 @@ def test_fit_returns_self(X: np.ndarray) -> None:
     model = OffsetPCA(2)
     assert model.fit(X) is model
     assert model.solver_ == "gram"
+
+
+def test_randomized32_error_within_one_percent_of_the_exact_solver() -> None:
+    """The float32 span with the float64 Rayleigh-Ritz step: the issue's budget, on a slowly
+    decaying spectrum where the span matters (40 modes, k = 12)."""
+    X = offsets(n_frames=400, n_vertices=300, rank=40, decay=0.93, seed=4)
+    exact = OffsetPCA(12, solver="gram").fit(X)
+    mixed = OffsetPCA(12, solver="randomized32").fit(X)
+    assert mixed.solver_ == "randomized32"
+    e_exact = exact.error_curve(X, [12])["mean_error_mm"][0]
+    e_mixed = mixed.error_curve(X, [12])["mean_error_mm"][0]
+    assert e_mixed <= 1.01 * e_exact  # (the mean of norms may even fall a little below)
+    V = mixed.components_
+    assert_allclose(V @ V.T, np.eye(12), rtol=0, atol=1e-12)
+    assert_allclose(mixed.singular_values_, exact.singular_values_, rtol=1e-3)
+    # the coefficients are the exact projection onto the components found
+    assert_allclose(OffsetPCA(12, solver="randomized32").fit_transform(X), mixed.transform(X),
+                    rtol=0, atol=1e-12)
+
+
+def test_auto_takes_randomized32_for_many_frames_in_memory_only(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    X = offsets(n_frames=500, n_vertices=50, rank=6, seed=2)
+    assert OffsetPCA(6).fit(X).solver_ == "randomized32"
+    assert OffsetPCA(6).fit(X[:40]).solver_ == "gram"  # few frames: the Gram product is cheap
+    assert OffsetPCA().fit(X).solver_ == "gram"  # every component: exact
+    mm = np.lib.format.open_memmap(tmp_path / "x.npy", mode="w+", dtype=np.float64,
+                                   shape=X.shape)
+    mm[:] = X
+    assert OffsetPCA(6).fit(mm).solver_ == "gram"  # no float32 copy of a memory map
