@@ -7,6 +7,10 @@ and the peak of memory allocated during ``fit`` relative to the matrix size, as 
 ``tracemalloc`` (numpy and scipy allocate their arrays through Python's tracked allocator; the
 input matrix itself, allocated before, is not counted; OpenBLAS's small internal buffers are not
 seen). The timings run without tracing.
+
+With ``--against CHECKOUT`` (a folder holding another version's ``clothlayer/subspace.py``, e.g.
+from ``git archive <rev> clothlayer | tar -x -C DIR``), that version's ``OffsetPCA`` (default
+solver) joins the interleaved runs as ``other auto``: before and after in one run.
 """
 
 from __future__ import annotations
@@ -80,10 +84,28 @@ def main() -> None:
     )
     print(header)
     print("-" * len(header))
+    other = None
+    if "--against" in sys.argv:
+        checkout = Path(sys.argv[sys.argv.index("--against") + 1])
+        other = other_pca(checkout)
+        print(f"other: {checkout}")
     for n_frames, n_vertices in SIZES:
-        bench_size(n_frames, n_vertices)
+        bench_size(n_frames, n_vertices, other)
 
-def bench_size(n_frames: int, n_vertices: int) -> None:
+def other_pca(checkout: Path) -> Any:
+    """``OffsetPCA`` of another checkout's ``clothlayer/subspace.py`` (its other imports are
+    this checkout's)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "subspace_other", checkout / "clothlayer" / "subspace.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.OffsetPCA
+
+
+def bench_size(n_frames: int, n_vertices: int, other: Any = None) -> None:
     """Print the table rows of one matrix size."""
     X = offset_matrix(n_frames, n_vertices)
     size = f"{X.shape[0]}x{X.shape[1]}"
@@ -95,7 +117,10 @@ def bench_size(n_frames: int, n_vertices: int) -> None:
         ("OffsetPCA auto", lambda: OffsetPCA(K).fit(X)),
         ("OffsetPCA gram", lambda: OffsetPCA(K, solver="gram").fit(X)),
         ("OffsetPCA randomized", lambda: OffsetPCA(K, solver="randomized").fit(X)),
+        ("OffsetPCA randomized32", lambda: OffsetPCA(K, solver="randomized32").fit(X)),
     ]
+    if other is not None:
+        runs.insert(1, ("other auto", lambda: other(K).fit(X)))
     # Repeats are interleaved (A B C D A B C D ...) so that load from other processes on a
     # shared machine hits every estimator alike; each keeps its best time.
     models: dict[str, Any] = {}
