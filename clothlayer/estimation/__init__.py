@@ -30,9 +30,11 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   * *clothing→body*: a Geman-McClure (σ = 3 cm) distance of each clothing vertex of a fixed
     uniform sample (two per body vertex, ``objective.CLOTH_SAMPLE_PER_BODY_VERTEX``) to the
     nearest body vertex — centres limbs in loose sleeves and skirts without inflating them;
-  * a pose prior (stiffer for spine and neck), joint limits (bounds on rotation-vector
-    components per bone), a weak pull of the phenotypes to Anny's mean, and across frames a
-    penalty on the second difference of pose and translation (temporal smoothness).
+  * a pose prior (stiffer for spine and neck; centred on Anny's rest pose but for the arms,
+    which it holds as people in motion do, :mod:`~clothlayer.estimation.prior`), joint
+    limits (bounds on rotation-vector components per bone), a weak pull of the phenotypes
+    to Anny's mean, and across frames a penalty on the second difference of pose and
+    translation (temporal smoothness).
   * *carry* (after frame 0): a pseudo-Huber pull of every body vertex towards frame 0's fit
     carried by the local rigid motion of the clothing around it (:func:`carry_targets`),
     weighted down where the body is far from the clothing or the fabric does not move

@@ -187,10 +187,11 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     target (hands weighted as in the objective; without it the arm covers the targets with
     some of its vertices and leaves the rest wherever, often outside the clothing, and the
     outside penalty of the next stage throws it into the torso), plus the joint limits of
-    those bones and a uniform pose prior (not the objective's stiffer clavicle prior, which
-    keeps the clavicle from absorbing fitting error later: here it must reach a shrug;
-    known-truth shirt under a CMU clip 53.8 mm with the stiff prior, 30.3 without). The
-    torso, legs and root stay where they are.
+    those bones and a uniform pose prior about the objective's centre
+    (:data:`~clothlayer.estimation.prior.RELAXED_ARMS`; not the objective's stiffer
+    clavicle prior, which keeps the clavicle from absorbing fitting error later: here it
+    must reach a shrug; known-truth shirt under a CMU clip 53.8 mm with the stiff prior,
+    30.3 without). The torso, legs and root stay where they are.
 
     The fit runs from every start of :data:`_ARM_STARTS` (both arms turned alike), each
     also with the clavicles lifted to every angle of :data:`ARM_SHRUGS`, and
@@ -263,6 +264,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     w = WEIGHTS
     sigma2 = ARM_SIGMA**2
     goal_n = torch.from_numpy(cloth_n[chosen])
+    centre = objective.prior_centre[cols]  # the uniform prior's centre: the relaxed arms
 
     def fit(base: Any, steps: int = iterations, inside: float = 0.0) -> Any:
         """Adam from ``base`` (1, J', 3); the arms' rotations ``(2 * len(_ARM_FITTED), 3)``."""
@@ -278,7 +280,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
             near = torch.from_numpy(goal_tree.query(v_np)[1])
             e2 = ((v - goal[near]) ** 2).sum(-1)
             back = (arm_w * e2 / (e2 + sigma2)).sum() / arm_w.sum()
-            loss = (cover + ARM_BACK * back + w["prior"] * (q**2).sum()
+            loss = (cover + ARM_BACK * back + w["prior"] * ((q - centre) ** 2).sum()
                     + w["limits"] * ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum())
             if inside > 0:  # as the objective's outside term, against the placed clothing
                 signed = ((v - goal[near]) * goal_n[near]).sum(-1)
@@ -296,7 +298,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
         with torch.no_grad():
             v = objective.vertices(base.index_copy(1, cols, q[None]), t, rest)[0].numpy()
             limit = ((torch.relu(q - high) + torch.relu(low - q)) ** 2).sum(-1).numpy()
-        prior = (q**2).sum(-1).numpy()
+        prior = ((q - centre) ** 2).sum(-1).numpy()
         cover, rest_of_loss = np.empty((2, len(target))), np.empty(2)
         for k, mark in enumerate((1.0, -1.0)):  # the two arms
             mine = side[arm_np] == mark

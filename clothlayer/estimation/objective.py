@@ -13,6 +13,7 @@ import numpy as np
 from clothlayer.body.anny_model import AnnyBody
 from clothlayer.estimation.geometry import WINDING_INSIDE, vertex_normals
 from clothlayer.estimation.options import EstimationOptions
+from clothlayer.estimation.prior import prior_centre
 from clothlayer.estimation.winding import SequenceWinding
 from clothlayer.typed import FloatArray, IntArray
 
@@ -254,6 +255,9 @@ class _Objective:
         #: goes through :meth:`bone_transforms`); it raises to stop the estimation.
         self.check: Callable[[], None] | None = None
         self._checked = time.monotonic()
+        #: The pose the prior pulls towards, ``(J', 3)``: the arms as people in motion hold
+        #: them, every other bone at zero (:func:`~clothlayer.estimation.prior.prior_centre`).
+        self.prior_centre = torch.from_numpy(prior_centre([names[j] for j in self.bones]))
 
     def body_normals(self, verts: Any) -> Any:
         """Outward unit vertex normals ``(B, V, 3)`` of posed body vertices (no gradient)."""
@@ -461,7 +465,7 @@ class _Objective:
             "outside": (body_w * may_out * outside**2).mean(1),
             "tight": (body_w * d_b / (d_b + 0.015**2)).mean(1),
             "cloth": (d_c / (d_c + 0.03**2)).mean(1),
-            "prior": (self.prior[None] * pose**2).sum((1, 2)),
+            "prior": (self.prior[None] * (pose - self.prior_centre) ** 2).sum((1, 2)),
             "limits": ((torch.relu(pose - self.high) + torch.relu(self.low - pose)) ** 2
                        ).sum((1, 2)),
         }

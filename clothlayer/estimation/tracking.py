@@ -70,7 +70,7 @@ def _carry_lbfgs(objective: _Objective, vertex: IntArray, target: Any, weight: A
         opt.zero_grad()
         verts = objective.vertices(p, t, rest, subset)[0]
         e_anchor = (weight * ((verts - target) ** 2).sum(-1)).sum() / weight.sum() / 0.01**2
-        e_prior = (objective.prior[None] * p**2).sum()
+        e_prior = (objective.prior[None] * (p - objective.prior_centre) ** 2).sum()
         e_lim = ((torch.relu(p - objective.high) + torch.relu(objective.low - p)) ** 2).sum()
         loss = e_anchor + w["prior"] * e_prior + w["limits"] * e_lim
         loss.backward()  # type: ignore[no-untyped-call]

@@ -195,6 +195,36 @@ def test_joint_limits_admit_the_motion_library(small_body, shared_dir) -> None: 
             assert excess.max() < 1e-9, (path.name, bone, p.min(0), p.max(0))
 
 
+def test_the_arms_prior_centre_is_the_motion_librarys_median(small_body, shared_dir) -> None:  # type: ignore[no-untyped-def]
+    """``RELAXED_ARMS`` is what :func:`arm_medians` measures on its clips (the figure comes
+    from the data, not by hand); the centre is zero but on the arms, mirrored left to right,
+    and inside the joint limits, so the limits never fight the prior."""
+    from clothlayer.estimation.prior import (
+        PRIOR_CLIPS,
+        RELAXED_ARMS,
+        arm_medians,
+        prior_centre,
+    )
+
+    measured = arm_medians([shared_dir / "data/motion/cmu-cc" / f"{c}.bvh" for c in PRIOR_CLIPS],
+                           small_body)
+    assert set(measured) == set(RELAXED_ARMS)
+    for bone, value in measured.items():
+        np.testing.assert_allclose(RELAXED_ARMS[bone], value, atol=1e-4, err_msg=bone)
+    centre = prior_centre(FITTED_BONES)
+    for k, bone in enumerate(FITTED_BONES):
+        name, _, side = bone.partition(".")
+        if name not in RELAXED_ARMS:
+            assert not centre[k].any(), bone
+            continue
+        assert np.abs(centre[k]).max() > 0.05, bone
+        if side == "L":
+            mirrored = centre[FITTED_BONES.index(f"{name}.R")]
+            np.testing.assert_array_equal(mirrored, centre[k] * [1.0, -1.0, -1.0])
+        low, high = JOINT_LIMITS[bone]
+        assert np.all(centre[k] > low) and np.all(centre[k] < high), bone
+
+
 def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore[no-untyped-def]
     """The pose prior weighs the legs' twist ``LEG_TWIST_PRIOR`` times a bend of the same
     angle (a leg's silhouette does not show its twist); an arm's twist it weighs alike."""
@@ -207,11 +237,11 @@ def test_a_leg_twist_costs_more_than_a_bend(small_body) -> None:  # type: ignore
     trans = torch.zeros((1, 3), dtype=torch.float64)
 
     def prior(obj: _Objective, bone: str, axis: int) -> float:
-        """The prior term of the rest pose with one bone turned 0.3 rad about one axis."""
+        """The prior term of its centre with one bone turned 0.3 rad about one axis."""
         rest = obj.rest(torch.zeros(len(small_body.shape_names), dtype=torch.float64))
         fitted = [small_body.joint_names[j] for j in obj.bones]
-        pose = torch.zeros((1, len(obj.bones), 3), dtype=torch.float64)
-        pose[0, fitted.index(bone), axis] = 0.3
+        pose = obj.prior_centre[None].clone()
+        pose[0, fitted.index(bone), axis] += 0.3
         return float(obj._frame_terms(np.array([0]), pose, trans, rest)["prior"][0])
 
     assert LEG_TWIST_PRIOR > 1
