@@ -88,12 +88,30 @@ _ARM = ("lowerarm", "wrist", "finger", "metacarpal", "hand")
 _ANY_ARM = ("clavicle", "shoulder", "upperarm", *_ARM)
 
 
-def motion(body: AnnyBody, spec: str) -> tuple[FloatArray, FloatArray]:
-    """Pose ``(T, J, 3)`` and translation ``(T, 3)`` of a :data:`SEQUENCES` entry at 30 fps."""
+def motion(body: AnnyBody, spec: str, keep_arms_clear: bool = True
+           ) -> tuple[FloatArray, FloatArray]:
+    """Pose ``(T, J, 3)`` and translation ``(T, 3)`` of a :data:`SEQUENCES` entry at 30 fps
+    (``keep_arms_clear=False``: the raw retarget, before :func:`clothlayer.bvh.clear_arms`)."""
     if spec.startswith("walk:"):
         return walk(body.joint_names, WALK_FRAMES, FPS, WalkParameters(speed=float(spec[5:])))
-    _, pose, translation, _ = _clip_motions(spec, body, FPS, 0, "auto", False)[0]
+    _, pose, translation, _ = _clip_motions(spec, body, FPS, 0, "auto", False,
+                                            keep_arms_clear)[0]
     return pose, translation
+
+
+def arm_change(body: AnnyBody, raw: FloatArray, pose: FloatArray) -> tuple[float, float, float]:
+    """How :func:`clothlayer.bvh.clear_arms` changed the upper arms: the largest extra
+    rotation, and the largest second difference over frames of their rotation vectors in
+    the raw retarget and after it (degrees; a pop would show as a second difference the size
+    of the correction)."""
+    from scipy.spatial.transform import Rotation
+
+    arms = [body.joint_names.index(f"upperarm01.{s}") for s in "LR"]
+    turn = (Rotation.from_rotvec(pose[:, arms].reshape(-1, 3))
+            * Rotation.from_rotvec(raw[:, arms].reshape(-1, 3)).inv()).magnitude()
+    jerk = [float(np.abs(np.diff(p[:, arms], 2, axis=0)).max()) if len(p) > 2 else 0.0
+            for p in (raw, pose)]
+    return float(np.degrees(turn.max())), float(np.degrees(jerk[0])), float(np.degrees(jerk[1]))
 
 
 @contextmanager
@@ -152,7 +170,10 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
     garment = sized_garment(kind, body, rest, DEFAULT_SIZES[kind], n_rings=RINGS,
                             n_around=AROUND)
     pose, translation = motion(body, spec)
+    raw, _ = motion(body, spec, keep_arms_clear=False)
     frames = skin(body.skinning_weights, body.joint_transforms({}, pose, translation), rest)
+    raw_frames = skin(body.skinning_weights, body.joint_transforms({}, raw, translation), rest)
+    turn, jerk_raw, jerk = arm_change(body, raw, pose)
     with recorded_explosions() as explosions:
         result = simulation.simulate_garment(body, garment, pose=pose, translation=translation,
                                              fps=FPS, substeps=SUBSTEPS,
@@ -176,6 +197,9 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
         "body_max_speed": round(speed, 2),
         "pin_depth_mm": round(pin, 2),
         "arm_depth_mm": round(arm_depth_mm(body, frames), 1),
+        "raw_arm_depth_mm": round(arm_depth_mm(body, raw_frames), 1),
+        "arm_turn_deg": round(turn, 1),
+        "arm_jerk_deg": [round(jerk_raw, 1), round(jerk, 1)],
         "poor": bool(report["stretch_max"] > POOR_STRETCH
                      or depth.max() > POOR_PENETRATION_MM or explosions),
     }
@@ -194,7 +218,7 @@ def main() -> None:
     sequences = {n: s for n, s in SEQUENCES.items() if not wanted or any(w in n for w in wanted)}
     header = (f"{'garment':7s} {'sequence':15s} {'frames':>6s} {'s/frame':>7s} "
               f"{'stretch':>7s} {'max':>6s} {'pen mm':>7s} {'>2mm %':>7s} {'body m/s':>8s} "
-              f"{'pin mm':>6s} {'arm mm':>6s}  exploded")
+              f"{'pin mm':>6s} {'arm mm':>6s} {'raw':>5s} {'turn':>5s} {'jerk':>11s}  exploded")
     print(header, flush=True)
     rows = []
     started = time.perf_counter()
@@ -207,7 +231,10 @@ def main() -> None:
                   f"{r['stretch_mean']:7.4f} {r['stretch_max']:6.2f} "
                   f"{r['penetration_mm_max']:7.2f} {100 * r['deeper_than_limit']:7.3f} "
                   f"{r['body_max_speed']:8.2f} {r['pin_depth_mm']:6.1f} "
-                  f"{r['arm_depth_mm']:6.1f}  {boom}{'  POOR' if r['poor'] else ''}",
+                  f"{r['arm_depth_mm']:6.1f} {r['raw_arm_depth_mm']:5.1f} "
+                  f"{r['arm_turn_deg']:5.1f} "
+                  f"{r['arm_jerk_deg'][0]:5.1f}>{r['arm_jerk_deg'][1]:5.1f}"
+                  f"  {boom}{'  POOR' if r['poor'] else ''}",
                   flush=True)
     poor = [f"{r['garment']}/{r['sequence']}" for r in rows if r["poor"]]
     print(f"{len(rows) - len(poor)} of {len(rows)} within the limits (stretch <= "

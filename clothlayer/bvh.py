@@ -29,15 +29,26 @@ is Reallusion Character Creator's ``CC_Base_*`` rig (:data:`CC_TO_ANNY`: its twi
 toe, face and breast bones drive nothing). Units and up axis are detected from the file
 unless declared, and a rest pose prepended at frame 0 (a T-pose its joints jump away from)
 is dropped.
+
+The actor's rotations on Anny's proportions can put a hand inside Anny's hips or belly
+(CMU 131_01 on the small body: 91 mm, the dance 005_02: 78 mm), which no garment can be
+outside of: cloth caught on the hand is dragged into the body and stretched to 3x. The
+retarget therefore ends with :func:`clear_arms`, the smallest extra shoulder rotation that
+keeps each forearm and hand ``ARM_CLEARANCE_M`` outside the trunk and legs, eased in time and
+exactly nothing where the arms already clear. It lives here, not in the simulation job,
+because the error is the retarget's (the same rotations on the actor cleared) and every user of
+a retargeted clip needs a body that does not pass through itself: the simulations, the
+synthesis driven by a clip, and the known-truth bodies.
 """
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -868,7 +879,7 @@ def _rest_frame_0(world: FloatArray, positions: FloatArray, frames: FloatArray,
 def retarget(
     clip: BvhClip, body: AnnyBody, *, units: str = "auto", up_axis: str = "auto",
     joint_map: Mapping[str, str] | None = None, shape: Mapping[str, float] | None = None,
-    drop_rest_frame: bool = True,
+    drop_rest_frame: bool = True, keep_arms_clear: bool = True,
 ) -> Motion:
     """Retarget a parsed BVH clip onto an Anny body (see the module docstring).
 
@@ -891,6 +902,9 @@ def retarget(
         Drop frame 0 when it is a rest pose prepended to the motion (a T-pose or all-zero
         rotations its joints jump away from, as converters write it), detected from the
         pose itself.
+    keep_arms_clear : bool
+        Turn the shoulders where a forearm or hand would lie inside Anny's trunk or legs
+        (:func:`clear_arms`, for ``shape``); off only to see the raw retarget.
 
     Returns
     -------
@@ -1000,6 +1014,8 @@ def retarget(
     translation = scale * hips
     translation[:, :2] -= translation[0, :2]
     translation[:, 2] = scale * (hips[:, 2] - floor) - anny_leg + heads[0, 2]
+    if keep_arms_clear:
+        pose = clear_arms(body, pose, shape, clip.fps).pose
     return Motion(pose, translation, clip.fps, dict(mapping), body.name, clip.source,
                   source_units=units, source_up_axis=up_axis, dropped_frames=dropped)
 
@@ -1007,7 +1023,7 @@ def retarget(
 def read_bvh(
     path_or_bytes: str | Path | bytes, *, body: AnnyBody | None = None, units: str = "auto",
     up_axis: str = "auto", joint_map: Mapping[str, str] | None = None,
-    drop_rest_frame: bool = True,
+    drop_rest_frame: bool = True, keep_arms_clear: bool = True,
 ) -> Motion:
     """Read a BVH file and retarget it onto an Anny body.
 
@@ -1021,7 +1037,7 @@ def read_bvh(
     joint_map : mapping, optional
         BVH joint -> Anny bone for skeletons whose names are neither CMU's, MotionBuilder's
         nor Character Creator's.
-    drop_rest_frame : bool
+    drop_rest_frame, keep_arms_clear : bool
         See :func:`retarget`.
 
     Returns
@@ -1041,4 +1057,343 @@ def read_bvh(
 
         body = load_body_model("anny:anny")
     return retarget(clip, body, units=units, up_axis=up_axis, joint_map=joint_map,
-                    drop_rest_frame=drop_rest_frame)
+                    drop_rest_frame=drop_rest_frame, keep_arms_clear=keep_arms_clear)
+
+
+#: Forearm and hand vertices are kept this far outside the trunk and legs, metres: two cloth
+#: contact thicknesses (``Material.thickness``, 5 mm: the cloth keeps it from the hip and from
+#: the hand) and 2 mm to spare, so a sheet caught between a hand and a hip has room.
+ARM_CLEARANCE_M = 0.012
+#: Gauss-Newton rounds of the shoulder correction (each linearises the rotation and queries
+#: again the frames with a vertex still within the clearance).
+_ARM_ROUNDS = 25
+#: The largest rotation a round takes, radians (a trust region for the linearisation).
+_ARM_STEP = 0.15
+#: Weight of the correction's own size against the vertices' clearance (m^2 per rad^2): the
+#: correction minimises sum(max(0, clearance - d)^3) / clearance + prior |ω|^2, smooth in ω,
+#: so it is 0 where nothing is within the clearance and follows the motion continuously.
+_ARM_PRIOR = 1e-3
+#: A frame whose last round turned the arm by less than this has settled (radians).
+_ARM_CONVERGED = 1e-3
+#: The correction eases in and out over this long (seconds, each side): a fast hand passes
+#: through a thigh in two frames at 30 fps (CMU 131_01 from 2.5 s), and a correction switched
+#: on for those two only would jerk the arm (28 degrees of second difference).
+_ARM_RAMP_S = 0.1
+#: Forearm and hand vertices queried per arm at most (every k-th by index): the full Anny mesh
+#: has thousands on the fingers, and the correction is one rotation per frame.
+_ARM_SAMPLE = 300
+#: A forearm vertex farther than this from the trunk's surface is outside (metres): no part of
+#: Anny's trunk or legs is thicker than twice this.
+_ARM_QUERY_M = 0.25
+#: Every bone of an arm (their vertices are no obstacle), and those that carry the forearm and
+#: hand (the vertices kept out).
+_ARM_PARTS = ("clavicle", "shoulder", "upperarm", "lowerarm", "wrist", "finger", "metacarpal")
+_FOREARM_PARTS = ("lowerarm", "wrist", "finger", "metacarpal")
+
+
+@dataclass(frozen=True)
+class ArmCorrection:
+    """What :func:`clear_arms` changed.
+
+    Attributes
+    ----------
+    pose : (T, J, 3) float64
+        The corrected pose (the input's values, bit for bit, where nothing changed).
+    angle : (T, 2) float64
+        The extra rotation of the left and right upper arm, radians (exactly 0 where its pose
+        is the input's).
+    depth_before, depth_after : (T, 2) float64
+        Deepest sampled forearm or hand vertex of each arm inside the trunk and legs, metres
+        (0 outside).
+    """
+
+    pose: FloatArray
+    angle: FloatArray
+    depth_before: FloatArray
+    depth_after: FloatArray
+
+
+@functools.lru_cache(maxsize=1)
+def _trunk_kernel() -> Any:
+    """The warp kernel: closest trunk point within ``max_dist`` and the winding-number inside
+    test (the trunk without its arms is open at the shoulders, where a pseudo-normal sign is
+    meaningless; the winding number is not fooled by a hole away from the point)."""
+    from clothlayer.body.anny_model import configure_caches
+
+    configure_caches()
+    import warp as wp
+
+    wp.config.quiet = True  # type: ignore[attr-defined]
+
+    @wp.kernel
+    def trunk_query(  # type: ignore[no-untyped-def]
+        mesh: wp.uint64,  # type: ignore[name-defined]
+        points: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
+        offset: int,
+        max_dist: float,
+        nearest: wp.array(dtype=wp.vec3),  # type: ignore[valid-type]
+        inside: wp.array(dtype=float),  # type: ignore[valid-type]
+    ):
+        tid = wp.tid() + offset  # type: ignore[operator]
+        p = points[tid]
+        q = wp.mesh_query_point_sign_winding_number(mesh, p, max_dist)
+        if q.result:  # type: ignore[attr-defined]
+            nearest[tid] = wp.mesh_eval_position(mesh, q.face, q.u, q.v)  # type: ignore[attr-defined]
+            inside[tid] = wp.where(q.sign < 0.0, 1.0, 0.0)  # type: ignore[attr-defined]
+        else:
+            nearest[tid] = p
+            inside[tid] = -1.0
+
+    return trunk_query
+
+
+class _Trunk:
+    """The posed trunk and legs of every frame (one warp mesh refitted per frame queried)."""
+
+    def __init__(self, vertices: FloatArray, faces: IntArray) -> None:
+        import warp as wp
+
+        _trunk_kernel()  # configures warp's caches before the first mesh
+        self._v = np.ascontiguousarray(vertices, dtype=np.float32)
+        self._mesh = wp.Mesh(points=wp.array(self._v[0], dtype=wp.vec3, device="cpu"),
+                             indices=wp.array(np.ascontiguousarray(faces, dtype=np.int32).ravel(),
+                                              dtype=wp.int32, device="cpu"))
+
+    def signed(self, points: FloatArray, frames: IntArray) -> tuple[FloatArray, FloatArray]:
+        """Signed distance ``(F, n)`` (negative inside; ``_ARM_QUERY_M`` where the trunk is
+        farther) and outward unit direction ``(F, n, 3)`` of points ``(F, n, 3)`` on frames
+        ``(F,)``."""
+        import warp as wp
+
+        f, n = points.shape[:2]
+        pts: Any = wp.array(np.ascontiguousarray(points.reshape(-1, 3), dtype=np.float32),
+                            dtype=wp.vec3, device="cpu")
+        nearest: Any = wp.zeros(f * n, dtype=wp.vec3, device="cpu")
+        inside: Any = wp.zeros(f * n, dtype=float, device="cpu")
+        for k, frame in enumerate(frames):  # one refit and launch per frame
+            self._mesh.points.assign(self._v[frame])
+            self._mesh.refit()
+            wp.launch(_trunk_kernel(), dim=n, device="cpu",
+                      inputs=[self._mesh.id, pts, k * n, _ARM_QUERY_M, nearest, inside])
+        gap = points - nearest.numpy().astype(np.float64).reshape(f, n, 3)
+        dist = np.linalg.norm(gap, axis=-1)
+        flag = inside.numpy().reshape(f, n)
+        sign = np.where(flag > 0.5, -1.0, 1.0)
+        outward = sign[..., None] * gap / np.maximum(dist, 1e-9)[..., None]
+        return np.where(flag < -0.5, _ARM_QUERY_M, sign * dist), outward
+
+
+def _arm_vertices(body: AnnyBody) -> tuple[IntArray, list[IntArray]]:
+    """The trunk-and-legs triangles ``(F, 3)`` (none touching an arm vertex) and, per side
+    (left, right), the sampled forearm and hand vertices."""
+    names = body.joint_names
+    dominant = body.dominant_joints()
+    arm = np.array([n.startswith(_ARM_PARTS) for n in names])[dominant]
+    faces = np.asarray(body.faces)[~arm[np.asarray(body.faces)].any(axis=1)]
+    sides: list[IntArray] = []
+    for side in ("L", "R"):
+        fore = np.array([n.startswith(_FOREARM_PARTS) and n.endswith(f".{side}")
+                         for n in names])
+        idx = np.flatnonzero(fore[dominant])
+        sides.append(idx[::max(1, -(-len(idx) // _ARM_SAMPLE))])
+    return faces, sides
+
+
+def clear_arms(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float] | None = None,
+               fps: float = 30.0, clearance: float = ARM_CLEARANCE_M) -> ArmCorrection:
+    """Turn each shoulder by the smallest extra rotation that brings its forearm and hand out
+    of the trunk and legs, on the frames where they are inside or within ``clearance``.
+
+    A clip retargeted onto Anny keeps the actor's joint rotations, not the actor's
+    proportions: a hand that brushes the actor's hip lies inside a wider hip (CMU 131_01 on
+    the small Anny body: 91 mm), and cloth caught on it is dragged into the body.
+
+    Per frame and arm, the correction is the rotation ``ω`` of the upper arm about its
+    shoulder joint minimising ``sum(max(0, clearance - d_i)^3) / clearance + prior |ω|^2``
+    over the forearm and hand vertices ``i`` (``d_i`` their signed distance to the trunk and
+    legs, negative inside): smooth in ``ω``, so it is exactly 0 where no vertex comes within
+    ``clearance`` (the frame is returned bit for bit) and follows the motion continuously
+    where one does (a vertex entering the band pulls from nothing). It is found by
+    Gauss-Newton rounds (point-to-plane, a trust region of ``_ARM_STEP``), vectorised over
+    frames. The rotation goes into the upper arm's own pose parameter: the elbow, wrist and
+    fingers keep theirs, so the arm keeps its shape. It is solved on frames ``1 / 30`` s
+    apart, eased in and out over ``_ARM_RAMP_S`` (:func:`_ramped`: never smaller than
+    solved, so no pop where a fast hand needs it for two frames) and interpolated between
+    them in the shoulder's parent frame (a 120 fps clip costs what its 30 fps resampling
+    does; interpolating zeros gives exact zeros). A second pass takes what the easing's
+    averaged direction left within the clearance. Frames farther than twice
+    ``_ARM_RAMP_S`` from every frame with a forearm or hand within the clearance are
+    returned bit for bit, and so is a whole motion whose arms clear the body.
+
+    Measured by ``bench/simulation_quality.py`` (the small body at 30 fps; columns ``raw``,
+    ``arm mm``, ``turn`` and ``jerk``): the deepest forearm or hand vertex inside the trunk
+    and legs goes from 23-91 mm to 0.0 on CMU-CC 002_03, 002_04, 005_02 and CMU 131_01,
+    131_02, with at most 33 degrees of extra shoulder rotation and the upper arms' largest
+    second difference within 0.7 degrees of the raw clip's.
+
+    Parameters
+    ----------
+    body : AnnyBody
+    pose : (T, J, 3) float
+        Anny's local rotation vectors.
+    shape : mapping, optional
+        The body shape the arms are kept clear of (neutral by default).
+    fps : float
+        The pose's frame rate.
+    clearance : float
+        Metres.
+
+    Returns
+    -------
+    ArmCorrection
+        ``depth_before`` (of the first pass) and ``depth_after`` (of the second) on the
+        solved frames only (0 on the frames in between); ``angle`` on every frame.
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    first = _clear_arms_once(body, pose, shape or {}, fps, clearance)
+    second = _clear_arms_once(body, first.pose, shape or {}, fps, clearance)
+    angle = np.zeros((len(pose), 2))
+    for s, side in enumerate("LR"):
+        j = body.joint_names.index(f"upperarm01.{side}") if f"upperarm01.{side}" in \
+            body.joint_names else None
+        if j is None:
+            continue
+        moved = np.flatnonzero((second.pose[:, j] != pose[:, j]).any(axis=1))
+        angle[moved, s] = (Rotation.from_rotvec(second.pose[moved, j])
+                           * Rotation.from_rotvec(pose[moved, j]).inv()).magnitude()
+    return ArmCorrection(second.pose, angle, first.depth_before, second.depth_after)
+
+
+def _clear_arms_once(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float], fps: float,
+                     clearance: float) -> ArmCorrection:
+    """One pass of :func:`clear_arms`: solved, eased and applied (the second pass takes what
+    the easing's averaged direction left inside)."""
+    from clothlayer.body.skinning import skin
+
+    pose = np.asarray(pose, dtype=np.float64)
+    n_t = len(pose)
+    every = max(1, int(round(fps / 30.0)))
+    solved = np.unique(np.r_[np.arange(0, n_t, every), n_t - 1])
+    sub = pose[solved]
+    n_s = len(solved)
+    transforms = body.joint_transforms(shape or {}, sub, np.zeros((n_s, 3)))
+    posed = skin(body.skinning_weights, transforms, body.rest_vertices(shape or {}))
+    faces, sides = _arm_vertices(body)
+    trunk = _Trunk(posed, faces)
+    heads = _reference_skeleton(body, shape or {})
+    # G_c = T_c C_c^T: a bone's world rotation away from its reference is its skinning
+    # rotation times the inverse of that rotation at the zero pose (module docstring)
+    zero = body.joint_transforms(shape or {}, np.zeros((1, *pose.shape[1:])), np.zeros((1, 3)))
+    c_ref = zero[0, :, :3, :3]
+    out = pose.copy()
+    angle = np.zeros((n_t, 2))
+    before = np.zeros((n_t, 2))
+    after = np.zeros((n_t, 2))
+    index = {n: j for j, n in enumerate(body.joint_names)}
+    for s, (side, verts) in enumerate(zip(("L", "R"), sides, strict=True)):
+        j = index.get(f"upperarm01.{side}")
+        if j is None or not len(verts):
+            continue
+        turn, depth0, depth1 = _shoulder_turn(trunk, transforms, heads, j, posed[:, verts],
+                                              clearance)
+        before[solved, s], after[solved, s] = depth0, depth1
+        if not np.any(turn != np.eye(3)):
+            continue
+        angle[solved, s] = Rotation.from_matrix(turn).magnitude()
+        g_parent = transforms[:, int(body.joint_parents[j]), :3, :3] @ c_ref[
+            int(body.joint_parents[j])].T
+        # D' = G_p^T R G_p D: the world turn R as a turn in the parent's frame
+        in_parent = Rotation.from_matrix(
+            np.swapaxes(g_parent, -1, -2) @ turn @ g_parent).as_rotvec()
+        in_parent[(turn == np.eye(3)).all(axis=(1, 2))] = 0.0
+        in_parent = _ramped(in_parent, _ARM_RAMP_S * fps / every)
+        full = np.stack([np.interp(np.arange(n_t), solved, in_parent[:, i]) for i in range(3)],
+                        axis=1)
+        changed = np.flatnonzero(np.abs(full).max(axis=1) > 0)
+        new = (Rotation.from_rotvec(full[changed])
+               * Rotation.from_rotvec(pose[changed, j])).as_rotvec()
+        norm = np.linalg.norm(new, axis=-1, keepdims=True)
+        alt = new - 2 * np.pi * new / np.maximum(norm, 1e-12)
+        closer = (np.linalg.norm(alt - pose[changed, j], axis=-1)
+                  < np.linalg.norm(new - pose[changed, j], axis=-1))
+        out[changed, j] = np.where(closer[:, None], alt, new)
+    return ArmCorrection(out, angle, before, after)
+
+
+def _ramped(turns: FloatArray, radius: float) -> FloatArray:
+    """Corrections ``(T, 3)`` (rotation vectors) eased in and out over ``radius`` frames.
+
+    The size is the largest within ``radius`` frames (a maximum filter) averaged over
+    ``radius`` frames (a Hann window), which is at least the size at every frame (each frame
+    the window averages holds that frame's size or more), so the arm clears where it did,
+    and a correction that a fast hand needs for two frames starts and ends over ``2 radius``
+    instead of in one. The direction is the windowed average's (the frame's own where that
+    cancels): the frame's own direction instead put the jerk back (CMU 131_01 from 2.5 s: 33
+    degrees of second difference on the upper arm, against the clip's 8). Frames more than
+    ``2 radius`` from every correction stay exactly 0.
+    """
+    from scipy.ndimage import convolve1d, maximum_filter1d
+
+    r = int(round(radius))
+    if r < 1 or not np.any(turns):
+        return turns
+    window = np.hanning(2 * r + 1)  # zero at both ends: the correction starts smoothly
+    window /= window.sum()
+    size = np.linalg.norm(turns, axis=1)
+    size = convolve1d(maximum_filter1d(size, 2 * r + 1, mode="nearest"), window,
+                      mode="nearest")
+    # over twice the radius: the size reaches that far (the maximum filter's, then the window's)
+    direction = convolve1d(turns, np.hanning(4 * r + 3), axis=0, mode="nearest")
+    length = np.linalg.norm(direction, axis=1, keepdims=True)
+    own = np.linalg.norm(turns, axis=1, keepdims=True)
+    unit = np.where(length > 1e-9, direction / np.maximum(length, 1e-300),
+                    turns / np.maximum(own, 1e-300))
+    out = np.where(size[:, None] > 0, unit * size[:, None], 0.0)
+    return np.asarray(out)
+
+
+def _shoulder_turn(trunk: _Trunk, transforms: FloatArray, heads: FloatArray, j: int,
+                   rest_points: FloatArray, clearance: float
+                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`clear_arms`'s rounds for one arm: the world rotation ``(T, 3, 3)`` about the
+    upper arm's joint ``j`` and the deepest vertex ``(T,)`` before and after it, metres."""
+    n_t = len(transforms)
+    centre = transforms[:, j, :3, :3] @ heads[j] + transforms[:, j, :3, 3]  # (T, 3)
+    lever0 = rest_points - centre[:, None]
+    points = rest_points.copy()
+    turn = np.broadcast_to(np.eye(3), (n_t, 3, 3)).copy()
+    total = np.zeros((n_t, 3))  # the correction's rotation vector
+    before = np.zeros(n_t)
+    after = np.zeros(n_t)
+    frames = np.arange(n_t)
+    for k in range(_ARM_ROUNDS + 1):
+        dist, outward = trunk.signed(points[frames], frames)
+        depth = np.maximum(-dist, 0.0).max(axis=1)
+        if k == 0:
+            before[frames] = depth
+        after[frames] = depth
+        if k == _ARM_ROUNDS:
+            break
+        need = np.clip(clearance - dist, 0.0, None)  # (F, n)
+        keep = need.any(axis=1)  # clear: done (the prior alone would undo the turn at once)
+        frames, outward, need = frames[keep], outward[keep], need[keep]
+        if not len(frames):
+            break
+        lever = points[frames] - centre[frames, None]
+        a = np.cross(lever, outward)  # d(normal offset)/dω of each vertex
+        w = need / clearance
+        h = np.einsum("fn,fni,fnj->fij", w, a, a) + _ARM_PRIOR * np.eye(3)
+        g = np.einsum("fn,fni,fn->fi", w, a, need) - _ARM_PRIOR * total[frames]
+        delta = np.linalg.solve(h, g[..., None])[..., 0]
+        size = np.linalg.norm(delta, axis=1)
+        delta *= np.minimum(1.0, _ARM_STEP / np.maximum(size, 1e-300))[:, None]
+        turn[frames] = Rotation.from_rotvec(delta).as_matrix() @ turn[frames]
+        total[frames] = Rotation.from_matrix(turn[frames]).as_rotvec()
+        points[frames] = centre[frames, None] + np.einsum("fij,fnj->fni", turn[frames],
+                                                          lever0[frames])
+        frames = frames[size > _ARM_CONVERGED]  # the others have settled: measured below
+    done = np.flatnonzero(np.abs(total).max(axis=1) > 0)
+    if len(done):
+        dist, _ = trunk.signed(points[done], done)
+        after[done] = np.maximum(-dist, 0.0).max(axis=1)
+    return turn, before, after

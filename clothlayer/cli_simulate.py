@@ -201,15 +201,17 @@ def _window_frame(value: str, fps: float, spec: str, what: str) -> int | None:
 
 
 def _clip_motions(spec: str, body: Any, fps: float, n_frames: int, units: str,
-                  mirrored: bool) -> list[tuple[str, Any, Any, dict[str, Any]]]:
-    """The motions of one ``--bvh`` argument: (name, pose, translation, description)."""
+                  mirrored: bool, keep_arms_clear: bool = True
+                  ) -> list[tuple[str, Any, Any, dict[str, Any]]]:
+    """The motions of one ``--bvh`` argument: (name, pose, translation, description);
+    ``keep_arms_clear=False`` gives the raw retarget (see :func:`clothlayer.bvh.retarget`)."""
     from clothlayer.bvh import read_bvh, resample_motion
     from clothlayer.motion import mirror
 
     path, start, end = _parse_window(spec)
     if not path.is_file():
         raise ValidationError("no such BVH file", field="bvh", value=str(path))
-    raw = read_bvh(path, body=body, units=units)
+    raw = read_bvh(path, body=body, units=units, keep_arms_clear=keep_arms_clear)
     src_fps = raw.fps
     a = _window_frame(start, src_fps, spec, "start")
     b = _window_frame(end, src_fps, spec, "end")

@@ -146,7 +146,8 @@ def test_channel_order_does_not_change_the_pose(order: str) -> None:
 def test_retarget_matches_bone_directions(small_body) -> None:  # type: ignore[no-untyped-def]
     text = make_bvh(n_frames=40)
     clip = parse_bvh(text.encode())
-    motion = read_bvh(text.encode(), body=small_body)
+    # the retarget itself, before clear_arms turns a shoulder off it (test_bvh_arms.py)
+    motion = read_bvh(text.encode(), body=small_body, keep_arms_clear=False)
     _, pos = clip.world_transforms()
     pos = pos @ Y_UP_TO_Z_UP.T
     heads = _joint_heads(small_body, motion)

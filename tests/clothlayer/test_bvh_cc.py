@@ -229,7 +229,9 @@ _WITH_TPOSE = {"007_04", "007_12"}
 def test_cc_clip(shared_dir, small_body, name: str) -> None:  # type: ignore[no-untyped-def]
     path = shared_dir / "data" / "motion" / "cmu-cc" / f"{name}.bvh"
     clip = parse_bvh(path)
-    motion = read_bvh(path, body=small_body)
+    # the retarget itself: clear_arms then turns the shoulders off the BVH's bone directions
+    # where a hand would lie in Anny's hips (test_bvh_arms.py)
+    motion = read_bvh(path, body=small_body, keep_arms_clear=False)
     assert motion.dropped_frames == (1 if name in _WITH_TPOSE else 0)
     assert motion.n_frames == clip.frames.shape[0] - motion.dropped_frames
     assert motion.fps == pytest.approx(60.0, rel=1e-4)
