@@ -18,19 +18,39 @@ reference, and prints one row per sequence:
 - ``pin mm``: the deepest a waistband target sits inside the body (the kinematic pins cannot
   be pushed out by the solver);
 - ``arm mm``: the deepest a forearm or hand vertex of the posed body lies inside its trunk and
-  legs (the retargeted clip's own self-intersection, which no cloth can be outside of).
+  legs (the clip's own self-intersection, which no cloth can be outside of), and ``raw`` the
+  same for the raw retarget, before :func:`clothlayer.bvh.clear_arms`;
+- ``turn``: the largest extra upper-arm rotation ``clear_arms`` added (degrees), and ``jerk``
+  the upper arms' largest second difference over frames, raw retarget > cleared (degrees: a
+  pop would show as a jump the size of the turn).
 
-What it found (December 2026, 16 sequences, 2 within the limits, both walks): substeps are not
-the cause (CMU 131_01 0-2.5 s at 10, 20, 40 substeps: 3.51x, 3.35x, 3.48x stretch; 16, 16,
-25 mm), nor the collider's refit (it is refitted every substep). Where the deepest cloth vertex
-is 2 mm or more inside, it is the pinned band in 10 of 14 sequences (``pin mm`` equals ``pen
-mm``): the kinematic band follows a blended transform, and a crouch, a bend or an arm brings
-the body through it (skirt 8-19 mm, dress 15-30 mm). The stretch sits on the first rings under
-the band, where a forearm or hand of the retargeted clip lies inside the hips or belly (``arm
-mm``: up to 91 mm on CMU 131_01) and takes the cloth with it. The preroll's straight-line
-blend drove a hand through the skirt (006_10 from 3 s: 2.13x at frame 0); the preroll now
-turns the joints. Pushing the band's targets out of the body was tried three ways and made
-the stretch worse: a band buried by a crouch cannot come out without stretching.
+What it found (December 2026, 16 sequences). Substeps are not the cause (CMU 131_01 0-2.5 s
+at 10, 20, 40 substeps: 3.51x, 3.35x, 3.48x stretch; 16, 16, 25 mm), nor the collider's refit
+(it is refitted every substep). The stretch and the explosions came from the retargeted
+clip: the actor's rotations on Anny's wider hips put a forearm or hand up to 91 mm inside the
+hips or belly (``raw``: 23-91 mm on the run, jump, dance and CMU 131 windows), and cloth
+caught on it was dragged in and stretched to 3x. The retarget now ends with ``clear_arms``
+(the smallest extra shoulder rotation keeping forearm and hand 12 mm outside, eased over
+0.1 s): ``arm mm`` 0.0 on every sequence, at most 30.3 degrees of turn, the upper arms' jerk
+within 0.7 degrees of the raw clip's, the walk and the dribble (arms clear) untouched, their
+rows identical. Before -> after on this machine (commit ab27df5 -> cb7e64b): explosions 3
+-> 0 (skirt jump, skirt 131_01 0-2.5 s, dress run); stretch within 1.5x on 6 -> 11 of 16
+(skirt 131_01 0-2.5 s 3.49x -> 1.18x, dress run 3.42x -> 1.33x; worst left: skirt 131_01
+from 2.5 s 2.09x, dress jump 1.89x); within every limit 2 -> 4 of 16 (both walks, the skirt
+on the run and on 131_02).
+
+What is left is mostly the pinned band: it lies 2 mm or more inside the body in 10 of the 12
+rows outside the limits (``pin mm``: dress 16-32 mm, skirt 15 and 19 mm on the jump and on
+131_01 from 2.5 s, 2.9 on the dribble) and is the deepest cloth vertex in 7 (``pin mm`` equals
+``pen mm``): the kinematic band follows one blended transform, a crouch or a bend brings the
+body through it, and the solver cannot move a pinned vertex. Tried and reverted: pushing the
+band's targets out of the body (three ways, the stretch got worse: a band buried by a crouch
+cannot come out without stretching), and each band vertex riding its closest rest triangle of
+the body (barycentric coordinates and an offset in the triangle's frame): skirt jump 1.85x, 15
+mm -> 2.40x, 53 mm, dribble 2.9 -> 72 mm, and the dress's top band, anchored partly to the
+arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk); that patch is not
+kept. Also left: one skirt vertex-frame 62 mm inside on the dance (0.001 % of vertex-frames;
+3.7 mm before the arms were cleared), not diagnosed.
 
 Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
 

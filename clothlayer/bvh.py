@@ -1228,7 +1228,7 @@ def clear_arms(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float] | No
     Measured by ``bench/simulation_quality.py`` (the small body at 30 fps; columns ``raw``,
     ``arm mm``, ``turn`` and ``jerk``): the deepest forearm or hand vertex inside the trunk
     and legs goes from 23-91 mm to 0.0 on CMU-CC 002_03, 002_04, 005_02 and CMU 131_01,
-    131_02, with at most 33 degrees of extra shoulder rotation and the upper arms' largest
+    131_02, with at most 30.3 degrees of extra shoulder rotation and the upper arms' largest
     second difference within 0.7 degrees of the raw clip's.
 
     Parameters
