@@ -9,8 +9,8 @@ reference, and prints one row per sequence:
 - ``stretch``: mean and max edge length over its rest length (limit
   ``simulated_report.POOR_STRETCH``, 1.5x);
 - ``pen``: deepest cloth vertex inside the body, mm (limit
-  ``simulated_report.POOR_PENETRATION_MM``, 2 mm), and the share of vertex-frames deeper
-  than that limit;
+  ``simulated_report.POOR_PENETRATION_MM``, 2 mm; the winding number's inside test, see
+  :func:`inside_depth_mm`), and the share of vertex-frames deeper than that limit;
 - ``exploded``: the first frame :func:`clothlayer.simulation.simulate_garment` would have
   refused (it raises :class:`~clothlayer.simulation.SimulationExploded`); here the check only
   records, so the row still has the whole sequence's figures;
@@ -36,21 +36,25 @@ within 0.7 degrees of the raw clip's, the walk and the dribble (arms clear) unto
 rows identical. Before -> after on this machine (commit ab27df5 -> cb7e64b): explosions 3
 -> 0 (skirt jump, skirt 131_01 0-2.5 s, dress run); stretch within 1.5x on 6 -> 11 of 16
 (skirt 131_01 0-2.5 s 3.49x -> 1.18x, dress run 3.42x -> 1.33x; worst left: skirt 131_01
-from 2.5 s 2.09x, dress jump 1.89x); within every limit 2 -> 4 of 16 (both walks, the skirt
-on the run and on 131_02).
+from 2.5 s 2.09x, dress jump 1.89x); within every limit 2 -> 4 of 16 with the inside test
+the bench used then (the pseudo-normal's), 5 of 16 with the winding number's it uses now
+(both walks, the skirt on the run, the dance and 131_02: the dance's 62 mm was one skirt
+vertex 62 mm from a fingertip, outside by the winding number and by the simulator's own
+check).
 
-What is left is mostly the pinned band: it lies 2 mm or more inside the body in 10 of the 12
-rows outside the limits (``pin mm``: dress 16-32 mm, skirt 15 and 19 mm on the jump and on
-131_01 from 2.5 s, 2.9 on the dribble) and is the deepest cloth vertex in 7 (``pin mm`` equals
-``pen mm``): the kinematic band follows one blended transform, a crouch or a bend brings the
-body through it, and the solver cannot move a pinned vertex. Tried and reverted: pushing the
-band's targets out of the body (three ways, the stretch got worse: a band buried by a crouch
-cannot come out without stretching), and each band vertex riding its closest rest triangle of
-the body (barycentric coordinates and an offset in the triangle's frame): skirt jump 1.85x, 15
-mm -> 2.40x, 53 mm, dribble 2.9 -> 72 mm, and the dress's top band, anchored partly to the
-arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk); that patch is not
-kept. Also left: one skirt vertex-frame 62 mm inside on the dance (0.001 % of vertex-frames;
-3.7 mm before the arms were cleared), not diagnosed.
+What is left is mostly the pinned band: it lies 2 mm or more inside the body in 10 of the 11
+rows outside the limits (``pin mm``: dress 16-32 mm, skirt 16 and 20 mm on the jump and on
+131_01 from 2.5 s, 2.9 on the dribble) and is the deepest cloth vertex in 9 (``pin mm``
+equals ``pen mm``): the kinematic band follows one blended transform, a crouch or a bend
+brings the body through it, and the solver cannot move a pinned vertex. Tried and reverted:
+pushing the band's targets out of the body (three ways, the stretch got worse: a band buried
+by a crouch cannot come out without stretching), and each band vertex riding its closest rest
+triangle of the body (barycentric coordinates and an offset in the triangle's frame; measured
+with the pseudo-normal test, whose depths may hold false insides like the dance's): skirt
+jump 1.85x, 15 mm -> 2.40x, 53 mm (the band itself 15 -> 25 mm inside, most likely where the
+belly folds onto the thighs), dribble 2.9 -> 72 mm, and the dress's top band, anchored
+partly to the arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk);
+that patch is not kept.
 
 Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
 
@@ -82,7 +86,6 @@ from clothlayer.body.skinning import skin
 from clothlayer.cli_simulate import _clip_motions
 from clothlayer.garment_sizes import DEFAULT_SIZES, sized_garment
 from clothlayer.motion import WalkParameters, walk
-from clothlayer.synthesis.collision import BodySurface
 from clothlayer.typed import FloatArray
 
 TOPOLOGY = "notoes_collapse10pc"
@@ -154,6 +157,32 @@ def recorded_explosions() -> Iterator[list[tuple[int, str]]]:
         simulation._check_frame = check  # type: ignore[assignment]
 
 
+def inside_depth_mm(body: AnnyBody, frames: FloatArray, points: FloatArray) -> FloatArray:
+    """Depth of points ``(T, n, 3)`` inside the posed body ``(T, V, 3)``, mm, ``(T, n)``.
+
+    The winding number's inside test, as :func:`clothlayer.simulation.simulate_garment`'s
+    own check: the closest point's pseudo-normal (``BodySurface``) called a skirt vertex 62 mm
+    from a fingertip 62 mm inside (the dance, where the hand nears the hip and the fingers
+    intersect each other), which no finger is thick enough for.
+    """
+    import warp as wp
+
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    body_pts = np.ascontiguousarray(frames, dtype=np.float32)
+    mesh = wp.Mesh(points=wp.array(body_pts[0], dtype=wp.vec3, device="cpu"),
+                   indices=wp.array(body.faces.ravel().astype(np.int32), dtype=wp.int32,
+                                    device="cpu"))
+    depth = wp.zeros(pts.shape[1], dtype=float, device="cpu")
+    out = np.zeros(pts.shape[:2])
+    for t in range(len(pts)):
+        mesh.points.assign(body_pts[t])
+        mesh.refit()
+        wp.launch(simulation._depth_kernel(), dim=pts.shape[1], device="cpu",
+                  inputs=[mesh.id, wp.array(pts[t], dtype=wp.vec3, device="cpu"), 1.0, depth])
+        out[t] = depth.numpy()
+    return 1000.0 * out
+
+
 def arm_depth_mm(body: AnnyBody, frames: FloatArray) -> float:
     """Deepest forearm or hand vertex inside the rest of the body (trunk, legs, head), mm.
 
@@ -200,9 +229,9 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
                                              iterations=ITERATIONS, preroll_frames=PREROLL,
                                              name=name)
     cloth = result.clothing.vertices
-    depth = BodySurface(frames, body.faces).query(cloth).depth_mm
+    depth = inside_depth_mm(body, frames, cloth)
     pinned = np.flatnonzero(garment.hang == 0)
-    pin = float(BodySurface(frames, body.faces).query(cloth[:, pinned]).depth_mm.max())
+    pin = float(depth[:, pinned].max())
     speed = float(np.linalg.norm(np.diff(frames, axis=0), axis=2).max() * FPS)
     report = result.report()
     return {
