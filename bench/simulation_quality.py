@@ -56,10 +56,16 @@ belly folds onto the thighs), dribble 2.9 -> 72 mm, and the dress's top band, an
 partly to the arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk);
 that patch is not kept.
 
+The correction's cost (``--retarget-cost``, CMU 131_01 whole, 995 frames at 120 fps, a
+shared machine at load 4 on 2 cores): the retarget takes 3.8 s instead of 0.26 s on the small
+body, 15 s instead of 0.28 s on the full one (its 27,000-triangle trunk queried by winding
+number).
+
 Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
 
     OMP_NUM_THREADS=1 nice -n 19 .venv/bin/python bench/simulation_quality.py
     ... bench/simulation_quality.py --garments skirt --only jump,walk --json out.json
+    ... bench/simulation_quality.py --retarget-cost
 """
 
 from __future__ import annotations
@@ -254,6 +260,25 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
     }
 
 
+def retarget_cost(repeat: int = 2) -> None:
+    """What :func:`clothlayer.bvh.clear_arms` adds to reading a clip: CMU 131_01 whole (995
+    frames at 120 fps) retargeted onto the small and the full Anny, with and without it, run
+    in turn (``_common.alternated``), median seconds."""
+    from _common import alternated
+
+    from clothlayer.bvh import parse_bvh, retarget
+
+    clip = parse_bvh(MOTION / "cmu/scaled_131_01.bvh")
+    for topology in (TOPOLOGY, "anny"):
+        body = load_body_model(f"anny:{topology}")
+        retarget(clip, body)  # warm-up: kernels, the body's caches
+        timed = alternated(lambda b=body: retarget(clip, b),
+                           lambda b=body: retarget(clip, b, keep_arms_clear=False), repeat)
+        print(f"retarget {topology}: {timed.baseline_median:.2f} s raw, "
+              f"{timed.candidate_median:.2f} s with clear_arms ({clip.frames.shape[0]} frames)",
+              flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--garments", default="skirt,dress",
@@ -261,7 +286,12 @@ def main() -> None:
     parser.add_argument("--only", default="",
                         help="comma-separated substrings of sequence names to run")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    parser.add_argument("--retarget-cost", action="store_true",
+                        help="only time the retarget with and without clear_arms")
     args = parser.parse_args()
+    if args.retarget_cost:
+        retarget_cost()
+        return
     body = load_body_model(f"anny:{TOPOLOGY}")
     wanted = [w for w in args.only.split(",") if w]
     sequences = {n: s for n, s in SEQUENCES.items() if not wanted or any(w in n for w in wanted)}
