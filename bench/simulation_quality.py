@@ -9,8 +9,8 @@ reference, and prints one row per sequence:
 - ``stretch``: mean and max edge length over its rest length (limit
   ``simulated_report.POOR_STRETCH``, 1.5x);
 - ``pen``: deepest cloth vertex inside the body, mm (limit
-  ``simulated_report.POOR_PENETRATION_MM``, 2 mm), and the share of vertex-frames deeper
-  than that limit;
+  ``simulated_report.POOR_PENETRATION_MM``, 2 mm; the winding number's inside test, see
+  :func:`inside_depth_mm`), and the share of vertex-frames deeper than that limit;
 - ``exploded``: the first frame :func:`clothlayer.simulation.simulate_garment` would have
   refused (it raises :class:`~clothlayer.simulation.SimulationExploded`); here the check only
   records, so the row still has the whole sequence's figures;
@@ -18,24 +18,54 @@ reference, and prints one row per sequence:
 - ``pin mm``: the deepest a waistband target sits inside the body (the kinematic pins cannot
   be pushed out by the solver);
 - ``arm mm``: the deepest a forearm or hand vertex of the posed body lies inside its trunk and
-  legs (the retargeted clip's own self-intersection, which no cloth can be outside of).
+  legs (the clip's own self-intersection, which no cloth can be outside of), and ``raw`` the
+  same for the raw retarget, before :func:`clothlayer.bvh.clear_arms`;
+- ``turn``: the largest extra upper-arm rotation ``clear_arms`` added (degrees), and ``jerk``
+  the upper arms' largest second difference over frames, raw retarget > cleared (degrees: a
+  pop would show as a jump the size of the turn).
 
-What it found (December 2026, 16 sequences, 2 within the limits, both walks): substeps are not
-the cause (CMU 131_01 0-2.5 s at 10, 20, 40 substeps: 3.51x, 3.35x, 3.48x stretch; 16, 16,
-25 mm), nor the collider's refit (it is refitted every substep). Where the deepest cloth vertex
-is 2 mm or more inside, it is the pinned band in 10 of 14 sequences (``pin mm`` equals ``pen
-mm``): the kinematic band follows a blended transform, and a crouch, a bend or an arm brings
-the body through it (skirt 8-19 mm, dress 15-30 mm). The stretch sits on the first rings under
-the band, where a forearm or hand of the retargeted clip lies inside the hips or belly (``arm
-mm``: up to 91 mm on CMU 131_01) and takes the cloth with it. The preroll's straight-line
-blend drove a hand through the skirt (006_10 from 3 s: 2.13x at frame 0); the preroll now
-turns the joints. Pushing the band's targets out of the body was tried three ways and made
-the stretch worse: a band buried by a crouch cannot come out without stretching.
+What it found (December 2026, 16 sequences). Substeps are not the cause (CMU 131_01 0-2.5 s
+at 10, 20, 40 substeps: 3.51x, 3.35x, 3.48x stretch; 16, 16, 25 mm), nor the collider's refit
+(it is refitted every substep). The stretch and the explosions came from the retargeted
+clip: the actor's rotations on Anny's wider hips put a forearm or hand up to 91 mm inside the
+hips or belly (``raw``: 23-91 mm on the run, jump, dance and CMU 131 windows), and cloth
+caught on it was dragged in and stretched to 3x. The retarget now ends with ``clear_arms``
+(the smallest extra shoulder rotation keeping forearm and hand 12 mm outside, eased over
+0.1 s): ``arm mm`` 0.0 on every sequence, at most 30.3 degrees of turn, the upper arms' jerk
+within 0.7 degrees of the raw clip's, the walk and the dribble (arms clear) untouched, their
+rows identical. Before -> after on this machine (commit ab27df5 -> cb7e64b): explosions 3
+-> 0 (skirt jump, skirt 131_01 0-2.5 s, dress run); stretch within 1.5x on 6 -> 11 of 16
+(skirt 131_01 0-2.5 s 3.49x -> 1.18x, dress run 3.42x -> 1.33x; worst left: skirt 131_01
+from 2.5 s 2.09x, dress jump 1.89x); within every limit 2 -> 4 of 16 with the inside test
+the bench used then (the pseudo-normal's), 5 of 16 with the winding number's it uses now
+(both walks, the skirt on the run, the dance and 131_02: the dance's 62 mm was one skirt
+vertex 62 mm from a fingertip, outside by the winding number and by the simulator's own
+check).
+
+What is left is mostly the pinned band: it lies 2 mm or more inside the body in 10 of the 11
+rows outside the limits (``pin mm``: dress 16-32 mm, skirt 16 and 20 mm on the jump and on
+131_01 from 2.5 s, 2.9 on the dribble) and is the deepest cloth vertex in 9 (``pin mm``
+equals ``pen mm``): the kinematic band follows one blended transform, a crouch or a bend
+brings the body through it, and the solver cannot move a pinned vertex. Tried and reverted:
+pushing the band's targets out of the body (three ways, the stretch got worse: a band buried
+by a crouch cannot come out without stretching), and each band vertex riding its closest rest
+triangle of the body (barycentric coordinates and an offset in the triangle's frame; measured
+with the pseudo-normal test, whose depths may hold false insides like the dance's): skirt
+jump 1.85x, 15 mm -> 2.40x, 53 mm (the band itself 15 -> 25 mm inside, most likely where the
+belly folds onto the thighs), dribble 2.9 -> 72 mm, and the dress's top band, anchored
+partly to the arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk);
+that patch is not kept.
+
+The correction's cost (``--retarget-cost``, CMU 131_01 whole, 995 frames at 120 fps, a
+shared machine at load 4 on 2 cores): the retarget takes 3.8 s instead of 0.26 s on the small
+body, 15 s instead of 0.28 s on the full one (its 27,000-triangle trunk queried by winding
+number).
 
 Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
 
     OMP_NUM_THREADS=1 nice -n 19 .venv/bin/python bench/simulation_quality.py
     ... bench/simulation_quality.py --garments skirt --only jump,walk --json out.json
+    ... bench/simulation_quality.py --retarget-cost
 """
 
 from __future__ import annotations
@@ -62,7 +92,6 @@ from clothlayer.body.skinning import skin
 from clothlayer.cli_simulate import _clip_motions
 from clothlayer.garment_sizes import DEFAULT_SIZES, sized_garment
 from clothlayer.motion import WalkParameters, walk
-from clothlayer.synthesis.collision import BodySurface
 from clothlayer.typed import FloatArray
 
 TOPOLOGY = "notoes_collapse10pc"
@@ -88,12 +117,30 @@ _ARM = ("lowerarm", "wrist", "finger", "metacarpal", "hand")
 _ANY_ARM = ("clavicle", "shoulder", "upperarm", *_ARM)
 
 
-def motion(body: AnnyBody, spec: str) -> tuple[FloatArray, FloatArray]:
-    """Pose ``(T, J, 3)`` and translation ``(T, 3)`` of a :data:`SEQUENCES` entry at 30 fps."""
+def motion(body: AnnyBody, spec: str, keep_arms_clear: bool = True
+           ) -> tuple[FloatArray, FloatArray]:
+    """Pose ``(T, J, 3)`` and translation ``(T, 3)`` of a :data:`SEQUENCES` entry at 30 fps
+    (``keep_arms_clear=False``: the raw retarget, before :func:`clothlayer.bvh.clear_arms`)."""
     if spec.startswith("walk:"):
         return walk(body.joint_names, WALK_FRAMES, FPS, WalkParameters(speed=float(spec[5:])))
-    _, pose, translation, _ = _clip_motions(spec, body, FPS, 0, "auto", False)[0]
+    _, pose, translation, _ = _clip_motions(spec, body, FPS, 0, "auto", False,
+                                            keep_arms_clear)[0]
     return pose, translation
+
+
+def arm_change(body: AnnyBody, raw: FloatArray, pose: FloatArray) -> tuple[float, float, float]:
+    """How :func:`clothlayer.bvh.clear_arms` changed the upper arms: the largest extra
+    rotation, and the largest second difference over frames of their rotation vectors in
+    the raw retarget and after it (degrees; a pop would show as a second difference the size
+    of the correction)."""
+    from scipy.spatial.transform import Rotation
+
+    arms = [body.joint_names.index(f"upperarm01.{s}") for s in "LR"]
+    turn = (Rotation.from_rotvec(pose[:, arms].reshape(-1, 3))
+            * Rotation.from_rotvec(raw[:, arms].reshape(-1, 3)).inv()).magnitude()
+    jerk = [float(np.abs(np.diff(p[:, arms], 2, axis=0)).max()) if len(p) > 2 else 0.0
+            for p in (raw, pose)]
+    return float(np.degrees(turn.max())), float(np.degrees(jerk[0])), float(np.degrees(jerk[1]))
 
 
 @contextmanager
@@ -114,6 +161,32 @@ def recorded_explosions() -> Iterator[list[tuple[int, str]]]:
         yield found
     finally:
         simulation._check_frame = check  # type: ignore[assignment]
+
+
+def inside_depth_mm(body: AnnyBody, frames: FloatArray, points: FloatArray) -> FloatArray:
+    """Depth of points ``(T, n, 3)`` inside the posed body ``(T, V, 3)``, mm, ``(T, n)``.
+
+    The winding number's inside test, as :func:`clothlayer.simulation.simulate_garment`'s
+    own check: the closest point's pseudo-normal (``BodySurface``) called a skirt vertex 62 mm
+    from a fingertip 62 mm inside (the dance, where the hand nears the hip and the fingers
+    intersect each other), which no finger is thick enough for.
+    """
+    import warp as wp
+
+    pts = np.ascontiguousarray(points, dtype=np.float32)
+    body_pts = np.ascontiguousarray(frames, dtype=np.float32)
+    mesh = wp.Mesh(points=wp.array(body_pts[0], dtype=wp.vec3, device="cpu"),
+                   indices=wp.array(body.faces.ravel().astype(np.int32), dtype=wp.int32,
+                                    device="cpu"))
+    depth = wp.zeros(pts.shape[1], dtype=float, device="cpu")
+    out = np.zeros(pts.shape[:2])
+    for t in range(len(pts)):
+        mesh.points.assign(body_pts[t])
+        mesh.refit()
+        wp.launch(simulation._depth_kernel(), dim=pts.shape[1], device="cpu",
+                  inputs=[mesh.id, wp.array(pts[t], dtype=wp.vec3, device="cpu"), 1.0, depth])
+        out[t] = depth.numpy()
+    return 1000.0 * out
 
 
 def arm_depth_mm(body: AnnyBody, frames: FloatArray) -> float:
@@ -152,16 +225,19 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
     garment = sized_garment(kind, body, rest, DEFAULT_SIZES[kind], n_rings=RINGS,
                             n_around=AROUND)
     pose, translation = motion(body, spec)
+    raw, _ = motion(body, spec, keep_arms_clear=False)
     frames = skin(body.skinning_weights, body.joint_transforms({}, pose, translation), rest)
+    raw_frames = skin(body.skinning_weights, body.joint_transforms({}, raw, translation), rest)
+    turn, jerk_raw, jerk = arm_change(body, raw, pose)
     with recorded_explosions() as explosions:
         result = simulation.simulate_garment(body, garment, pose=pose, translation=translation,
                                              fps=FPS, substeps=SUBSTEPS,
                                              iterations=ITERATIONS, preroll_frames=PREROLL,
                                              name=name)
     cloth = result.clothing.vertices
-    depth = BodySurface(frames, body.faces).query(cloth).depth_mm
+    depth = inside_depth_mm(body, frames, cloth)
     pinned = np.flatnonzero(garment.hang == 0)
-    pin = float(BodySurface(frames, body.faces).query(cloth[:, pinned]).depth_mm.max())
+    pin = float(depth[:, pinned].max())
     speed = float(np.linalg.norm(np.diff(frames, axis=0), axis=2).max() * FPS)
     report = result.report()
     return {
@@ -176,9 +252,31 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
         "body_max_speed": round(speed, 2),
         "pin_depth_mm": round(pin, 2),
         "arm_depth_mm": round(arm_depth_mm(body, frames), 1),
+        "raw_arm_depth_mm": round(arm_depth_mm(body, raw_frames), 1),
+        "arm_turn_deg": round(turn, 1),
+        "arm_jerk_deg": [round(jerk_raw, 1), round(jerk, 1)],
         "poor": bool(report["stretch_max"] > POOR_STRETCH
                      or depth.max() > POOR_PENETRATION_MM or explosions),
     }
+
+
+def retarget_cost(repeat: int = 2) -> None:
+    """What :func:`clothlayer.bvh.clear_arms` adds to reading a clip: CMU 131_01 whole (995
+    frames at 120 fps) retargeted onto the small and the full Anny, with and without it, run
+    in turn (``_common.alternated``), median seconds."""
+    from _common import alternated
+
+    from clothlayer.bvh import parse_bvh, retarget
+
+    clip = parse_bvh(MOTION / "cmu/scaled_131_01.bvh")
+    for topology in (TOPOLOGY, "anny"):
+        body = load_body_model(f"anny:{topology}")
+        retarget(clip, body)  # warm-up: kernels, the body's caches
+        timed = alternated(lambda b=body: retarget(clip, b),
+                           lambda b=body: retarget(clip, b, keep_arms_clear=False), repeat)
+        print(f"retarget {topology}: {timed.baseline_median:.2f} s raw, "
+              f"{timed.candidate_median:.2f} s with clear_arms ({clip.frames.shape[0]} frames)",
+              flush=True)
 
 
 def main() -> None:
@@ -188,13 +286,18 @@ def main() -> None:
     parser.add_argument("--only", default="",
                         help="comma-separated substrings of sequence names to run")
     parser.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    parser.add_argument("--retarget-cost", action="store_true",
+                        help="only time the retarget with and without clear_arms")
     args = parser.parse_args()
+    if args.retarget_cost:
+        retarget_cost()
+        return
     body = load_body_model(f"anny:{TOPOLOGY}")
     wanted = [w for w in args.only.split(",") if w]
     sequences = {n: s for n, s in SEQUENCES.items() if not wanted or any(w in n for w in wanted)}
     header = (f"{'garment':7s} {'sequence':15s} {'frames':>6s} {'s/frame':>7s} "
               f"{'stretch':>7s} {'max':>6s} {'pen mm':>7s} {'>2mm %':>7s} {'body m/s':>8s} "
-              f"{'pin mm':>6s} {'arm mm':>6s}  exploded")
+              f"{'pin mm':>6s} {'arm mm':>6s} {'raw':>5s} {'turn':>5s} {'jerk':>11s}  exploded")
     print(header, flush=True)
     rows = []
     started = time.perf_counter()
@@ -207,7 +310,10 @@ def main() -> None:
                   f"{r['stretch_mean']:7.4f} {r['stretch_max']:6.2f} "
                   f"{r['penetration_mm_max']:7.2f} {100 * r['deeper_than_limit']:7.3f} "
                   f"{r['body_max_speed']:8.2f} {r['pin_depth_mm']:6.1f} "
-                  f"{r['arm_depth_mm']:6.1f}  {boom}{'  POOR' if r['poor'] else ''}",
+                  f"{r['arm_depth_mm']:6.1f} {r['raw_arm_depth_mm']:5.1f} "
+                  f"{r['arm_turn_deg']:5.1f} "
+                  f"{r['arm_jerk_deg'][0]:5.1f}>{r['arm_jerk_deg'][1]:5.1f}"
+                  f"  {boom}{'  POOR' if r['poor'] else ''}",
                   flush=True)
     poor = [f"{r['garment']}/{r['sequence']}" for r in rows if r["poor"]]
     print(f"{len(rows) - len(poor)} of {len(rows)} within the limits (stretch <= "
