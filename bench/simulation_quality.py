@@ -56,10 +56,10 @@ belly folds onto the thighs), dribble 2.9 -> 72 mm, and the dress's top band, an
 partly to the arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk);
 that patch is not kept.
 
-The correction's cost (``--retarget-cost``, CMU 131_01 whole, 995 frames at 120 fps, a
-shared machine at load 4 on 2 cores): the retarget takes 3.8 s instead of 0.26 s on the small
-body, 15 s instead of 0.28 s on the full one (its 27,000-triangle trunk queried by winding
-number).
+The correction's cost (``--retarget-cost``, CMU 131_01 whole, 995 frames at 120 fps, load
+1-2 on 2 cores): the retarget takes 2.8 s instead of 0.20 s on the small body, and 3.0 s
+instead of 0.22 s on the full one, which is solved on the small topology (the same pose
+parameters; solved on its own 27,000-triangle trunk it took 9.7 s in the same conditions).
 
 Takes about 5-10 minutes at one core. Run (``nice`` and one thread on a shared machine)::
 

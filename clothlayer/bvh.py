@@ -1079,6 +1079,12 @@ _ARM_CONVERGED = 1e-3
 #: through a thigh in two frames at 30 fps (CMU 131_01 from 2.5 s), and a correction switched
 #: on for those two only would jerk the arm (28 degrees of second difference).
 _ARM_RAMP_S = 0.1
+#: The Anny topology :func:`clear_arms` solves on when given a larger one. Anny's topologies
+#: share one skeleton and one shape space, so the correction (a pose parameter) is the same
+#: on every one of them; this one's surface lies within 1.9 mm of the full body's on average
+#: (5.8 mm p95, fingers and toes most), inside :data:`ARM_CLEARANCE_M`, at a cost about 4
+#: times lower than on ``anny`` (CMU 131_01, 995 frames: 3.8 s here, 15 s on ``anny``).
+ARM_SOLVE_TOPOLOGY = "anny:notoes_collapse10pc"
 #: Forearm and hand vertices queried per arm at most (every k-th by index): the full Anny mesh
 #: has thousands on the fingers, and the correction is one rotation per frame.
 _ARM_SAMPLE = 300
@@ -1234,6 +1240,8 @@ def clear_arms(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float] | No
     Parameters
     ----------
     body : AnnyBody
+        Solved on :data:`ARM_SOLVE_TOPOLOGY` if it is a larger Anny topology (the same pose
+        parameters on both).
     pose : (T, J, 3) float
         Anny's local rotation vectors.
     shape : mapping, optional
@@ -1246,10 +1254,12 @@ def clear_arms(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float] | No
     Returns
     -------
     ArmCorrection
-        ``depth_before`` (of the first pass) and ``depth_after`` (of the second) on the
-        solved frames only (0 on the frames in between); ``angle`` on every frame.
+        ``depth_before`` (of the first pass) and ``depth_after`` (of the second), measured on
+        the body solved on, on the solved frames only (0 on the frames in between);
+        ``angle`` on every frame.
     """
     pose = np.asarray(pose, dtype=np.float64)
+    body = _solving_body(body)
     first = _clear_arms_once(body, pose, shape or {}, fps, clearance)
     second = _clear_arms_once(body, first.pose, shape or {}, fps, clearance)
     angle = np.zeros((len(pose), 2))
@@ -1262,6 +1272,18 @@ def clear_arms(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float] | No
         angle[moved, s] = (Rotation.from_rotvec(second.pose[moved, j])
                            * Rotation.from_rotvec(pose[moved, j]).inv()).magnitude()
     return ArmCorrection(second.pose, angle, first.depth_before, second.depth_after)
+
+
+def _solving_body(body: AnnyBody) -> AnnyBody:
+    """The body :func:`clear_arms` solves on: :data:`ARM_SOLVE_TOPOLOGY` for a larger Anny
+    topology of the same skeleton, else ``body`` itself."""
+    if not body.name.startswith("anny:") or body.name == ARM_SOLVE_TOPOLOGY:
+        return body
+    from clothlayer.body.anny_model import load_body_model
+
+    small = load_body_model(ARM_SOLVE_TOPOLOGY)
+    same_rig = list(small.joint_names) == list(body.joint_names)
+    return small if same_rig and small.n_vertices < body.n_vertices else body
 
 
 def _clear_arms_once(body: AnnyBody, pose: FloatArray, shape: Mapping[str, float], fps: float,

@@ -27,14 +27,15 @@ ARM_BONES = ("clavicle", "upperarm01", "lowerarm01", "wrist")
 #: parameterisation, radians): the per-component median over every frame of the seven
 #: Character Creator clips of the motion library that the known-truth report does not use
 #: (run 002_03, 002_06, 005_01, 006_02, dribble 006_10, 007_04, 007_12: 5,552 frames with
-#: their left-right mirrors), retargeted onto Anny (:func:`arm_medians`; regenerate with
+#: their left-right mirrors), retargeted onto Anny with the arms kept out of the trunk
+#: (:func:`arm_medians`, :func:`clothlayer.bvh.clear_arms`; regenerate with
 #: ``python -m clothlayer.estimation.prior``). The right side is the mirror
 #: (:func:`clothlayer.motion.mirror`: ``(x, y, z) -> (x, -y, -z)``). Measured by the
 #: known-truth report's frame 0 on its capture-like cases (``bench/estimation_frame0.py``),
 #: held out from these clips.
 RELAXED_ARMS: dict[str, tuple[float, float, float]] = {
     "clavicle": (0.1386, -0.1577, 0.1726),
-    "upperarm01": (0.2766, 0.7430, -0.4892),
+    "upperarm01": (0.2748, 0.7107, -0.4786),
     "lowerarm01": (-0.0737, -0.3266, 0.1078),
     "wrist": (-0.3122, -0.0199, 0.4145),
 }

@@ -66,6 +66,19 @@ def test_an_arm_inside_the_hip_is_turned_out(small_body) -> None:  # type: ignor
     assert np.degrees(fixed.angle.max()) < 35.0
 
 
+def test_the_full_body_is_cleared_on_the_small_topology(small_body) -> None:  # type: ignore[no-untyped-def]
+    """A larger Anny topology gets the small one's correction (one skeleton and shape space:
+    the same pose parameters), and its own forearms and hands, every vertex, end outside."""
+    from clothlayer.body import load_body_model
+
+    full = load_body_model("anny:anny")
+    pose = _arm_into_hip(full, 30)
+    assert _forearm_depth(full, pose).max() > 0.05
+    fixed = clear_arms(full, pose, fps=FPS)
+    np.testing.assert_array_equal(fixed.pose, clear_arms(small_body, pose, fps=FPS).pose)
+    assert _forearm_depth(full, fixed.pose).max() < 0.5e-3
+
+
 def test_frames_where_the_arm_clears_are_untouched(small_body) -> None:  # type: ignore[no-untyped-def]
     pose = _arm_into_hip(small_body)
     fixed = clear_arms(small_body, pose, fps=FPS)
