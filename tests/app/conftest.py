@@ -11,8 +11,11 @@ from service_env import ServiceEnv, service_env
 @pytest.fixture(scope="module", params=["postgres", "sqlite"])
 def env(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
         ) -> Iterator[ServiceEnv]:
-    """The service on PostgreSQL + Redis and on the embedded SQLite mode (no worker)."""
-    with service_env(request.param, tmp_path_factory.mktemp(request.param)) as e:
+    """The service on PostgreSQL + Redis and on the embedded SQLite mode (no worker); a module
+    with ``FOLDER_ONLY = True`` (tests of the local folder's own behaviour) keeps it on the
+    folder when the suite runs on S3 (``CLOTHLAYER_TEST_STORAGE=s3``)."""
+    folder = {"s3_bucket": None} if getattr(request.module, "FOLDER_ONLY", False) else {}
+    with service_env(request.param, tmp_path_factory.mktemp(request.param), **folder) as e:
         yield e
 
 

@@ -35,6 +35,13 @@ POSTGRES_URL = os.environ.get(
 )
 REDIS_URL = os.environ.get("CLOTHLAYER_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 CORE_CACHE = Path.home() / ".cache" / "clothlayer"
+#: ``s3`` runs every service of the suite on S3 (moto's server, one per test process, each
+#: service under its own prefix) instead of the local folder; ``local`` (the default) leaves
+#: the storage to each test. The suite runs on the folder in CI; the S3-specific paths have
+#: their own tests (test_*s3*.py), and ``CLOTHLAYER_TEST_STORAGE=s3`` checks all the rest.
+TEST_STORAGE = os.environ.get("CLOTHLAYER_TEST_STORAGE", "local")
+if TEST_STORAGE not in ("local", "s3"):
+    raise ValueError(f"CLOTHLAYER_TEST_STORAGE must be local or s3, not {TEST_STORAGE!r}")
 
 #: Short leases and intervals so that death, loss and re-delivery happen within seconds.
 FAST_JOB_SETTINGS: dict[str, Any] = {
@@ -75,6 +82,56 @@ def s3_settings(s3: Any, prefix: str) -> dict[str, Any]:
             "s3_region": CREDENTIALS["region_name"],
             "s3_access_key_id": CREDENTIALS["aws_access_key_id"],
             "s3_secret_access_key": CREDENTIALS["aws_secret_access_key"]}
+
+
+_SUITE_S3: list[Any] = []
+
+
+def suite_s3() -> Any:
+    """The test process's moto server under ``CLOTHLAYER_TEST_STORAGE=s3`` (started on first
+    use, stopped when the process exits)."""
+    if not _SUITE_S3:
+        import atexit
+
+        from tests.s3server import moto_server
+
+        cm = moto_server()
+        _SUITE_S3.append(cm.__enter__())
+        atexit.register(cm.__exit__, None, None, None)
+    return _SUITE_S3[0]
+
+
+def on_s3(settings: Settings) -> bool:
+    """Whether a service keeps its files on S3 (then no test may look for them in a folder)."""
+    return settings.s3_bucket is not None
+
+
+def stored_file(settings: Settings, key: str) -> Path:
+    """A local path holding the stored object ``key`` (``sequences/<studio>/<dataset>/<id>.npz``,
+    ``uploads/<studio>/<id>``, ...): the file itself on the folder, a fetched copy on S3."""
+    from app.files import files_for
+
+    return files_for(settings).local(key)
+
+
+def stored_keys(settings: Settings, prefix: str) -> list[str]:
+    """The keys of the objects stored under ``prefix`` (``sequences/<studio>``), from the folder
+    or from the bucket (not the local cache), sorted."""
+    from app.files import files_for
+    from models_store.files import LocalFiles
+
+    files = files_for(settings)
+    if isinstance(files, LocalFiles):
+        root = files.root
+        return sorted(p.relative_to(root).as_posix() for p in (root / prefix).rglob("*")
+                      if p.is_file())
+    from models_store.s3files import S3Files
+
+    assert isinstance(files, S3Files)
+    full = files._key(prefix.rstrip("/") + "/")
+    keys = [obj["Key"] for page in files.client.get_paginator("list_objects_v2").paginate(
+        Bucket=files.bucket, Prefix=full) for obj in page.get("Contents", [])]
+    return sorted(k[len(files._key("")):] for k in keys)
 
 
 def group_alive(pgid: int) -> bool:
@@ -169,6 +226,8 @@ class Worker:
     env: dict[str, str]
     log_path: Path
     name: str = "w"
+    #: The queues it consumes (all three, unless a test or benchmark splits them).
+    queues: str = "default,synthesis,simulation"
     proc: subprocess.Popen[bytes] | None = None
     _log: Any = None
 
@@ -176,7 +235,7 @@ class Worker:
         self._log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "celery", "-A", "workers.celery_app", "worker",
-             "--pool=solo", "--concurrency=1", "-Q", "default,synthesis,simulation",
+             "--pool=solo", "--concurrency=1", "-Q", self.queues,
              "--without-gossip", "--without-mingle", "--without-heartbeat",
              "-n", f"{self.name}-{uuid.uuid4().hex[:6]}@%h",
              "--loglevel=INFO"],
@@ -271,8 +330,10 @@ class ServiceEnv:
         env["WARP_CACHE_PATH"] = str(self.values.get("warp_cache_path", ""))
         return env
 
-    def start_worker(self, name: str = "w") -> Worker:
-        worker = Worker(self.env, self.tmp / f"worker-{name}-{len(self.workers)}.log", name)
+    def start_worker(self, name: str = "w",
+                     queues: str = "default,synthesis,simulation") -> Worker:
+        worker = Worker(self.env, self.tmp / f"worker-{name}-{len(self.workers)}.log", name,
+                        queues)
         self.workers.append(worker.start())
         return worker
 
@@ -327,6 +388,9 @@ def service_env(
             values["broker_url"] = broker_url or f"sqla+sqlite:///{tmp / 'data' / 'broker.sqlite'}"
         else:
             raise ValueError(backend)
+        if TEST_STORAGE == "s3" and "s3_bucket" not in overrides:
+            server = suite_s3()
+            values.update(s3_settings(server, server.new_prefix()))
         values.update(overrides)
         settings = Settings(**values)
         runtime = Runtime(settings)

@@ -84,9 +84,12 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def _server_file(env: ServiceEnv, key: str, upload_id: str) -> Path:
+    """A local path holding the finished upload's stored bytes (on S3, a copy)."""
+    from app.files import files_for
+
     with env.client(key) as c:
         studio = c.get("/v1/me").json()["studio_id"]
-    return env.runtime.settings.uploads_dir / studio / upload_id
+    return files_for(env.runtime.settings).local(f"uploads/{studio}/{upload_id}")
 
 
 def _umask() -> int:

@@ -19,7 +19,7 @@ import httpx
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from service_env import ServiceEnv, service_env, wait_job, wait_until
+from service_env import ServiceEnv, service_env, stored_keys, wait_job, wait_until
 from tusclient import client as tus_client
 
 pytestmark = pytest.mark.slow
@@ -322,8 +322,7 @@ def test_bad_inputs_get_a_clear_4xx_and_store_nothing(fenv: ServiceEnv,
         after = c.get(f"/v1/datasets/{ds['id']}").json()
         assert after["sequences"] == []
         studio = c.get("/v1/me").json()["studio_id"]
-        stored = fenv.runtime.settings.sequences_dir / studio
-        assert not stored.exists() or not any(p.is_file() for p in stored.rglob("*"))
+        assert stored_keys(fenv.runtime.settings, f"sequences/{studio}") == []
 
         # Malformed JSON, unknown fields and unknown parameter names.
         r = c.post("/v1/datasets", content=b'{"name": ', headers={"Content-Type":

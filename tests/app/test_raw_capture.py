@@ -14,7 +14,14 @@ from typing import Any
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from service_env import ServiceEnv, service_env, wait_job, wait_until
+from service_env import (
+    ServiceEnv,
+    service_env,
+    stored_file,
+    stored_keys,
+    wait_job,
+    wait_until,
+)
 from test_flow import tus_upload
 
 pytestmark = pytest.mark.slow
@@ -88,8 +95,9 @@ def test_raw_capture_is_estimated_trained_and_synthesized(renv: ServiceEnv,
         # The stored clothing is the capture back in metres, Z-up; the body sits in it.
         from clothlayer import formats
 
-        row = renv.runtime.settings.sequences_dir
-        stored = formats.read_sequence_npz(next(row.rglob(f"{seq['id']}.npz")))
+        studio = c.get("/v1/me").json()["studio_id"]
+        stored = formats.read_sequence_npz(stored_file(
+            renv.runtime.settings, f"sequences/{studio}/{ds['id']}/{seq['id']}.npz"))
         cap = capture["capture"]
         assert_allclose(stored.clothing.vertices, cap.clothing.vertices, atol=1e-4)
         assert stored.body.model == BODY_MODEL and stored.body.pose is not None
@@ -154,5 +162,4 @@ def test_estimation_stops_when_cancelled(renv: ServiceEnv, capture: dict[str, An
         assert job["state"] == "cancelled", job
         assert c.get(f"/v1/datasets/{ds['id']}").json()["sequences"] == []
         studio = c.get("/v1/me").json()["studio_id"]
-        stored = renv.runtime.settings.sequences_dir / studio
-        assert not stored.exists() or not any(p.is_file() for p in stored.rglob("*"))
+        assert stored_keys(renv.runtime.settings, f"sequences/{studio}") == []

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from service_env import ServiceEnv
+from service_env import ServiceEnv, stored_keys
 
 from clothlayer.sequence import MeshSequence, to_canonical_frame
 
@@ -40,11 +40,13 @@ def _sequences() -> tuple[MeshSequence, MeshSequence]:
     return clothing, body
 
 
-def _place_result(env: ServiceEnv, studio_id: str, *, with_body: bool) -> tuple[str, Any]:
-    """Rows of a model, a version and a result, and the result's files; returns its id."""
+def _place_result(env: ServiceEnv, studio_id: str, *, with_body: bool) -> tuple[str, str]:
+    """Rows of a model, a version and a result, and the result's files stored through the
+    service's storage (folder or S3); returns its id and the key prefix of its files."""
     from app.db import unit_of_work
+    from app.files import files_for
     from app.models import ClothingModelRecord, ModelVersion, SynthesisResultRecord, new_id
-    from app.services.synthesis import result_dir
+    from app.services.synthesis import result_key
     from clothlayer.formats import write_sequence
 
     clothing, body = _sequences()
@@ -62,13 +64,14 @@ def _place_result(env: ServiceEnv, studio_id: str, *, with_body: bool) -> tuple[
                                        n_vertices=clothing.n_vertices, warnings=[])
         s.add(result)
         s.flush()
-        directory = result_dir(env.runtime.settings, result)
+        keys = {name: result_key(result, name) for name in ("clothing.npz", "body.npz")}
         result_id = result.id
-    directory.mkdir(parents=True)
-    write_sequence(directory / "clothing.npz", clothing)
-    if with_body:
-        write_sequence(directory / "body.npz", body)
-    return result_id, directory
+    files = files_for(env.runtime.settings)
+    for name, seq in (("clothing.npz", clothing), ("body.npz", body))[:1 + with_body]:
+        with files.tmp_dir() as tmp:
+            write_sequence(tmp / name, seq)
+            files.put(keys[name], tmp / name)
+    return result_id, keys["clothing.npz"].rsplit("/", 1)[0]
 
 
 def _open(data: bytes, path: Path) -> Any:
@@ -84,7 +87,11 @@ def test_result_downloads_as_usdc(env: ServiceEnv, tmp_path: Path) -> None:
     clothing, body = _sequences()
     with env.client(key) as c:
         studio_id = c.get("/v1/me").json()["studio_id"]
-        result_id, directory = _place_result(env, studio_id, with_body=True)
+        result_id, prefix = _place_result(env, studio_id, with_body=True)
+
+        def stored() -> list[str]:
+            return [k.rsplit("/", 1)[1] for k in stored_keys(env.runtime.settings, prefix)]
+
 
         r = c.get(f"/v1/results/{result_id}")
         assert r.status_code == 200, r.text
@@ -113,14 +120,14 @@ def test_result_downloads_as_usdc(env: ServiceEnv, tmp_path: Path) -> None:
         # "usd" is the same file; converted once, kept next to the npz
         again = c.get(f"/v1/results/{result_id}/files/usd")
         assert again.status_code == 200 and again.content == r.content
-        assert sorted(p.name for p in directory.iterdir()) == [
+        assert stored() == [
             "body.npz", "clothing.npz", "clothing.usdc"]
 
         # a one-mesh format leaves the body out instead of failing
         pc2 = c.get(f"/v1/results/{result_id}/files/pc2")
         assert pc2.status_code == 200, pc2.text
         # the rest mesh the PC2 writer puts beside its temporary file is not left behind
-        assert sorted(p.name for p in directory.iterdir()) == [
+        assert stored() == [
             "body.npz", "clothing.npz", "clothing.pc2", "clothing.usdc"]
 
         bad = c.get(f"/v1/results/{result_id}/files/usdz")

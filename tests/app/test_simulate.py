@@ -16,7 +16,14 @@ from typing import Any
 
 import numpy as np
 import pytest
-from service_env import ServiceEnv, service_env, wait_job, wait_until
+from service_env import (
+    ServiceEnv,
+    service_env,
+    stored_file,
+    stored_keys,
+    wait_job,
+    wait_until,
+)
 from test_flow import raw_upload, tus_upload
 
 pytestmark = pytest.mark.slow
@@ -184,8 +191,8 @@ def test_a_bvh_clip_is_resampled_windowed_and_simulated(senv: ServiceEnv, clip: 
         assert seq["n_frames"] == 4 and seq["n_vertices"] == 256
         assert seq["metadata"]["motion"] == motion
         studio = c.get("/v1/me").json()["studio_id"]
-        stored = read_sequence_npz(
-            senv.runtime.settings.sequences_dir / studio / ds["id"] / f"{seq['id']}.npz")
+        stored = read_sequence_npz(stored_file(
+            senv.runtime.settings, f"sequences/{studio}/{ds['id']}/{seq['id']}.npz"))
         assert stored.clothing.fps == 30.0 and stored.clothing.n_frames == 4
         # the body is the clip retargeted, resampled from 120 to 30 fps, frames 3-6
         expected = resample_motion(read_bvh(clip, body=load_body_model(
@@ -248,8 +255,8 @@ def test_several_motions_a_walk_and_a_mirrored_bvh_window(senv: ServiceEnv, clip
         mirrored = seqs["skirt_m0_l0.45_w1.6_bvh1_mirror"]
         assert mirrored["metadata"]["motion"] == window
         studio = c.get("/v1/me").json()["studio_id"]
-        stored = read_sequence_npz(senv.runtime.settings.sequences_dir / studio / ds["id"]
-                                   / f"{mirrored['id']}.npz")
+        stored = read_sequence_npz(stored_file(
+            senv.runtime.settings, f"sequences/{studio}/{ds['id']}/{mirrored['id']}.npz"))
         anny = load_body_model(TINY["body_model"])
         clip_motion = resample_motion(read_bvh(clip, body=anny, units="cm"), 30.0)
         pose, translation = clip_motion.pose[3:7], clip_motion.translation[3:7]
@@ -319,5 +326,4 @@ def test_a_running_simulation_is_cancelled_within_its_sequence(senv: ServiceEnv)
         assert 0 < job["progress"] < 0.5, job  # stopped within its one sequence
         assert c.get(f"/v1/datasets/{ds}").json()["sequences"] == []
         studio = c.get("/v1/me").json()["studio_id"]
-        stored = senv.runtime.settings.sequences_dir / studio
-        assert not stored.exists() or not any(p.is_file() for p in stored.rglob("*"))
+        assert stored_keys(senv.runtime.settings, f"sequences/{studio}") == []

@@ -15,6 +15,9 @@ from service_env import TUS, ServiceEnv
 from models_store import files as files_module
 from models_store.files import LocalFiles
 
+#: The folder's own behaviour: on the folder even when the suite runs on S3 (conftest.env).
+FOLDER_ONLY = True
+
 
 def test_chunks_are_not_fsynced_the_finished_file_is(tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from service_env import ServiceEnv
+from service_env import ServiceEnv, on_s3, stored_file, stored_keys
 from tusclient import client as tus_client
 from tusclient.uploader import Uploader
 
@@ -42,8 +42,14 @@ def _patch(c: httpx.Client, uid: str, offset: int, data: bytes,
     return c.patch(f"/v1/uploads/{uid}", content=data, headers=headers)
 
 
-def _files(env: ServiceEnv, uid: str) -> list[Path]:
-    return [p for p in env.runtime.settings.uploads_dir.rglob("*") if uid in p.name]
+def _files(env: ServiceEnv, uid: str) -> list[str]:
+    """The keys the storage holds for upload ``uid`` (the folder's, or the bucket's)."""
+    return [k for k in stored_keys(env.runtime.settings, "uploads")
+            if uid in k.rsplit("/", 1)[1]]
+
+
+def _names(env: ServiceEnv, uid: str) -> list[str]:
+    return [k.rsplit("/", 1)[1] for k in _files(env, uid)]
 
 
 def test_options_announce_the_protocol(env: ServiceEnv) -> None:
@@ -87,14 +93,18 @@ def test_chunks_with_checksums_interruption_and_resume(env: ServiceEnv) -> None:
         assert not (env.runtime.settings.uploads_dir / "x").exists()
         info = c.get(f"/v1/uploads/{uid}").json()
         assert info["state"] == "uploading"
-        # The finished file does not exist until the last byte is in.
-        assert [p.name for p in _files(env, uid)] == [f"{uid}.part"]
+        # The finished file does not exist until the last byte is in (the folder holds a
+        # .part; S3 a multipart upload, which is no object, and the bytes short of a part).
+        if on_s3(env.runtime.settings):
+            assert [n.split("-")[0] for n in _names(env, uid)] == [f"{uid}.tail"]
+        else:
+            assert _names(env, uid) == [f"{uid}.part"]
         r = _patch(c, uid, 200_000, data[200_000:])
         assert r.status_code == 204 and r.headers["Upload-Offset"] == str(len(data))
         assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
     files = _files(env, uid)
-    assert [p.name for p in files] == [uid]
-    assert files[0].read_bytes() == data
+    assert _names(env, uid) == [uid]
+    assert stored_file(env.runtime.settings, files[0]).read_bytes() == data
 
 
 def test_size_limit_and_bad_headers(env: ServiceEnv) -> None:
@@ -168,7 +178,8 @@ def test_tuspy_uploads_in_chunks_and_resumes(env: ServiceEnv, tmp_path: Path) ->
     with env.client(key) as c:
         info = c.get(f"/v1/uploads/{uid}").json()
     assert info["state"] == "complete" and info["filename"] == "seq.zip"
-    assert [p.read_bytes() == data for p in _files(env, uid)] == [True]
+    assert [stored_file(env.runtime.settings, k).read_bytes() == data
+            for k in _files(env, uid)] == [True]
 
 
 @pytest.mark.parametrize("path", ["/v1/uploads/nope"])

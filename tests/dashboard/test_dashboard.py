@@ -274,8 +274,9 @@ def _place_result_without_body(denv: ServiceEnv, like: str) -> str:
     import shutil
 
     from app.db import unit_of_work
+    from app.files import files_for
     from app.models import SynthesisResultRecord, new_id
-    from app.services.synthesis import result_dir
+    from app.services.synthesis import CLOTHING_FILE, result_key
 
     with unit_of_work(denv.runtime.session_factory) as s:
         model = s.get(SynthesisResultRecord, like)
@@ -286,10 +287,12 @@ def _place_result_without_body(denv: ServiceEnv, like: str) -> str:
                                        n_vertices=model.n_vertices, warnings=[])
         s.add(result)
         s.flush()
-        source, directory, result_id = (result_dir(denv.runtime.settings, model),
-                                        result_dir(denv.runtime.settings, result), result.id)
-    directory.mkdir(parents=True)
-    shutil.copy(source / "clothing.npz", directory / "clothing.npz")
+        source, target, result_id = (result_key(model, CLOTHING_FILE),
+                                     result_key(result, CLOTHING_FILE), result.id)
+    files = files_for(denv.runtime.settings)  # the folder's or the bucket's
+    with files.tmp_dir() as tmp:
+        shutil.copy(files.local(source), tmp / CLOTHING_FILE)
+        files.put(target, tmp / CLOTHING_FILE)
     return result_id
 
 
