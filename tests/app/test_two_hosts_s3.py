@@ -84,6 +84,24 @@ def _synthesize(c: httpx.Client, seq: Any, frames: int, shape: float) -> dict[st
     return body
 
 
+def _preview(env: ServiceEnv, source: str, item: str) -> dict[str, Any]:
+    """The header of the dashboard's preview data of ``source``/``item`` (an admin session)."""
+    import re
+    import struct
+
+    with env.client() as d:
+        page = d.get("/dashboard/login")
+        token = re.search(r'name="csrf_token" value="([^"]+)"', page.text)
+        assert token is not None, page.text
+        r = d.post("/dashboard/login", data={"key": env.admin_key, "csrf_token": token[1]})
+        assert r.status_code == 303, r.text
+        r = d.get(f"/dashboard/mesh/{source}/{item}")
+        assert r.status_code == 200, r.text
+    (size,) = struct.unpack("<I", r.content[:4])
+    header: dict[str, Any] = json.loads(r.content[4:4 + size])
+    return header
+
+
 def test_two_hosts_share_only_the_database_broker_and_bucket(
         hosts: tuple[ServiceEnv, str, Path], s3_server: S3Server, tmp_path: Path) -> None:
     from clothlayer import formats
@@ -147,6 +165,15 @@ def test_two_hosts_share_only_the_database_broker_and_bucket(
         zipped = c.get(one["downloads"]["zip"])
         assert zipped.status_code == 200 and zipped.content[:2] == b"PK"
         studio = c.get("/v1/me").json()["studio_id"]
+
+    # the dashboard's previews, from the bucket: a stored sequence with the body meshes ingest
+    # posed beside its arrays, and a result with its preview body and its error against the
+    # stored sequence it took its motion from
+    seq_view = _preview(env, "sequences", seq_ids[1])
+    assert {"clothing_vertices", "body_vertices", "body_faces"} <= set(seq_view["arrays"])
+    result_view = _preview(env, "results", two["id"])
+    assert {"body_vertices", "error_mm"} <= set(result_view["arrays"]), result_view
+    assert result_view["ground_truth"] == f"sequence {ds.sequences[1].name}"
 
     keys = {o["Key"][len(prefix) + 1:] for page in s3_server.client().get_paginator(
         "list_objects_v2").paginate(Bucket=s3_server.bucket, Prefix=prefix + "/")
