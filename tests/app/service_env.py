@@ -61,6 +61,16 @@ FAST_JOB_SETTINGS: dict[str, Any] = {
 TUS = {"Tus-Resumable": "1.0.0"}
 
 
+def tus_patch(c: httpx.Client, uid: str, offset: int, data: Any,
+              checksum: bytes | None = None) -> httpx.Response:
+    """One tus PATCH of ``data`` at ``offset`` (with its sha256 ``Upload-Checksum`` if given)."""
+    headers = {**TUS, "Upload-Offset": str(offset),
+               "Content-Type": "application/offset+octet-stream"}
+    if checksum is not None:
+        headers["Upload-Checksum"] = "sha256 " + base64.b64encode(checksum).decode()
+    return c.patch(f"/v1/uploads/{uid}", content=data, headers=headers)
+
+
 def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
     """Create a tus upload named ``name`` with ``c`` and send ``data`` in one PATCH; its id."""
     meta = f"filename {base64.b64encode(name.encode()).decode()}"

@@ -4,7 +4,6 @@ on a new API process; termination and expiry abort the multipart upload."""
 
 from __future__ import annotations
 
-import base64
 import hashlib
 import os
 import threading
@@ -15,7 +14,7 @@ from typing import Any
 
 import httpx
 import pytest
-from service_env import ApiProcess, ServiceEnv, s3_settings, service_env
+from service_env import ApiProcess, ServiceEnv, s3_settings, service_env, tus_patch
 
 from app.db import unit_of_work, utcnow
 from app.models import Upload
@@ -43,15 +42,6 @@ def _create(c: httpx.Client, length: int) -> str:
                                        "Upload-Metadata": "filename ZGF0YS5iaW4="})
     assert r.status_code == 201, r.text
     return r.headers["Location"].rsplit("/", 1)[1]
-
-
-def _patch(c: httpx.Client, uid: str, offset: int, data: Any,
-           checksum: bytes | None = None) -> httpx.Response:
-    headers = {**TUS, "Upload-Offset": str(offset),
-               "Content-Type": "application/offset+octet-stream"}
-    if checksum is not None:
-        headers["Upload-Checksum"] = "sha256 " + base64.b64encode(checksum).decode()
-    return c.patch(f"/v1/uploads/{uid}", content=data, headers=headers)
 
 
 def _offset(c: httpx.Client, uid: str) -> int:
@@ -89,13 +79,13 @@ def test_upload_resumes_on_a_new_api_after_the_api_is_killed_mid_chunk(
             studio = c.get("/v1/me").json()["studio_id"]
             obj = f"{prefix}/uploads/{studio}/{uid}"
             # 3 MiB: shorter than a part, staged as the tail; no part yet
-            r = _patch(c, uid, 0, data[:3 * MIB], hashlib.sha256(data[:3 * MIB]).digest())
+            r = tus_patch(c, uid, 0, data[:3 * MIB], hashlib.sha256(data[:3 * MIB]).digest())
             assert r.status_code == 204 and r.headers["Upload-Offset"] == str(3 * MIB)
             assert _parts(s3_server, obj) == []
             tails = {k: v for k, v in _objects(s3_server, prefix).items() if ".tail-" in k}
             assert list(tails.values()) == [3 * MIB]
             # 6 MiB more: the tail and 5 MiB of it make part 1, 1 MiB is the new tail
-            r = _patch(c, uid, 3 * MIB, data[3 * MIB:9 * MIB])
+            r = tus_patch(c, uid, 3 * MIB, data[3 * MIB:9 * MIB])
             assert r.status_code == 204 and r.headers["Upload-Offset"] == str(9 * MIB)
             assert _parts(s3_server, obj) == [PART_SIZE]
             tails = {k: v for k, v in _objects(s3_server, prefix).items() if ".tail-" in k}
@@ -114,7 +104,7 @@ def test_upload_resumes_on_a_new_api_after_the_api_is_killed_mid_chunk(
 
             def send() -> None:
                 try:
-                    _patch(c, uid, 9 * MIB, body())
+                    tus_patch(c, uid, 9 * MIB, body())
                 except httpx.HTTPError as exc:
                     errors.append(exc)
 
@@ -136,10 +126,10 @@ def test_upload_resumes_on_a_new_api_after_the_api_is_killed_mid_chunk(
             rest = data[9 * MIB:]
             # a corrupted chunk (crossing a part boundary) is refused and changes nothing
             bad = bytes([rest[0] ^ 0xFF]) + rest[1:]
-            r = _patch(c, uid, 9 * MIB, bad, hashlib.sha256(rest).digest())
+            r = tus_patch(c, uid, 9 * MIB, bad, hashlib.sha256(rest).digest())
             assert r.status_code == 460, r.text
             assert _offset(c, uid) == 9 * MIB
-            r = _patch(c, uid, 9 * MIB, rest, hashlib.sha256(rest).digest())
+            r = tus_patch(c, uid, 9 * MIB, rest, hashlib.sha256(rest).digest())
             assert r.status_code == 204, r.text
             assert r.headers["Upload-Offset"] == str(len(data))
             assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
@@ -162,7 +152,7 @@ def test_terminated_and_expired_uploads_abort_their_multipart_upload(
         ids = []
         for _ in range(2):
             uid = _create(c, 20 * MIB)
-            r = _patch(c, uid, 0, os.urandom(PART_SIZE + MIB))  # a part and a tail
+            r = tus_patch(c, uid, 0, os.urandom(PART_SIZE + MIB))  # a part and a tail
             assert r.status_code == 204, r.text
             obj = f"{prefix}/uploads/{studio}/{uid}"
             assert _parts(s3_server, obj) == [PART_SIZE]
@@ -198,7 +188,7 @@ def test_small_chunks_and_an_empty_upload(s3up: tuple[ServiceEnv, str],
         studio = c.get("/v1/me").json()["studio_id"]
         uid = _create(c, len(data))
         for off in range(0, len(data), step):
-            r = _patch(c, uid, off, data[off:off + step])
+            r = tus_patch(c, uid, off, data[off:off + step])
             assert r.status_code == 204, r.text
         assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
         empty = _create(c, 0)
@@ -230,7 +220,7 @@ def test_a_reader_completes_an_upload_whose_api_died_before_completing_it(
         studio = c.get("/v1/me").json()["studio_id"]
         with monkeypatch.context() as m:
             m.setattr(S3Files, "finish", dies)
-            r = _patch(c, uid, 0, data)
+            r = tus_patch(c, uid, 0, data)
         assert r.status_code == 204, r.text
         assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
     obj = f"{prefix}/uploads/{studio}/{uid}"

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from service_env import ServiceEnv, on_s3, stored_file, stored_keys
+from service_env import ServiceEnv, on_s3, stored_file, stored_keys, tus_patch
 from tusclient import client as tus_client
 from tusclient.uploader import Uploader
 
@@ -31,15 +31,6 @@ def _create(c: httpx.Client, length: int, filename: str = "data.bin") -> str:
     assert r.headers["Tus-Resumable"] == "1.0.0"
     assert "Upload-Expires" in r.headers
     return r.headers["Location"].rsplit("/", 1)[1]
-
-
-def _patch(c: httpx.Client, uid: str, offset: int, data: bytes,
-           checksum: bytes | None = None) -> httpx.Response:
-    headers = {**TUS, "Upload-Offset": str(offset),
-               "Content-Type": "application/offset+octet-stream"}
-    if checksum is not None:
-        headers["Upload-Checksum"] = "sha256 " + base64.b64encode(checksum).decode()
-    return c.patch(f"/v1/uploads/{uid}", content=data, headers=headers)
 
 
 def _files(env: ServiceEnv, uid: str) -> list[str]:
@@ -73,22 +64,22 @@ def test_chunks_with_checksums_interruption_and_resume(env: ServiceEnv) -> None:
         assert head.headers["Upload-Length"] == str(len(data))
         assert head.headers["Cache-Control"] == "no-store"
         first = data[:100_000]
-        r = _patch(c, uid, 0, first, hashlib.sha256(first).digest())
+        r = tus_patch(c, uid, 0, first, hashlib.sha256(first).digest())
         assert r.status_code == 204, r.text
         assert r.headers["Upload-Offset"] == "100000"
         # A wrong offset is refused with the right one.
-        r = _patch(c, uid, 0, data[:10])
+        r = tus_patch(c, uid, 0, data[:10])
         assert r.status_code == 409 and r.headers["Upload-Offset"] == "100000"
         assert r.json()["error"] == "conflict"
         # A corrupted chunk is refused with 460 and discarded; what came before is kept.
         second = data[100_000:200_000]
         corrupted = bytes([second[0] ^ 0xFF]) + second[1:]  # never equal to second
-        r = _patch(c, uid, 100_000, corrupted, hashlib.sha256(second).digest())
+        r = tus_patch(c, uid, 100_000, corrupted, hashlib.sha256(second).digest())
         assert r.status_code == 460, r.text
         assert r.json()["error"] == "checksum_mismatch"
         assert c.head(f"/v1/uploads/{uid}", headers=TUS).headers["Upload-Offset"] == "100000"
         # Resume from HEAD's offset.
-        r = _patch(c, uid, 100_000, second, hashlib.sha256(second).digest())
+        r = tus_patch(c, uid, 100_000, second, hashlib.sha256(second).digest())
         assert r.headers["Upload-Offset"] == "200000"
         assert not (env.runtime.settings.uploads_dir / "x").exists()
         info = c.get(f"/v1/uploads/{uid}").json()
@@ -99,7 +90,7 @@ def test_chunks_with_checksums_interruption_and_resume(env: ServiceEnv) -> None:
             assert [n.split("-")[0] for n in _names(env, uid)] == [f"{uid}.tail"]
         else:
             assert _names(env, uid) == [f"{uid}.part"]
-        r = _patch(c, uid, 200_000, data[200_000:])
+        r = tus_patch(c, uid, 200_000, data[200_000:])
         assert r.status_code == 204 and r.headers["Upload-Offset"] == str(len(data))
         assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
     files = _files(env, uid)
@@ -119,13 +110,13 @@ def test_size_limit_and_bad_headers(env: ServiceEnv) -> None:
         assert r.status_code == 400
         uid = _create(c, 10)
         # A chunk running past Upload-Length is refused and nothing of it is kept.
-        r = _patch(c, uid, 0, b"0123456789ABC")
+        r = tus_patch(c, uid, 0, b"0123456789ABC")
         assert r.status_code == 413
         assert c.head(f"/v1/uploads/{uid}", headers=TUS).headers["Upload-Offset"] == "0"
         r = c.patch(f"/v1/uploads/{uid}", content=b"x",
                     headers={**TUS, "Upload-Offset": "0", "Content-Type": "text/plain"})
         assert r.status_code == 415
-        r = _patch(c, uid, 0, b"abc")
+        r = tus_patch(c, uid, 0, b"abc")
         r = c.patch(f"/v1/uploads/{uid}", content=b"x", headers={
             **TUS, "Upload-Offset": "3", "Content-Type": "application/offset+octet-stream",
             "Upload-Checksum": "md5 AAAA"})
@@ -140,7 +131,7 @@ def test_termination_and_expiry(env: ServiceEnv) -> None:
     key = env.new_studio(f"tus-term-{env.backend}")
     with env.client(key) as c:
         uid = _create(c, 100)
-        assert _patch(c, uid, 0, b"a" * 50).status_code == 204
+        assert tus_patch(c, uid, 0, b"a" * 50).status_code == 204
         r = c.delete(f"/v1/uploads/{uid}", headers=TUS)
         assert r.status_code == 204
         assert c.head(f"/v1/uploads/{uid}", headers=TUS).status_code == 404
