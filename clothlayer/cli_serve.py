@@ -41,9 +41,11 @@ def _prepare(data_dir: Path | None) -> Any:
         os.environ["CLOTHLAYER_DATA_DIR"] = str(data_dir.resolve())
     from app.migrate import upgrade
     from app.runtime import get_runtime
+    from workers.celery_app import prepare_broker
 
     runtime = get_runtime()
     upgrade(runtime.settings.resolved_database_url)
+    prepare_broker(runtime.settings)  # before the API and the workers race to create it
     return runtime
 
 

@@ -48,4 +48,21 @@ def make_celery(settings: Settings) -> Celery:
     return app
 
 
+def prepare_broker(settings: Settings) -> None:
+    """Create the embedded broker's tables and :data:`QUEUES` once, before the API and the
+    workers first open it (``sqla+`` brokers only; Redis needs nothing).
+
+    kombu's SQLAlchemy transport creates its tables and a queue's row on first use, in every
+    process; the API publishing and a worker consuming at the same moment both inserted the
+    row, and the worker died at startup (``IntegrityError: UNIQUE constraint failed:
+    kombu_queue.name``, seen in the S3 store's test on the SQLite broker). Once the rows
+    exist, every process finds them.
+    """
+    if not settings.resolved_broker_url.startswith("sqla+"):
+        return
+    with make_celery(settings).connection_for_write() as conn, conn.channel() as channel:
+        for queue in QUEUES:
+            channel.queue_declare(queue=queue)
+
+
 celery_app = make_celery(get_settings())

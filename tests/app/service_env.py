@@ -28,6 +28,7 @@ from app.migrate import upgrade
 from app.runtime import Runtime
 from app.services import auth
 from app.settings import Settings
+from workers.celery_app import prepare_broker
 
 ROOT = Path(__file__).resolve().parents[2]
 POSTGRES_URL = os.environ.get(
@@ -406,6 +407,7 @@ def service_env(
         runtime = Runtime(settings)
         runtime.ensure_dirs()
         upgrade(settings.resolved_database_url)
+        prepare_broker(settings)
         env = ServiceEnv(backend=backend, values=values, runtime=runtime, tmp=tmp)
         stack.callback(env.close)
         with unit_of_work(runtime.session_factory) as session:
