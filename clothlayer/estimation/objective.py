@@ -33,7 +33,9 @@ FITTED_BONES = (
 #: retargeted onto Anny, with 0.05 rad to spare, left and right mirrored (tested). The walks
 #: alone had set them tighter: the dance (005_02) arches the spine back to -0.74 rad at
 #: spine03 on 90 % of its frames and rolls both upper arms past 1.8 rad, and a fit held
-#: inside the walks' bounds cannot follow it.
+#: inside the walks' bounds cannot follow it. The retarget's arm correction
+#: (:func:`clothlayer.bvh.clear_arms`) turns the dance's upper arms out of the trunk, to 2.08
+#: rad about Y.
 JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
     "spine05": ((-0.5, -0.3, -0.4), (0.75, 0.3, 0.4)),
     "spine03": ((-0.8, -0.35, -0.4), (0.4, 0.35, 0.4)),
@@ -49,8 +51,8 @@ JOINT_LIMITS: dict[str, tuple[tuple[float, float, float], tuple[float, float, fl
     "foot.R": ((-1.15, -0.6, -1.1), (0.95, 0.6, 1.15)),
     "clavicle.L": ((-0.4, -0.8, -0.4), (0.4, 0.4, 0.4)),
     "clavicle.R": ((-0.4, -0.4, -0.4), (0.4, 0.8, 0.4)),
-    "upperarm01.L": ((-2.0, -1.5, -2.25), (2.0, 1.9, 1.8)),
-    "upperarm01.R": ((-2.0, -1.9, -1.8), (2.0, 1.5, 2.25)),
+    "upperarm01.L": ((-2.0, -1.5, -2.25), (2.0, 2.15, 1.8)),
+    "upperarm01.R": ((-2.0, -2.15, -1.8), (2.0, 1.5, 2.25)),
     "lowerarm01.L": ((-2.5, -1.5, -1.5), (0.6, 0.6, 1.5)),
     "lowerarm01.R": ((-2.5, -0.6, -1.5), (0.6, 1.5, 1.5)),
     "wrist.L": ((-1.4, -1.5, -1.9), (1.45, 1.4, 1.5)),
