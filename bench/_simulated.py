@@ -31,12 +31,14 @@ from clothlayer.body.anny_model import AnnyBody
 from clothlayer.body.skinning import skin
 from clothlayer.formats import read_bundle, write_bundle
 from clothlayer.garments import GarmentBinding
+from clothlayer.model import ClothingModel
 from clothlayer.offsets import OffsetLayer
 from clothlayer.sequence import Dataset
 from clothlayer.simulation import (
     CONTACT_GAP_M,
     DEFAULT_CONTACT_STIFFNESS,
     GRAVITY,
+    PinMode,
     SimulationCase,
     simulate_dataset,
 )
@@ -97,9 +99,17 @@ def simulation_settings(
     body: AnnyBody, cases: Sequence[SimulationCase], *, shape: Mapping[str, float],
     pose: FloatArray, translation: FloatArray, fps: float, sim: Mapping[str, int],
     parameters: Sequence[str], describe: Mapping[str, Any],
+    pin: str = "waistband", garment_body: AnnyBody | None = None,
 ) -> dict[str, Any]:
-    """Every setting that changes a simulated dataset, as JSON-ready data."""
-    return {
+    """Every setting that changes a simulated dataset, as JSON-ready data (the pinning and
+    the garment's own topology only when they are not the default, so the keys of earlier
+    entries stay valid)."""
+    extra: dict[str, Any] = {}
+    if pin != "waistband":
+        extra["pin"] = pin
+    if garment_body is not None:
+        extra["garment_body"] = garment_body.name
+    return {**extra,
         "cache_version": CACHE_VERSION, "code": source_digest(*SIMULATION_SOURCES),
         "newton": _version("newton"), "warp": _version("warp-lang"),
         "body": body.name,
@@ -123,13 +133,15 @@ def simulate_cached(
     shape: Mapping[str, float] | None = None, pose: FloatArray, translation: FloatArray,
     fps: float, sim: Mapping[str, int], parameters: Sequence[str],
     describe: Mapping[str, Any] | None = None, log: Callable[[str], None] = print,
+    pin: PinMode = "waistband", garment_body: AnnyBody | None = None,
 ) -> Simulated:
-    """Simulate ``cases`` (as :func:`clothlayer.simulation.simulate_dataset`) or reuse the
-    cached result of the same settings."""
+    """Simulate ``cases`` (as :func:`clothlayer.simulation.simulate_dataset`, ``pin`` and
+    ``garment_body`` as there: a MakeHuman garment is pinned at its ``"tops"`` and bound to
+    ``anny-full``) or reuse the cached result of the same settings."""
     shape = dict(shape or {})
     settings = simulation_settings(body, cases, shape=shape, pose=pose, translation=translation,
                                    fps=fps, sim=sim, parameters=parameters,
-                                   describe=describe or {})
+                                   describe=describe or {}, pin=pin, garment_body=garment_body)
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
     folder = cache_root() / key
     if (folder / "reports.json").exists():
@@ -142,7 +154,7 @@ def simulate_cached(
         body, list(cases), shape=shape, pose=pose, translation=translation, fps=fps,
         parameters=tuple(parameters), name=label,
         substeps=sim["substeps"], iterations=sim["iterations"],
-        preroll_frames=sim["preroll_frames"],
+        preroll_frames=sim["preroll_frames"], pin=pin, garment_body=garment_body,
         progress=lambda name, f: log(f"{label}: simulating {name} ({100 * f:.0f} %)"))
     log(f"{label}: simulated {len(cases)} sequences in {time.perf_counter() - started:.0f} s")
     folder.parent.mkdir(parents=True, exist_ok=True)
@@ -202,6 +214,15 @@ def carried(layer: OffsetLayer, src_vertices: FloatArray, src_transforms: FloatA
     w_c = layer.cloth_weights
     offsets = layer.extract(src_vertices, src_transforms, src_rest, cloth_weights=w_c)
     return layer.repose(offsets, dst_transforms, dst_rest, cloth_weights=w_c)
+
+
+def quasi_static(model: ClothingModel, transforms: FloatArray, rest: FloatArray) -> FloatArray:
+    """The model's mean offsets on every frame, reposed with ``transforms`` (T, J, 4, 4) on
+    the body ``rest``: the garment the body carries without any dynamics, (T, n, 3)."""
+    layer = model.offset_layer()
+    mean_offsets = model.pca.inverse_transform(np.zeros((1, model.pca.n_components_)))
+    return layer.repose(np.repeat(mean_offsets.reshape(1, -1, 3), len(transforms), axis=0),
+                        transforms, rest, cloth_weights=layer.cloth_weights)
 
 
 def skinned(body: AnnyBody, garment: GarmentBinding, shape: Mapping[str, float],

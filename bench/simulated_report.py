@@ -43,6 +43,7 @@ from _simulated import (
     cache_root,
     carried,
     descriptors,
+    quasi_static,
     simulate_cached,
     skinned,
 )
@@ -58,11 +59,12 @@ from clothlayer.sequence import Dataset
 from clothlayer.sequence import Sequence as ClothSequence
 from clothlayer.simulation import (
     MATERIAL_PRESETS,
+    PinMode,
     SimulationCase,
     sized_skirt,
     skirt_fit,
 )
-from clothlayer.synthesis import synthesize
+from clothlayer.synthesis import SynthesisResult, synthesize
 from clothlayer.training import TrainingConfig, train_model
 from clothlayer.typed import FloatArray
 
@@ -105,6 +107,17 @@ def gait(speed: float) -> WalkParameters:
                           arm_amplitude=0.15 + 0.2 * speed)
 
 
+@dataclass(frozen=True)
+class Drive:
+    """The motion a section simulates under: pose ``(T, J, 3)``, translation ``(T, 3)``, its
+    description (part of the simulation cache's key) and its name in the report's text."""
+
+    pose: FloatArray
+    translation: FloatArray
+    describe: dict[str, Any]
+    text: str
+
+
 @dataclass
 class Setup:
     """What every section shares: body, motion, solver and training settings, outputs."""
@@ -118,9 +131,20 @@ class Setup:
     render_dir: Path
     simulated: list[Simulated] = field(default_factory=list)
     timings: list[tuple[str, float, float]] = field(default_factory=list)
+    #: Every synthesis of the run, by label (with its quality report).
+    results: list[tuple[str, SynthesisResult]] = field(default_factory=list)
+    #: A section's measured rows for a caller that states targets on them: ``"shape"``
+    #: (label, mm) with the model first, ``"material"`` (held out, model mm, nearest mm,
+    #: E_train mm).
+    findings: dict[str, list[tuple[Any, ...]]] = field(default_factory=dict)
 
     def motion(self, params: WalkParameters) -> tuple[FloatArray, FloatArray]:
         return walk(self.body.joint_names, self.frames, FPS, params)
+
+    def walk_drive(self, params: WalkParameters, text: str) -> Drive:
+        """A procedural walk as a section's :class:`Drive`."""
+        pose, translation = self.motion(params)
+        return Drive(pose, translation, {"walk": params.to_dict()}, text)
 
     def skirt(self, length: float, width: float, rest: FloatArray | None = None
               ) -> GarmentBinding:
@@ -130,12 +154,22 @@ class Setup:
     def simulate(self, label: str, cases: Sequence[SimulationCase], *,
                  shape: Mapping[str, float] | None = None, pose: FloatArray,
                  translation: FloatArray, parameters: Sequence[str],
-                 describe: Mapping[str, Any]) -> Simulated:
+                 describe: Mapping[str, Any], pin: PinMode = "waistband",
+                 garment_body: AnnyBody | None = None) -> Simulated:
         out = simulate_cached(label, self.body, cases, shape=shape, pose=pose,
                               translation=translation, fps=FPS, sim=self.sim,
-                              parameters=parameters, describe=describe, log=log)
+                              parameters=parameters, describe=describe, log=log, pin=pin,
+                              garment_body=garment_body)
         self.simulated.append(out)
         return out
+
+    def write(self, lines: Sequence[str], seconds: float) -> None:
+        """Write the report's markdown lines to :attr:`out_md`."""
+        self.out_md.parent.mkdir(parents=True, exist_ok=True)
+        self.out_md.write_text("\n".join(lines) + "\n")
+        reused = sum(p.reused for p in self.simulated)
+        log(f"wrote {self.out_md} in {seconds:.0f} s ({reused} of {len(self.simulated)} "
+            "datasets reused)")
 
     def config(self, **extra: Any) -> TrainingConfig:
         return TrainingConfig(n_components=40, test_fraction=0.0,
@@ -160,6 +194,7 @@ class Setup:
         for w in out.warnings:
             log(f"{label}: range warning: {w}")
         self.timings.append((label, ms, float(len(out.warnings))))
+        self.results.append((label, out))
         return np.asarray(out.clothing.vertices)
 
     def posed_body(self, shape: Mapping[str, float], pose: FloatArray,
@@ -168,10 +203,10 @@ class Setup:
         return skin(self.body.skinning_weights, transforms, self.body.rest_vertices(shape))
 
     def render(self, name: str, title: str, truth: FloatArray, faces: Any, body: FloatArray,
-               candidates: Sequence[tuple[str, FloatArray]]) -> str:
+               candidates: Sequence[tuple[str, FloatArray]], frame: int | None = None) -> str:
         """Front and side views of the truth and of each candidate coloured by its error, at
-        the middle frame; returns the markdown image line."""
-        k = len(truth) // 2
+        ``frame`` (default the middle one); returns the markdown image line."""
+        k = len(truth) // 2 if frame is None else frame
         lo, hi = truth[k].min(0), truth[k].max(0)
         centre = (lo + hi) / 2
         half = 0.5 * float((hi - lo).max()) + 0.12
@@ -246,12 +281,14 @@ def sim_quality_lines(simulated: Sequence[Simulated]) -> list[str]:
 # ---------------------------------------------------------------------------- §5.1 body shape
 
 
-def section_shape(s: Setup) -> list[str]:
-    """Train on three body shapes, synthesize on a new one."""
-    pose, translation = s.motion(gait(1.0))
+def section_shape(s: Setup, drive: Drive | None = None) -> list[str]:
+    """Train on three body shapes, synthesize on a new one (under ``drive``, default a 1 m/s
+    walk)."""
+    drive = drive or s.walk_drive(gait(1.0), "1 m/s walk")
+    pose, translation = drive.pose, drive.translation
     length, width = BASE_SIZE
     skirt = s.skirt(length, width)
-    describe = {"motion": {"walk": gait(1.0).to_dict()},
+    describe = {"motion": drive.describe,
                 "garments": {"skirt": {"length": length, "width": width, "rings": RINGS,
                                        "around": AROUND, "built_on": "neutral shape"}}}
     case = SimulationCase("skirt", skirt, MATERIAL_PRESETS["cotton"])
@@ -300,6 +337,7 @@ def section_shape(s: Setup) -> list[str]:
          f"(best of 3: {best_carried})", carried_err[best_carried]),
         ("the garment skinned to the new body (no simulation, no model)", skin_err),
     ]
+    s.findings["shape"] = rows
     image = s.render("shape", "New body shape", truth, parts[-1].clothing.faces,
                      s.posed_body(NEW_SHAPE, pose, translation),
                      [("model", pred), (f"nearest ({near_name})", near.clothing.vertices)])
@@ -308,7 +346,7 @@ def section_shape(s: Setup) -> list[str]:
         "## Body shape (§5.1): train on 3 shapes, synthesize on a new one",
         "",
         "Simulated: the cotton skirt (length 0.45, width 1.6, built on the neutral body and "
-        "placed on each shape by its binding) under the same 1 m/s walk on three training "
+        f"placed on each shape by its binding) under the same {drive.text} on three training "
         "shapes and on a new shape: "
         + "; ".join(f"{n} {_shape_text(v)}" for n, v in TRAIN_SHAPES.items())
         + f"; new {_shape_text(NEW_SHAPE)} (other phenotypes neutral 0.5).",
@@ -387,7 +425,6 @@ def section_dynamics(s: Setup) -> list[str]:
     body = s.body
     rest = body.rest_vertices({})
     layer = model.offset_layer()
-    mean_offsets = model.pca.inverse_transform(np.zeros((1, model.pca.n_components_)))
     labels = ["clothlayer model: trained on the 4 walks",
               "nearest training simulation, frame-aligned, as it is",
               "a training simulation's offsets carried onto the held-out motion, frame-aligned "
@@ -410,8 +447,7 @@ def section_dynamics(s: Setup) -> list[str]:
             carried_err[q.name] = mean_vertex_error_mm(
                 carried(layer, q.clothing.vertices, src_t, rest, dst_t, rest), truth)
         best = min(carried_err, key=carried_err.__getitem__)
-        static = layer.repose(np.repeat(mean_offsets.reshape(1, -1, 3), len(pose), axis=0),
-                              dst_t, rest, cloth_weights=layer.cloth_weights)
+        static = quasi_static(model, dst_t, rest)
         errs = [mean_vertex_error_mm(pred, truth), near_err, carried_err[best],
                 mean_vertex_error_mm(static, truth),
                 mean_vertex_error_mm(skinned(body, skirt, {}, dst_t), truth)]
@@ -498,31 +534,62 @@ def held_out(s: Setup, sim_dataset: Dataset, held: str, config: TrainingConfig,
             float(model.manifest["metrics"]["E_train_mm"]), pred, near_name)
 
 
-def section_material(s: Setup) -> list[str]:
-    pose, translation = s.motion(WalkParameters(speed=0.7))
+def section_material(s: Setup, drive: Drive | None = None, held: Sequence[str] = (),
+                     sample: bool = True) -> list[str]:
+    """Train on 7 material presets, predict the 8th: each of ``held`` (default every preset)
+    in turn, under ``drive`` (default a 0.7 m/s walk); ``sample``: also synthesize new
+    materials sampled in the reduced space."""
+    drive = drive or s.walk_drive(WalkParameters(speed=0.7), "0.7 m/s walk")
+    held = tuple(held) or tuple(MATERIAL_PRESETS)
+    pose, translation = drive.pose, drive.translation
     length, width = BASE_SIZE
     skirt = s.skirt(length, width)
     cases = [SimulationCase(name, skirt, m) for name, m in MATERIAL_PRESETS.items()]
     mats = s.simulate("material", cases, pose=pose, translation=translation,
                       parameters=("material",),
-                      describe={"motion": {"walk": WalkParameters(speed=0.7).to_dict()},
+                      describe={"motion": drive.describe,
                                 "garments": {c.name: {"length": length, "width": width,
                                                       "rings": RINGS, "around": AROUND}
                                              for c in cases}})
     config = s.config(reduce_parameters={"material": 4}, **NOISE)
     rows = []
     image = ""
-    for name in MATERIAL_PRESETS:
+    for name in held:
         err, near_err, e_train, pred, near_name = held_out(s, mats.dataset, name, config, pose,
                                                            translation)
         rows.append((name, err, near_err, e_train))
-        if name == "cotton":
+        if name == held[held.index("cotton") if "cotton" in held else 0]:
             truth = next(q for q in mats.dataset.sequences if q.name == name).clothing
             near = next(q for q in mats.dataset.sequences if q.name == near_name).clothing
-            image = s.render("material_cotton", "Held-out material: cotton", truth.vertices,
+            image = s.render(f"material_{name}", f"Held-out material: {name}", truth.vertices,
                              truth.faces, s.posed_body({}, pose, translation),
                              [("model", pred), (f"nearest ({near_name})", near.vertices)])
 
+    s.findings["material"] = rows
+    wins = sum(err < near for _, err, near, _ in rows)
+    lines = [
+        "## Material (§5.2): train on 7 presets, predict the 8th",
+        "",
+        f"Simulated: the skirt (length 0.45, width 1.6) on the neutral body, {drive.text}, in "
+        "the 8 material presets. Material vector: log10 of the 8 solver parameters, reduced "
+        f"to 4 by PCA; Gaussian noise {NOISE['parameter_noise']} (in units of the spread) on "
+        f"the material inputs, {NOISE['noise_copies']} noisy copies. Errors are mean vertex "
+        "errors over all frames against the held-out simulation.",
+        "",
+        "| held out | predicted (mm) | nearest training sequence (mm) | E_train (mm) |",
+        "|---|---|---|---|",
+        *[f"| {n} | {e:.2f} | {ne:.2f} | {et:.2f} |" for n, e, ne, et in rows],
+        "",
+        f"The prediction beats the nearest training sequence for {wins} of {len(rows)} "
+        "held-out presets."
+        + (" The end members (the lightest and the stiffest) are extrapolations."
+           if len(held) == len(MATERIAL_PRESETS) else ""),
+        "",
+        image,
+        "",
+    ]
+    if not sample:
+        return lines
     # sample new materials in the reduced space and synthesize them (§5.2, Fig. 8)
     model = s.train("material (all 8)", mats.dataset, config)
     mean, comps = model.parameter_reduction["material"]
@@ -538,26 +605,8 @@ def section_material(s: Setup) -> list[str]:
         closest = min(mean_vertex_error_mm(q.clothing.vertices, out.clothing.vertices)
                       for q in mats.dataset.sequences)
         sampled.append((np.round(c, 2).tolist(), closest, len(out.warnings)))
-    wins = sum(err < near for _, err, near, _ in rows)
     return [
-        "## Material (§5.2): train on 7 presets, predict the 8th",
-        "",
-        "Simulated: the skirt (length 0.45, width 1.6) on the neutral body, 0.7 m/s walk, in "
-        "the 8 material presets. Material vector: log10 of the 8 solver parameters, reduced "
-        f"to 4 by PCA; Gaussian noise {NOISE['parameter_noise']} (in units of the spread) on "
-        f"the material inputs, {NOISE['noise_copies']} noisy copies. Errors are mean vertex "
-        "errors over all frames against the held-out simulation.",
-        "",
-        "| held out | predicted (mm) | nearest training sequence (mm) | E_train (mm) |",
-        "|---|---|---|---|",
-        *[f"| {n} | {e:.2f} | {ne:.2f} | {et:.2f} |" for n, e, ne, et in rows],
-        "",
-        f"The prediction beats the nearest training sequence for {wins} of {len(rows)} "
-        "held-out presets. The end members (the lightest and the stiffest) are "
-        "extrapolations.",
-        "",
-        image,
-        "",
+        *lines,
         "New materials sampled uniformly in the box of the 4-D reduced space and synthesized "
         "(distance to the closest simulated sequence, and the number of range warnings):",
         "",
@@ -843,14 +892,9 @@ def main(argv: list[str] | None = None) -> int:
         f"motion features, MLP, PCA and reposing); {n_warned} of them raised range warnings.",
         "",
         *sections,
-        "## Simulation quality",
-        "",
-        *sim_quality_lines(setup.simulated),
-        "",
     ]
-    out_md.parent.mkdir(parents=True, exist_ok=True)
-    out_md.write_text("\n".join(lines) + "\n")
-    log(f"wrote {out_md} in {total:.0f} s ({n_reused} of {n_sets} datasets reused)")
+    setup.write(lines + ["## Simulation quality", "", *sim_quality_lines(setup.simulated), ""],
+                total)
     return 0
 
 

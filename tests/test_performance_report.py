@@ -3,18 +3,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
 
-PATH = Path(__file__).resolve().parents[1] / "bench" / "performance_report.py"
-spec = importlib.util.spec_from_file_location("performance_report", PATH)
-assert spec is not None and spec.loader is not None
-report = importlib.util.module_from_spec(spec)
-sys.modules[spec.name] = report  # its dataclasses look their module up
-spec.loader.exec_module(report)
+from tests.imports import bench_module
+
+report = bench_module("performance_report")
 
 
 def test_markdown_table_escapes_cells() -> None:
