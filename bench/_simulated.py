@@ -8,7 +8,9 @@ solver constants of ``clothlayer.simulation``, the newton and warp versions, a d
 simulation and garment code (:data:`SIMULATION_SOURCES`: a change there re-simulates) and
 :data:`CACHE_VERSION` (bump it for any other reason to re-simulate). An entry is
 written into a temporary folder and renamed into place, so a folder under its key is always
-complete.
+complete. A simulation that exploded is stored as such (``exploded.json``, no bundle), and
+:func:`simulate_cached` raises the same :class:`~clothlayer.simulation.SimulationExploded`
+again on reuse.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from clothlayer.simulation import (
     GRAVITY,
     PinMode,
     SimulationCase,
+    SimulationExploded,
     simulate_dataset,
 )
 from clothlayer.typed import FloatArray
@@ -144,31 +147,49 @@ def simulate_cached(
                                    describe=describe or {}, pin=pin, garment_body=garment_body)
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
     folder = cache_root() / key
+    if (folder / "exploded.json").exists():  # the same settings exploded before
+        raise SimulationExploded(**json.loads((folder / "exploded.json").read_text()))
     if (folder / "reports.json").exists():
         dataset = read_bundle(folder / "bundle")
         reports = json.loads((folder / "reports.json").read_text())
         log(f"{label}: reused {len(dataset.sequences)} sequences from {folder}")
         return Simulated(label, dataset, reports, True, key)
     started = time.perf_counter()
-    result = simulate_dataset(
-        body, list(cases), shape=shape, pose=pose, translation=translation, fps=fps,
-        parameters=tuple(parameters), name=label,
-        substeps=sim["substeps"], iterations=sim["iterations"],
-        preroll_frames=sim["preroll_frames"], pin=pin, garment_body=garment_body,
-        progress=lambda name, f: log(f"{label}: simulating {name} ({100 * f:.0f} %)"))
+    try:
+        result = simulate_dataset(
+            body, list(cases), shape=shape, pose=pose, translation=translation, fps=fps,
+            parameters=tuple(parameters), name=label,
+            substeps=sim["substeps"], iterations=sim["iterations"],
+            preroll_frames=sim["preroll_frames"], pin=pin, garment_body=garment_body,
+            progress=lambda name, f: log(f"{label}: simulating {name} ({100 * f:.0f} %)"))
+    except SimulationExploded as exc:
+        _store(folder, key, {"settings.json": json.dumps(settings, indent=1, sort_keys=True),
+                             "exploded.json": json.dumps(
+                                 {"message": exc.message, "file": exc.file,
+                                  "frame": exc.frame, "field": exc.field, "value": exc.value})})
+        raise
     log(f"{label}: simulated {len(cases)} sequences in {time.perf_counter() - started:.0f} s")
+    _store(folder, key, {"settings.json": json.dumps(settings, indent=1, sort_keys=True),
+                         "reports.json": json.dumps(result.reports, indent=1)},
+           result.dataset)
+    return Simulated(label, result.dataset, result.reports, False, key)
+
+
+def _store(folder: Path, key: str, texts: Mapping[str, str], dataset: Dataset | None = None
+           ) -> None:
+    """Write a cache entry into a temporary folder and rename it into place."""
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = folder.parent / f".tmp-{key}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    write_bundle(tmp / "bundle", result.dataset)
-    (tmp / "settings.json").write_text(json.dumps(settings, indent=1, sort_keys=True))
-    (tmp / "reports.json").write_text(json.dumps(result.reports, indent=1))
+    if dataset is not None:
+        write_bundle(tmp / "bundle", dataset)
+    for name, text in texts.items():
+        (tmp / name).write_text(text)
     try:
         os.rename(tmp, folder)
     except OSError:  # written meanwhile by another run: keep theirs
         shutil.rmtree(tmp, ignore_errors=True)
-    return Simulated(label, result.dataset, result.reports, False, key)
 
 
 # ---------------------------------------------------------------------------- descriptors

@@ -62,11 +62,12 @@ from clothlayer.envelope import max_vertex_speed
 from clothlayer.garment_sizes import DEFAULT_SIZES, sized_garment
 from clothlayer.garments import GarmentBinding, clear_of_body, load_mhclo
 from clothlayer.metrics import mean_vertex_error_mm, temporal_jitter_mm, vertex_errors_mm
+from clothlayer.model import ClothingModel
 from clothlayer.sequence import Dataset
 from clothlayer.sequence import Sequence as ClothSequence
 from clothlayer.simulation import MATERIAL_PRESETS, PinMode, SimulationCase, SimulationExploded
 from clothlayer.synthesis.quality import QualityReport
-from clothlayer.typed import IntArray
+from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 MOTION = Path(SEQUENCES["run_002_03"]).parent.parent
 #: The motion library: name -> BVH window (``clothlayer simulate --bvh`` syntax). The windows
@@ -99,6 +100,18 @@ HELD_MATERIALS = ("cotton", "wool")
 MEAN_MARGIN = 0.25
 BASELINES = ("quasi-static layer", "carried offsets of the nearest training clip",
              "skinned garment")
+#: Anny joints of the arms: a skirt or dress vertex associated with a body vertex these
+#: dominate follows the hand (:func:`arm_associated`).
+ARM_JOINTS = ("clavicle", "shoulder", "upperarm", "lowerarm", "wrist", "hand", "finger",
+              "metacarpal")
+
+
+def arm_associated(body: AnnyBody, model: ClothingModel) -> BoolArray:
+    """Which garment vertices the model's offset layer ties to the arms with more than half
+    their weight (body vertices dominated by an :data:`ARM_JOINTS` bone), ``(n_C,)``."""
+    dominant = np.asarray(body.skinning_weights.argmax(axis=1)).ravel()
+    arm = np.array([any(k in j for k in ARM_JOINTS) for j in body.joint_names])[dominant]
+    return np.asarray((arm[model.indices] * model.weights).sum(axis=1) > 0.5)
 
 
 def source_of(spec: str) -> str:
@@ -182,6 +195,14 @@ class Fold:
     worst_frame_mm: float
     warnings: int
     e_train_mm: float
+    iterations: int
+    arm_vertices: int
+    #: The fastest synthesized vertex between two frames (m/s): among the arm-tied garment
+    #: vertices, and among the others.
+    speed_arm: float
+    speed_rest: float
+    #: The best baseline's garment (for the render).
+    baseline: FloatArray
 
     @property
     def best_baseline(self) -> tuple[str, float]:
@@ -213,13 +234,9 @@ def run_fold(s: Setup, garment: Garment, held: str, train_names: Sequence[str]) 
     body, rest = s.body, s.rest
     dst_t = body.joint_transforms({}, pose, translation)
     layer = model.offset_layer()
-    carried_mm = {}
-    for q in train.sequences:
-        assert q.body.pose is not None and q.body.translation is not None
-        idx = aligned(len(pose), len(q.body.pose))
-        src_t = body.joint_transforms({}, q.body.pose[idx], q.body.translation[idx])
-        carried_mm[q.name] = mean_vertex_error_mm(
-            carried(layer, q.clothing.vertices[idx], src_t, rest, dst_t, rest), truth)
+    carried_mm = {q.name: mean_vertex_error_mm(
+        carried(layer, *_aligned_source(body, train, q.name, len(pose)), rest, dst_t, rest),
+        truth) for q in train.sequences}
     near = min(carried_mm, key=carried_mm.__getitem__)
     if garment.garment_body is None:
         skin = skinned(body, garment.binding, {}, dst_t)
@@ -228,21 +245,39 @@ def run_fold(s: Setup, garment: Garment, held: str, train_names: Sequence[str]) 
         skin = skinned(gb, garment.binding, {}, gb.joint_transforms({}, pose, translation))
     per_frame = vertex_errors_mm(pred, truth).mean(axis=1)
     worst = int(per_frame.argmax())
+    static = quasi_static(model, dst_t, rest)
+    near_garment = carried(layer, *_aligned_source(body, train, near, len(pose)), rest, dst_t,
+                           rest)
+    candidates = {BASELINES[0]: static, BASELINES[1]: near_garment, BASELINES[2]: skin}
+    errors = {b: mean_vertex_error_mm(v, truth) for b, v in candidates.items()}
+    best = min(errors, key=errors.__getitem__)
+    arm = arm_associated(body, model)
+    speeds = [max_vertex_speed(pred[:, m], FPS) if m.any() else 0.0 for m in (arm, ~arm)]
     return Fold(
         garment=garment.label, held=held, trained_on=[q.name for q in train.sequences],
         model_mm=mean_vertex_error_mm(pred, truth),
-        baselines_mm={BASELINES[0]: mean_vertex_error_mm(quasi_static(model, dst_t, rest),
-                                                         truth),
-                      BASELINES[1]: carried_mm[near],
-                      BASELINES[2]: mean_vertex_error_mm(skin, truth)},
+        baselines_mm=errors,
         nearest_clip=near, quality=quality, truth_jitter_mm=temporal_jitter_mm(truth),
         truth_speed=max_vertex_speed(truth, FPS), worst_frame=worst,
         worst_frame_mm=float(per_frame[worst]), warnings=int(s.timings[-1][2]),
-        e_train_mm=float(model.manifest["metrics"]["E_train_mm"]))
+        e_train_mm=float(model.manifest["metrics"]["E_train_mm"]),
+        iterations=int(model.manifest["metrics"].get("regression_iterations", -1)),
+        arm_vertices=int(arm.sum()), speed_arm=speeds[0], speed_rest=speeds[1],
+        baseline=candidates[best])
+
+
+def _aligned_source(body: AnnyBody, train: Dataset, name: str, n_frames: int
+                    ) -> tuple[FloatArray, FloatArray]:
+    """A training sequence's garment and transforms, frame-aligned to ``n_frames``."""
+    q = next(q for q in train.sequences if q.name == name)
+    assert q.body.pose is not None and q.body.translation is not None
+    idx = aligned(n_frames, len(q.body.pose))
+    return q.clothing.vertices[idx], body.joint_transforms({}, q.body.pose[idx],
+                                                           q.body.translation[idx])
 
 
 def render_worst(s: Setup, garment: Garment, fold: Fold) -> str:
-    """The garment's worst held-out frame: simulation, model and the best baseline."""
+    """The garment's worst held-out frame: simulation, model and the clip's best baseline."""
     truth_seq = garment.sequences[fold.held]
     pose, translation = truth_seq.body.pose, truth_seq.body.translation
     assert pose is not None and translation is not None
@@ -251,7 +286,8 @@ def render_worst(s: Setup, garment: Garment, fold: Fold) -> str:
     return s.render(f"worst_{garment.label}", f"{garment.label}, held-out {fold.held}: the "
                     f"model's worst frame ({fold.worst_frame_mm:.1f} mm)",
                     truth_seq.clothing.vertices, truth_seq.clothing.faces,
-                    s.posed_body({}, pose, translation), [("model", np.asarray(pred))],
+                    s.posed_body({}, pose, translation),
+                    [("model", np.asarray(pred)), (fold.best_baseline[0], fold.baseline)],
                     frame=fold.worst_frame)
 
 
@@ -293,8 +329,9 @@ def motion_section(s: Setup, garments: Sequence[Garment], library: Mapping[str, 
             continue
         lines += [
             "| held out | model (mm) | " + " | ".join(f"{b} (mm)" for b in BASELINES)
-            + " | model vs best baseline | E_train (mm) | range warnings |",
-            "|---|---|---|---|---|---|---|---|",
+            + " | model vs best baseline | E_train (mm) | L-BFGS iterations | garment vertices "
+            "tied to the arms | fastest vertex: arm-tied / others (m/s) | range warnings |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for f in rows:
             _, best = f.best_baseline
@@ -302,18 +339,46 @@ def motion_section(s: Setup, garments: Sequence[Garment], library: Mapping[str, 
                 f"| {f.held} | {f.model_mm:.2f} | {f.baselines_mm[BASELINES[0]]:.2f} | "
                 f"{f.baselines_mm[BASELINES[1]]:.2f} ({f.nearest_clip}) | "
                 f"{f.baselines_mm[BASELINES[2]]:.2f} | {100 * (f.model_mm / best - 1):+.0f} % | "
-                f"{f.e_train_mm:.2f} | {f.warnings} |")
+                f"{f.e_train_mm:.2f} | {f.iterations} | {f.arm_vertices} | "
+                f"{f.speed_arm:.2f} / {f.speed_rest:.2f} | {f.warnings} |")
         means = {b: float(np.mean([f.baselines_mm[b] for f in rows])) for b in BASELINES}
         model_mean = float(np.mean([f.model_mm for f in rows]))
         lines += [
             f"| **mean over {len(rows)} clips** | {model_mean:.2f} | "
             + " | ".join(f"{means[b]:.2f}" for b in BASELINES) + " | "
-            f"{100 * (model_mean / min(means.values()) - 1):+.0f} % | | |",
+            f"{100 * (model_mean / min(means.values()) - 1):+.0f} % | | | | | |",
             "",
         ]
         worst = max(rows, key=lambda f: f.model_mm)
         lines += [render_worst(s, garment, worst), ""]
+    lines += arm_lines(all_folds)
     return lines, all_folds
+
+
+def arm_lines(folds_: Sequence[Fold]) -> list[str]:
+    """What the arm-tied garment vertices do, over every fold."""
+    if not folds_:
+        return []
+    by_garment: dict[str, list[Fold]] = {}
+    for f in folds_:
+        by_garment.setdefault(f.garment, []).append(f)
+    training = max(f.quality.training_max_vertex_speed or 0.0 for f in folds_)
+    parts = []
+    for g, rows in by_garment.items():
+        tied = [f.arm_vertices for f in rows]
+        faster = sum(f.speed_arm > f.speed_rest for f in rows)
+        parts.append(f"{g}: {min(tied)}-{max(tied)} vertices per model, the fastest "
+                     f"synthesized vertex among them in {faster} of {len(rows)} held-out clips "
+                     f"(up to {max(f.speed_arm for f in rows):.1f} m/s; the other vertices up "
+                     f"to {max(f.speed_rest for f in rows):.1f} m/s)")
+    return [
+        "Garment vertices tied to the arms (more than half their association weight on body "
+        "vertices of the arms; the association is made on one reference frame, frame 0 of the "
+        "first training clip; a suit's sleeves belong to the arms, a skirt's or a dress's "
+        "vertices do not): " + "; ".join(parts) + f". The fastest vertex of any training "
+        f"simulation: {training:.1f} m/s.",
+        "",
+    ]
 
 
 def quality_lines(s: Setup, folds_: Sequence[Fold]) -> list[str]:
@@ -322,7 +387,8 @@ def quality_lines(s: Setup, folds_: Sequence[Fold]) -> list[str]:
     lines = [
         "| synthesis | verdict | deepest inside (mm) | > 2 mm inside (%) | stretch max | "
         "jitter: synthesis / training / held-out simulation (mm/frame²) | fastest vertex: "
-        "synthesis / training / held-out simulation (m/s) | frames out of range | reasons |",
+        "synthesis / training / held-out simulation (m/s) | frames with inputs out of range "
+        "(most often) | other reasons |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, result in s.results:
@@ -337,8 +403,18 @@ def quality_lines(s: Setup, folds_: Sequence[Fold]) -> list[str]:
             f"{100 * q.penetration_share:.2f} | {q.stretch_max:.2f} | {q.jitter_mm:.2f} / "
             f"{_num(q.training_jitter_mm)} / {sim_j} | {q.max_vertex_speed:.2f} / "
             f"{_num(q.training_max_vertex_speed)} / {sim_v} | "
-            f"{100 * q.frames_out_of_range:.0f} % | {'; '.join(q.reasons) or '-'} |")
+            f"{_out_of_range(q)} | "
+            f"{'; '.join(r for r in q.reasons if not r.startswith('inputs outside')) or '-'} |")
     return lines
+
+
+def _out_of_range(q: QualityReport, most: int = 3) -> str:
+    """Share of frames with any input out of range, and the columns that were most often."""
+    top = sorted(q.inputs_out_of_range.items(), key=lambda kv: -kv[1])[:most]
+    more = len(q.inputs_out_of_range) - len(top)
+    return (f"{100 * q.frames_out_of_range:.0f} %"
+            + (" (" + ", ".join(f"{c} {100 * v:.0f} %" for c, v in top)
+               + (f", {more} more columns" if more else "") + ")" if top else ""))
 
 
 def _num(value: float | None) -> str:
@@ -371,7 +447,8 @@ def target_lines(s: Setup, folds_: Sequence[Fold]) -> list[str]:
     lines.append(
         f"| mean over clips at least {100 * MEAN_MARGIN:.0f} % below the best baseline "
         "(per garment: the model's mean against the lowest of the baselines' means) | "
-        + "; ".join(f"{g}: {m:.1f} vs {b:.1f} mm ({100 * r:+.0f} % below)"
+        + "; ".join(f"{g}: {m:.1f} vs {b:.1f} mm ("
+                    + (f"{100 * r:.0f} % below" if r >= 0 else f"{-100 * r:.0f} % above") + ")"
                     for g, m, b, r in margins)
         + f" | {_met(bool(margins) and all(r >= MEAN_MARGIN for *_, r in margins))} |")
     quality = [(label, r.quality) for label, r in s.results if r.quality is not None]
