@@ -20,7 +20,9 @@ synthesized vertex against the fastest simulated vertex of the training data, re
 worst frame, and issue 20's targets with whether each is met.
 
 Simulations are cached (``bench/_simulated.py``, keyed by every setting and the simulator's
-code); a second run reuses them. Run (``nice`` and one thread on a shared machine)::
+code, explosions included); a second run reuses them. Simulating everything (39 sequences of
+at most 90 frames, 7 of them exploding) took 9.6 min on 2 shared cores at load 2-3, a run on
+the cache 3.3 min. Run (``nice`` and one thread on a shared machine)::
 
     OMP_NUM_THREADS=1 nice -n 19 .venv/bin/python bench/generalization_report.py
     ... bench/generalization_report.py --quick    # 14 frames, 3 clips; writes under /tmp
@@ -557,6 +559,7 @@ def main(argv: list[str] | None = None) -> int:
            "benchmark's figures.** " if args.quick else "")
         + f"Body: Anny `{TOPOLOGY}` ({body.n_vertices:,} vertices), neutral shape except in "
         f"the body-shape section. Simulated: {n_seq} sequences, {sim_frames} recorded frames "
+        f"(and {sum(len(g.exploded) for g in garments)} that exploded, listed below) "
         f"at {FPS:g} fps after a {s.sim['preroll_frames']}-frame settling preroll each, newton "
         f"SolverVBD on the CPU, {s.sim['substeps']} substeps x {s.sim['iterations']} "
         f"iterations, {np.median(sim_rate):.3f} s per frame (median). Garments: "
