@@ -8,7 +8,9 @@ solver constants of ``clothlayer.simulation``, the newton and warp versions, a d
 simulation and garment code (:data:`SIMULATION_SOURCES`: a change there re-simulates) and
 :data:`CACHE_VERSION` (bump it for any other reason to re-simulate). An entry is
 written into a temporary folder and renamed into place, so a folder under its key is always
-complete.
+complete. A simulation that exploded is stored as such (``exploded.json``, no bundle), and
+:func:`simulate_cached` raises the same :class:`~clothlayer.simulation.SimulationExploded`
+again on reuse.
 """
 
 from __future__ import annotations
@@ -31,13 +33,16 @@ from clothlayer.body.anny_model import AnnyBody
 from clothlayer.body.skinning import skin
 from clothlayer.formats import read_bundle, write_bundle
 from clothlayer.garments import GarmentBinding
+from clothlayer.model import ClothingModel
 from clothlayer.offsets import OffsetLayer
 from clothlayer.sequence import Dataset
 from clothlayer.simulation import (
     CONTACT_GAP_M,
     DEFAULT_CONTACT_STIFFNESS,
     GRAVITY,
+    PinMode,
     SimulationCase,
+    SimulationExploded,
     simulate_dataset,
 )
 from clothlayer.typed import FloatArray
@@ -97,9 +102,17 @@ def simulation_settings(
     body: AnnyBody, cases: Sequence[SimulationCase], *, shape: Mapping[str, float],
     pose: FloatArray, translation: FloatArray, fps: float, sim: Mapping[str, int],
     parameters: Sequence[str], describe: Mapping[str, Any],
+    pin: str = "waistband", garment_body: AnnyBody | None = None,
 ) -> dict[str, Any]:
-    """Every setting that changes a simulated dataset, as JSON-ready data."""
-    return {
+    """Every setting that changes a simulated dataset, as JSON-ready data (the pinning and
+    the garment's own topology only when they are not the default, so the keys of earlier
+    entries stay valid)."""
+    extra: dict[str, Any] = {}
+    if pin != "waistband":
+        extra["pin"] = pin
+    if garment_body is not None:
+        extra["garment_body"] = garment_body.name
+    return {**extra,
         "cache_version": CACHE_VERSION, "code": source_digest(*SIMULATION_SOURCES),
         "newton": _version("newton"), "warp": _version("warp-lang"),
         "body": body.name,
@@ -123,40 +136,60 @@ def simulate_cached(
     shape: Mapping[str, float] | None = None, pose: FloatArray, translation: FloatArray,
     fps: float, sim: Mapping[str, int], parameters: Sequence[str],
     describe: Mapping[str, Any] | None = None, log: Callable[[str], None] = print,
+    pin: PinMode = "waistband", garment_body: AnnyBody | None = None,
 ) -> Simulated:
-    """Simulate ``cases`` (as :func:`clothlayer.simulation.simulate_dataset`) or reuse the
-    cached result of the same settings."""
+    """Simulate ``cases`` (as :func:`clothlayer.simulation.simulate_dataset`, ``pin`` and
+    ``garment_body`` as there: a MakeHuman garment is pinned at its ``"tops"`` and bound to
+    ``anny-full``) or reuse the cached result of the same settings."""
     shape = dict(shape or {})
     settings = simulation_settings(body, cases, shape=shape, pose=pose, translation=translation,
                                    fps=fps, sim=sim, parameters=parameters,
-                                   describe=describe or {})
+                                   describe=describe or {}, pin=pin, garment_body=garment_body)
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
     folder = cache_root() / key
+    if (folder / "exploded.json").exists():  # the same settings exploded before
+        raise SimulationExploded(**json.loads((folder / "exploded.json").read_text()))
     if (folder / "reports.json").exists():
         dataset = read_bundle(folder / "bundle")
         reports = json.loads((folder / "reports.json").read_text())
         log(f"{label}: reused {len(dataset.sequences)} sequences from {folder}")
         return Simulated(label, dataset, reports, True, key)
     started = time.perf_counter()
-    result = simulate_dataset(
-        body, list(cases), shape=shape, pose=pose, translation=translation, fps=fps,
-        parameters=tuple(parameters), name=label,
-        substeps=sim["substeps"], iterations=sim["iterations"],
-        preroll_frames=sim["preroll_frames"],
-        progress=lambda name, f: log(f"{label}: simulating {name} ({100 * f:.0f} %)"))
+    try:
+        result = simulate_dataset(
+            body, list(cases), shape=shape, pose=pose, translation=translation, fps=fps,
+            parameters=tuple(parameters), name=label,
+            substeps=sim["substeps"], iterations=sim["iterations"],
+            preroll_frames=sim["preroll_frames"], pin=pin, garment_body=garment_body,
+            progress=lambda name, f: log(f"{label}: simulating {name} ({100 * f:.0f} %)"))
+    except SimulationExploded as exc:
+        _store(folder, key, {"settings.json": json.dumps(settings, indent=1, sort_keys=True),
+                             "exploded.json": json.dumps(
+                                 {"message": exc.message, "file": exc.file,
+                                  "frame": exc.frame, "field": exc.field, "value": exc.value})})
+        raise
     log(f"{label}: simulated {len(cases)} sequences in {time.perf_counter() - started:.0f} s")
+    _store(folder, key, {"settings.json": json.dumps(settings, indent=1, sort_keys=True),
+                         "reports.json": json.dumps(result.reports, indent=1)},
+           result.dataset)
+    return Simulated(label, result.dataset, result.reports, False, key)
+
+
+def _store(folder: Path, key: str, texts: Mapping[str, str], dataset: Dataset | None = None
+           ) -> None:
+    """Write a cache entry into a temporary folder and rename it into place."""
     folder.parent.mkdir(parents=True, exist_ok=True)
     tmp = folder.parent / f".tmp-{key}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
-    write_bundle(tmp / "bundle", result.dataset)
-    (tmp / "settings.json").write_text(json.dumps(settings, indent=1, sort_keys=True))
-    (tmp / "reports.json").write_text(json.dumps(result.reports, indent=1))
+    if dataset is not None:
+        write_bundle(tmp / "bundle", dataset)
+    for name, text in texts.items():
+        (tmp / name).write_text(text)
     try:
         os.rename(tmp, folder)
     except OSError:  # written meanwhile by another run: keep theirs
         shutil.rmtree(tmp, ignore_errors=True)
-    return Simulated(label, result.dataset, result.reports, False, key)
 
 
 # ---------------------------------------------------------------------------- descriptors
@@ -202,6 +235,15 @@ def carried(layer: OffsetLayer, src_vertices: FloatArray, src_transforms: FloatA
     w_c = layer.cloth_weights
     offsets = layer.extract(src_vertices, src_transforms, src_rest, cloth_weights=w_c)
     return layer.repose(offsets, dst_transforms, dst_rest, cloth_weights=w_c)
+
+
+def quasi_static(model: ClothingModel, transforms: FloatArray, rest: FloatArray) -> FloatArray:
+    """The model's mean offsets on every frame, reposed with ``transforms`` (T, J, 4, 4) on
+    the body ``rest``: the garment the body carries without any dynamics, (T, n, 3)."""
+    layer = model.offset_layer()
+    mean_offsets = model.pca.inverse_transform(np.zeros((1, model.pca.n_components_)))
+    return layer.repose(np.repeat(mean_offsets.reshape(1, -1, 3), len(transforms), axis=0),
+                        transforms, rest, cloth_weights=layer.cloth_weights)
 
 
 def skinned(body: AnnyBody, garment: GarmentBinding, shape: Mapping[str, float],
