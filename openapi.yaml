@@ -1368,6 +1368,15 @@ components:
       additionalProperties: false
       description: Training options (clothlayer ``TrainingConfig``); a missing one keeps its default.
       properties:
+        association_frames:
+          anyOf:
+          - maximum: 64.0
+            minimum: 1.0
+            type: integer
+          - type: 'null'
+          description: 'frames the association is made on; each clothing vertex keeps the one whose offsets
+            vary least over the training frames (1-64, 1: the reference frame alone)'
+          title: Association Frames
         feature_smoothing:
           anyOf:
           - maximum: 31.0

@@ -345,6 +345,10 @@ class TrainingConfigIn(Strict):
         default=None, max_length=128, description="sequence used for the association")
     reference_frame: int | None = Field(default=None, ge=0, le=10**6,
                                         description="its frame (0-1000000)")
+    association_frames: int | None = Field(
+        default=None, ge=1, le=64, description="frames the association is made on; each "
+        "clothing vertex keeps the one whose offsets vary least over the training frames "
+        "(1-64, 1: the reference frame alone)")
     seed: int | None = Field(default=None, ge=0, le=2**32 - 1,
                              description="random seed (0-4294967295)")
     feature_smoothing: int | None = Field(

@@ -18,6 +18,7 @@ Two steps, on one reference frame pair (C, B):
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -738,3 +739,108 @@ def associate(
         radius=radius,
         fill_unreached=fill_unreached,
     )
+
+
+# --- consistency over several frames -------------------------------------------------------
+
+
+def most_consistent(
+    candidates: Sequence[Association],
+    spread: FloatArray,
+    *,
+    cloth_faces: IntArray | None = None,
+    smoothing: int = 0,
+) -> Association:
+    """Per clothing vertex, the candidate association whose body region explains its motion.
+
+    One frame pair decides the paper's association; a skirt vertex that a hand happens to touch
+    on that frame is then tied to the hand and follows it under every new motion. Given the
+    associations made on several frames (``candidates``) and, for each, how much the offset of
+    every clothing vertex varies over training frames (``spread``: a region whose local frame
+    carries the vertex keeps its offset nearly constant, one it only passes by does not), each
+    clothing vertex takes the row of the candidate with the smallest spread. A sleeve is near
+    the arm on every frame, so all its candidates are the arm; a skirt vertex near a hand on
+    one frame is near the thigh on the others, and the thigh keeps its offset steadier.
+
+    Chosen vertex by vertex, neighbours may take different frames' rows where the spreads are
+    close, which leaves seams in the offsets (the PCA then needs more components for the same
+    error). With ``smoothing > 0`` the spreads are first averaged that many times over each
+    vertex and its edge neighbours on ``cloth_faces`` (one sparse product per step): a vertex
+    then takes the candidate that is steadiest over its neighbourhood, so a lone vertex that
+    prefers another frame by a little follows its neighbours, at the price of a vertex whose
+    own best differs from its whole neighbourhood's.
+
+    Ties go to the earliest candidate (the caller puts its reference frame first), so identical
+    candidates give the first one back unchanged. The sparse pairs of the result are the first
+    candidate's; ``reached`` is the chosen candidate's.
+
+    Parameters
+    ----------
+    candidates : sequence of Association, length K >= 1
+        Associations of the same clothing to the same body (one ``n_f``), e.g. one per frame.
+    spread : (K, n_C) float
+        Spread of each clothing vertex's offset under each candidate (any non-negative measure:
+        lower is steadier); non-finite entries never win.
+    cloth_faces : (F_C, 3) int, optional
+        The clothing's triangles; required when ``smoothing > 0``.
+    smoothing : int
+        Neighbour-averaging steps applied to ``spread`` before the choice (0: none).
+
+    Returns
+    -------
+    Association
+        Indices and weights ``(n_C, n_f)`` taken row by row from the candidates.
+
+    Raises
+    ------
+    ValidationError
+        On no candidates, candidates of different shapes, a mis-shaped ``spread``, a negative
+        ``smoothing`` or smoothing without valid ``cloth_faces``.
+    """
+    if len(candidates) == 0:
+        raise ValidationError("need at least one candidate association", field="candidates",
+                              value=0)
+    shape = candidates[0].indices.shape
+    if any(c.indices.shape != shape or c.weights.shape != shape for c in candidates):
+        raise ValidationError("candidate associations must all be (n_C, n_f) alike",
+                              field="candidates",
+                              value=sorted({tuple(c.indices.shape) for c in candidates}))
+    score = np.asarray(spread, dtype=np.float64)
+    if score.shape != (len(candidates), shape[0]):
+        raise ValidationError(f"spread must be ({len(candidates)}, {shape[0]})",
+                              field="spread", value=tuple(score.shape))
+    if isinstance(smoothing, bool) or not isinstance(smoothing, int | np.integer) \
+            or smoothing < 0:
+        raise ValidationError("smoothing must be a non-negative integer", field="smoothing",
+                              value=smoothing)
+    if smoothing:
+        if cloth_faces is None:
+            raise ValidationError("smoothing needs the clothing's faces", field="cloth_faces",
+                                  value=None)
+        faces = _faces(cloth_faces, shape[0], "cloth_faces")
+        edges = geodesic.unique_edges(faces)
+        n_c = shape[0]
+        ring = sparse.csr_matrix(
+            (np.ones(2 * len(edges)), (np.r_[edges[:, 0], edges[:, 1]],
+                                       np.r_[edges[:, 1], edges[:, 0]])), shape=(n_c, n_c)
+        ) + sparse.eye(n_c, format="csr")
+        average = sparse.diags(1.0 / np.asarray(ring.sum(axis=1)).ravel()) @ ring
+        finite = np.isfinite(score)
+        # a non-finite spread (a candidate that cannot carry the vertex) stays out, and its
+        # neighbours are averaged over the finite ones
+        values = np.where(finite, score, 0.0).T
+        counts = finite.T.astype(np.float64)
+        for _ in range(int(smoothing)):
+            values, counts = average @ values, average @ counts
+        smoothed = np.divide(values, counts, out=np.full_like(values, np.inf),
+                             where=counts > 0).T
+        score = np.where(finite, smoothed, np.inf)
+    score = np.where(np.isfinite(score), score, np.inf)
+    choice = np.argmin(score, axis=0)  # first minimum: ties keep the earliest candidate
+    rows = np.arange(shape[0])
+    indices = np.stack([c.indices for c in candidates])[choice, rows]
+    weights = np.stack([c.weights for c in candidates])[choice, rows]
+    reached = np.stack([c.reached for c in candidates])[choice, rows]
+    first = candidates[0]
+    return Association(indices=indices, weights=weights, sparse_clothing=first.sparse_clothing,
+                       sparse_body=first.sparse_body, reached=reached)

@@ -108,3 +108,25 @@ class OffsetLayer:
         """
         w_c = self.cloth_weights if cloth_weights is None else cloth_weights
         return skin(w_c, joint_transforms, self.anchors(body_rest) + offsets)
+
+
+def offset_spread(offsets: FloatArray) -> FloatArray:
+    """How much each clothing vertex's offset varies over frames: its RMS distance to its mean.
+
+    A body region whose local frame carries a clothing vertex keeps that vertex's offset nearly
+    constant over the frames; one the vertex only passes by does not. This is what
+    :func:`clothlayer.association.most_consistent` ranks associations by.
+
+    Parameters
+    ----------
+    offsets : (T, n_C, 3) float
+        Offsets (Eq. 3–4) of T frames, from one or several sequences.
+
+    Returns
+    -------
+    (n_C,) float64
+        ``sqrt(mean_t |d_t − mean_t d|²)`` per clothing vertex (metres).
+    """
+    d = np.asarray(offsets, dtype=np.float64)
+    result: FloatArray = np.sqrt(((d - d.mean(axis=0)) ** 2).sum(axis=2).mean(axis=0))
+    return result

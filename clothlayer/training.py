@@ -1,11 +1,13 @@
 """From a dataset of sequences to a trained :class:`~clothlayer.model.ClothingModel`.
 
-The steps follow the paper: associate the garment to the body once, on a reference frame pair
-(§3.1, by default the first frame of the first sequence); turn every frame into an offset vector
-(Eq. 3–4); reduce them by PCA (§3.2); regress the PCA coefficients from the semantic parameters
-(§3.3). 20 % of the frames (``test_fraction``) are held out before anything is fitted, so the
-model's manifest carries honest E_train / E_pred figures (Table 2); the PCA error curve (Table
-1) is measured on the training frames, in posed space, as the paper measures it.
+The steps follow the paper: associate the garment to the body (§3.1; the paper uses one
+reference frame pair, here each vertex keeps the association of the frame, among several, whose
+body region explains its motion best: :func:`associate_dataset`); turn every frame into an
+offset vector (Eq. 3–4); reduce them by PCA (§3.2); regress the PCA coefficients from the
+semantic parameters (§3.3). 20 % of the frames (``test_fraction``) are held out before anything
+is fitted, so the model's manifest carries honest E_train / E_pred figures (Table 2); the PCA
+error curve (Table 1) is measured on the training frames, in posed space, as the paper
+measures it.
 """
 
 from __future__ import annotations
@@ -13,12 +15,13 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Mapping
+from collections.abc import Sequence as Seq
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from clothlayer.association import associate
+from clothlayer.association import associate, most_consistent
 from clothlayer.body.anny_model import AnnyBody, load_body_model
 from clothlayer.body.skinning import skin
 from clothlayer.constants import DEFAULT_N_FUZZY, HIDDEN_UNITS, VALIDATION_FRACTION
@@ -31,18 +34,28 @@ from clothlayer.features import (
     select_moving_joints,
 )
 from clothlayer.model import ClothingModel
-from clothlayer.offsets import OffsetLayer
+from clothlayer.offsets import OffsetLayer, offset_spread
 from clothlayer.regression import ClothingRegressor
 from clothlayer.sequence import Dataset, Sequence
 from clothlayer.simulation import unique_edges
 from clothlayer.subspace import OffsetPCA
-from clothlayer.typed import BoolArray, FloatArray
+from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 ProgressFn = Callable[[str, float], None]
 StopFn = Callable[[], bool]
 
 #: Component counts at which the posed-space error curve (Table 1) is reported.
 TABLE1_COMPONENTS = (1, 5, 10, 20, 40, 100)
+#: Training frames (over all sequences) on which the candidate associations are scored: enough
+#: to cover a clip's range of poses, few enough that scoring costs a fraction of the fit.
+ASSOCIATION_SCORE_FRAMES = 96
+#: Neighbour-averaging steps on the spreads before each vertex chooses its frame's association
+#: (:func:`clothlayer.association.most_consistent`): 2 rings keep neighbours on one frame's
+#: rows. On test_pipeline's synthetic walks E_train 0.32 -> 0.10 mm against 0 steps (0.14 with
+#: the single reference frame); on bench/generalization_report.py's real simulations the
+#: quasi-static layer is 1-2 % worse than with 0 steps and the model within its run-to-run
+#: spread (better on 6 of 15 held-out clips).
+ASSOCIATION_SMOOTHING = 2
 
 
 class TrainingCancelled(ClothlayerError):
@@ -79,6 +92,10 @@ class TrainingConfig:
     reference_sequence : str or None
         Sequence whose frame ``reference_frame`` is used for the association (default: first).
     reference_frame : int
+    association_frames : int
+        Frames the association is made on (the reference frame and others spread over the
+        data); each clothing vertex keeps the one whose offsets vary least over the training
+        frames (:func:`associate_dataset`). 1 is the paper's single reference frame.
     seed : int
     feature_smoothing : int
         Frames of the centred moving average over the motion features (1: off; see
@@ -97,6 +114,7 @@ class TrainingConfig:
     reduce_parameters: dict[str, int] = field(default_factory=dict)
     reference_sequence: str | None = None
     reference_frame: int = 0
+    association_frames: int = 8
     seed: int = 0
     feature_smoothing: int = 1
 
@@ -132,6 +150,8 @@ class TrainingConfig:
             ("noise_copies", isinstance(self.noise_copies, int) and self.noise_copies >= 0),
             ("reference_frame", isinstance(self.reference_frame, int)
              and self.reference_frame >= 0),
+            ("association_frames", isinstance(self.association_frames, int)
+             and 1 <= self.association_frames <= 64),
             ("feature_smoothing", isinstance(self.feature_smoothing, int)
              and 1 <= self.feature_smoothing <= 31),
         ]
@@ -170,27 +190,130 @@ def _body_for(dataset: Dataset) -> AnnyBody:
     return body
 
 
-def associate_dataset(dataset: Dataset, body: AnnyBody, config: TrainingConfig) -> OffsetLayer:
-    """Fuzzy association on the reference frame pair (paper §3.1)."""
-    ref = dataset.sequences[0]
+def association_frames(dataset: Dataset, reference: tuple[int, int], count: int
+                       ) -> list[tuple[int, int]]:
+    """The frames the candidate associations are made on: the reference frame first, then
+    ``count - 1`` frames spread evenly over all frames of all sequences (duplicates dropped).
+
+    Parameters
+    ----------
+    dataset : Dataset
+    reference : (sequence index, frame)
+    count : int
+        At most this many frames (1: the reference frame alone, the paper's rule).
+
+    Returns
+    -------
+    list of (sequence index, frame)
+    """
+    lengths = np.array([s.clothing.n_frames for s in dataset.sequences])
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    spots = ((np.arange(count - 1) + 0.5) * starts[-1] / max(count - 1, 1)).astype(np.int64)
+    seq = np.searchsorted(starts, spots, side="right") - 1
+    out = [reference]
+    for i, k in zip(seq.tolist(), (spots - starts[seq]).tolist(), strict=True):
+        if (i, k) not in out:
+            out.append((i, k))
+    return out
+
+
+def score_frames(dataset: Dataset, total: int, usable: Seq[BoolArray] | None = None
+                 ) -> list[IntArray]:
+    """Frames of each sequence the candidate associations are scored on: at most ``total``
+    over the dataset, evenly spaced within each sequence's usable frames and shared in
+    proportion to their number.
+
+    Parameters
+    ----------
+    dataset : Dataset
+    total : int
+    usable : sequence of (T_i,) bool, optional
+        Frames that may be used (e.g. not the ones held out for E_pred); default all.
+
+    Returns
+    -------
+    list of (n_i,) int
+        One array of frame indices per sequence.
+    """
+    masks = ([np.ones(s.clothing.n_frames, dtype=bool) for s in dataset.sequences]
+             if usable is None else [np.asarray(m, dtype=bool) for m in usable])
+    frames = [np.flatnonzero(m) for m in masks]
+    lengths = np.array([len(f) for f in frames])
+    share = np.floor(lengths * min(1.0, total / max(int(lengths.sum()), 1))).astype(np.int64)
+    share = np.minimum(np.maximum(share, 1), lengths)
+    return [f[np.unique(np.linspace(0, len(f) - 1, int(m)).round().astype(np.int64))]
+            if m else f for f, m in zip(frames, share, strict=True)]
+
+
+def associate_dataset(dataset: Dataset, body: AnnyBody, config: TrainingConfig,
+                      usable: Seq[BoolArray] | None = None) -> OffsetLayer:
+    """The association of the garment to the body (paper §3.1), made consistent over frames.
+
+    The paper associates on one reference frame pair. With ``config.association_frames > 1``
+    the association is also made on other frames spread over the training data
+    (:func:`association_frames`; the reference frame first), and each clothing vertex keeps the
+    candidate whose offsets vary least over the training frames (:func:`score_frames`,
+    :func:`clothlayer.offsets.offset_spread`, :func:`clothlayer.association.most_consistent`):
+    the body region that explains its motion, not whichever part was nearest on one frame (a
+    hand brushing a skirt).
+
+    Parameters
+    ----------
+    dataset : Dataset
+    body : AnnyBody
+    config : TrainingConfig
+        ``reference_sequence``, ``reference_frame``, ``association_frames`` and ``n_fuzzy``.
+    usable : sequence of (T_i,) bool, optional
+        Per sequence, the frames the candidates may be scored on (training passes the frames
+        not held out for E_pred); default all. The candidates themselves are made on
+        :func:`association_frames`, as the paper's reference frame may be any frame.
+
+    Returns
+    -------
+    OffsetLayer
+    """
+    ref_index = 0
     if config.reference_sequence is not None:
-        match = [s for s in dataset.sequences if s.name == config.reference_sequence]
+        match = [i for i, s in enumerate(dataset.sequences)
+                 if s.name == config.reference_sequence]
         if not match:
             raise ValidationError("reference sequence not in the dataset",
                                   field="config.reference_sequence",
                                   value=config.reference_sequence)
-        ref = match[0]
+        ref_index = match[0]
+    ref = dataset.sequences[ref_index]
     k = config.reference_frame
     if k >= ref.clothing.n_frames:
         raise ValidationError("reference frame beyond the sequence", file=ref.name,
                               field="config.reference_frame", value=k)
-    assert ref.body.pose is not None and ref.body.translation is not None
-    transforms = body.joint_transforms(ref.body.shape, ref.body.pose[k:k + 1],
-                                       ref.body.translation[k:k + 1])
-    body_posed = skin(body.skinning_weights, transforms, body.rest_vertices(ref.body.shape))[0]
-    assoc = associate(ref.clothing.vertices[k], ref.clothing.faces, body_posed, body.faces,
-                      n_f=config.n_fuzzy)
-    return OffsetLayer(assoc.indices, assoc.weights, body.skinning_weights)
+    frames = association_frames(dataset, (ref_index, k), config.association_frames)
+    candidates = []
+    for i, f in frames:  # a handful of frames, each association vectorised
+        seq = dataset.sequences[i]
+        assert seq.body.pose is not None and seq.body.translation is not None
+        transforms = body.joint_transforms(seq.body.shape, seq.body.pose[f:f + 1],
+                                           seq.body.translation[f:f + 1])
+        body_posed = skin(body.skinning_weights, transforms,
+                          body.rest_vertices(seq.body.shape))[0]
+        candidates.append(associate(seq.clothing.vertices[f], seq.clothing.faces, body_posed,
+                                    body.faces, n_f=config.n_fuzzy))
+    if len(candidates) == 1:
+        return OffsetLayer(candidates[0].indices, candidates[0].weights, body.skinning_weights)
+    picked = score_frames(dataset, ASSOCIATION_SCORE_FRAMES, usable)
+    posed = []
+    for seq, idx in zip(dataset.sequences, picked, strict=True):
+        assert seq.body.pose is not None and seq.body.translation is not None
+        posed.append((seq.clothing.vertices[idx],
+                      body.joint_transforms(seq.body.shape, seq.body.pose[idx],
+                                            seq.body.translation[idx]),
+                      body.rest_vertices(seq.body.shape)))
+    spread = np.stack([
+        offset_spread(np.concatenate([layer.extract(*p) for p in posed]))
+        for layer in (OffsetLayer(c.indices, c.weights, body.skinning_weights)
+                      for c in candidates)])
+    chosen = most_consistent(candidates, spread, cloth_faces=dataset.sequences[0].clothing.faces,
+                             smoothing=ASSOCIATION_SMOOTHING)
+    return OffsetLayer(chosen.indices, chosen.weights, body.skinning_weights)
 
 
 def prepare_sequences(
@@ -315,14 +438,16 @@ def train_model(
 
     report("association", 0.0)
     body = _body_for(dataset)
-    layer = associate_dataset(dataset, body, config)
+    rng = np.random.default_rng(config.seed)
+    test_masks = [split_frames(s.clothing.n_frames, config.test_fraction, rng)
+                  for s in dataset.sequences]
+    # the association is scored on training frames only: E_pred stays a held-out figure
+    layer = associate_dataset(dataset, body, config, usable=[~m for m in test_masks])
     w_c = layer.cloth_weights
     report("offsets", 0.15)
     prepared = prepare_sequences(dataset, body, layer)
     n_c = dataset.sequences[0].clothing.n_vertices
 
-    rng = np.random.default_rng(config.seed)
-    test_masks = [split_frames(p.offsets.shape[0], config.test_fraction, rng) for p in prepared]
     train_offsets = np.concatenate([p.offsets[~m] for p, m in zip(prepared, test_masks,
                                                                    strict=True)])
     x_train_off = train_offsets.reshape(len(train_offsets), -1)
