@@ -375,10 +375,11 @@ def arm_lines(folds_: Sequence[Fold]) -> list[str]:
                      f"to {max(f.speed_rest for f in rows):.1f} m/s)")
     return [
         "Garment vertices tied to the arms (more than half their association weight on body "
-        "vertices of the arms; the association is made on one reference frame, frame 0 of the "
-        "first training clip; a suit's sleeves belong to the arms, a skirt's or a dress's "
-        "vertices do not): " + "; ".join(parts) + f". The fastest vertex of any training "
-        f"simulation: {training:.1f} m/s.",
+        "vertices of the arms; the association is made on several training frames and each "
+        "garment vertex keeps the one whose offsets vary least over the training data, "
+        "`TrainingConfig.association_frames`; a suit's sleeves belong to the arms, a skirt's "
+        "or a dress's vertices do not): " + "; ".join(parts) + ". The fastest vertex of any "
+        f"training simulation: {training:.1f} m/s.",
         "",
     ]
 
