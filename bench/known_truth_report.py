@@ -734,9 +734,12 @@ def _diagnosis(results: list[dict[str, Any]], category: dict[str, str],
         "",
         "The initialisation tries both facings along the widest horizontal axis of frame 0 "
         "(`estimation.facing_candidates`), each also turned by the offsets "
-        "`INIT_YAW_OFFSETS`, upright, and those on the facing that won also tilted forward by "
-        "the further `INIT_PITCHES` (`estimation.root_start`); every candidate gets a global "
-        "and a first pose fit and the lowest loss wins. Check of the two unturned candidates "
+        "`INIT_YAW_OFFSETS`, upright, and each facing's best (two per axis) also tilted "
+        "forward by the further `INIT_PITCHES` (`estimation.root_start`); every candidate "
+        "gets a global and a first pose fit without the arms, each facing's best then the "
+        "whole start (bent legs, arms placed, frame 0 fitted), and the lowest frame-0 loss "
+        "wins. Check of the two unturned "
+        "candidates "
         "on Anny's rest pose turned by a known yaw (degrees):",
         "",
         "| true yaw | candidate 1 | candidate 2 | a candidate within 5 deg of the truth |",

@@ -8,14 +8,15 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   see :mod:`clothlayer.units`); the facing comes from the horizontal PCA of the first frame
   (its widest axis is the shoulders, Anny's X; the chest's axis too when a stride makes the
   whole body widest front to back): both facings along that axis, each also
-  turned by ±20° (:func:`facing_candidates`), upright, and those on the better facing also
-  tilted forward by 10°, get a global and a first pose fit without the arms, and the lowest
-  loss wins; the root starts at the clothing's horizontal centre with the soles on the
-  clothing's lowest point. The winner is refitted from bent legs too.
-  Then both arms are moved onto the clothing the rest of the body (the straight-legged
-  winner's) leaves unexplained, from several start poses (:func:`_place_arms`), and frame
-  0's fit keeps them on it, from that winner and from a bent-legged start that scored
-  lower, the lower loss winning.
+  turned by ±20° (:func:`facing_candidates`), upright, get a global and a first pose fit
+  without the arms; each facing's best (two per axis) is also tilted forward by 10° and
+  refitted from bent legs; the root starts at the clothing's horizontal centre with the soles on the
+  clothing's lowest point. For each facing, both arms are then moved onto the clothing the
+  rest of the body (the straight-legged fit's) leaves unexplained, from several start
+  poses (:func:`_place_arms`), and frame 0's fit keeps them on it, from the straight and
+  from a bent-legged start that scored lower; the lowest loss of all wins, so the facings
+  (front and back, and the two axes) are told apart by the whole fit, arms included, not by
+  the first one alone.
 - **Objective** per frame (``_Objective``):
 
   * *outside*: body vertices outside the clothing, by the signed distance to the nearest

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -23,10 +24,10 @@ from clothlayer.estimation.objective import LEARNING_RATE, _adam, _hand_weight, 
 from clothlayer.estimation.options import EstimationOptions
 from clothlayer.estimation.result import BodyEstimate, _StageClock
 from clothlayer.estimation.smoothing import CHUNK_FRAMES, lowpass, refit_chunks
-from clothlayer.estimation.start import bent_legs, best_facing, fit_frame0
+from clothlayer.estimation.start import Facing, bent_legs, best_facings, fit_frame0
 from clothlayer.estimation.tracking import TRACK_LEARNING_RATE, track
 from clothlayer.sequence import BodySequence, MeshSequence
-from clothlayer.typed import FloatArray
+from clothlayer.typed import FloatArray, IntArray
 
 #: The Anny topology every stage fits on. Anny's topologies share one skeleton and one shape
 #: space (the same parameters put every joint in the same place, to 1e-12 m), so the fitted
@@ -45,6 +46,71 @@ def fitting_body(body: AnnyBody) -> AnnyBody:
     """The body the stages fit: :data:`FIT_TOPOLOGY`, or ``body`` if it has no more vertices."""
     proxy = load_body_model(f"anny:{FIT_TOPOLOGY}")
     return body if body.n_vertices <= proxy.n_vertices else proxy
+
+
+def _posed(body: AnnyBody, bones: list[int], p: FloatArray, t: FloatArray,
+           logits: FloatArray) -> FloatArray:
+    """Frame 0 ``(V, 3)`` of the fitted bones' pose ``p`` ``(1, J', 3)``, translation ``t``
+    ``(1, 3)`` and shape logits ``(S,)``, posed on ``body``."""
+    pose = np.zeros((1, body.n_joints, 3))
+    pose[0, bones] = p[0]
+    phen = dict(zip(body.shape_names, 1 / (1 + np.exp(-logits)), strict=True))
+    return body.posed_vertices(phen, pose, t)[0]
+
+
+Frame0 = tuple[FloatArray, FloatArray, FloatArray, float, float, float, dict[str, FloatArray]]
+
+
+def frame0_start(obj: _Objective, f0: IntArray, side: Facing, trans: FloatArray,
+                 logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
+                 clock: _StageClock, result_body: AnnyBody, without_arms: Any,
+                 all_weights: Any, dominant: list[str], arm_vertices: IntArray) -> Frame0:
+    """Frame 0's whole start from one facing (:func:`best_facings`): the legs' starts refit
+    it from bent legs; the arms are placed on the straight-legged torso either way (a bent
+    torso moved the placement's targets and one arm with them); frame 0's fit runs from both.
+
+    Returns
+    -------
+    Frame0
+        Pose ``(1, J', 3)``, translation ``(1, 3)``, shape logits ``(S,)``, loss, yaw
+        (radians), pitch (degrees) and frame 0 after each stage, posed on ``result_body``.
+    """
+    import torch
+
+    def posed(p: FloatArray, t: FloatArray, lg: FloatArray) -> FloatArray:
+        return _posed(result_body, obj.bones, p, t, lg)
+
+    obj.vertex_weight = without_arms
+    obj.nn_cache = None  # correspondences of the other side's fit
+    bent = bent_legs(obj, f0, side, trans, logits, o, say)
+    _, p0, t0, yaw, pitch = side
+    stages = {"facing": posed(p0, t0, logits)}
+    clock.lap("init")
+    obj.vertex_weight = all_weights
+    p0, line, targets = _place_arms(obj, p0, t0, logits, dominant,
+                                    o.scaled(ARM_ITERATIONS, "init_iterations"))
+    if len(targets):
+        obj.arm_targets = (torch.from_numpy(targets), torch.from_numpy(arm_vertices))
+    say(line)
+    stages["arms placed"] = posed(p0, t0, logits)
+    say(f"arms: placed in {clock.lap('arms'):.1f} s")
+    obj.outside_scale = 1.0
+    fitted = fit_frame0(obj, f0, p0, t0, logits, o)
+    if bent is not None:  # the bent legs' root, torso and legs with the placed arms
+        arms = _arm_columns(obj)
+        p_bent = bent[1].copy()
+        p_bent[:, arms] = p0[:, arms]
+        from_bent = fit_frame0(obj, f0, p_bent, bent[2], logits, o)
+        say(f"init: frame 0 from the bent legs -> loss {from_bent[3]:.4f} (straight "
+            f"{fitted[3]:.4f})")
+        if from_bent[3] < fitted[3]:
+            fitted = from_bent
+    obj.arm_targets = None
+    p, t, lg, loss = fitted
+    stages["frame 0 fitted"] = posed(p, t, lg)
+    clock.lap("frame 0")
+    say(f"init: frame 0 from facing {np.degrees(yaw):.1f} deg -> loss {loss:.4f}")
+    return p, t, lg, loss, yaw, pitch, stages
 
 
 def estimate_body(
@@ -109,58 +175,24 @@ def estimate_body(
         trans[:, 2] = cloth[:, :, 2].min(1) - rest[:, 2].min()
 
         # 1. frame 0: every facing candidate gets the global fit (root only, weak outside
-        #    penalty, neutral shape) and a first full-pose fit; the lowest loss after the pose
-        #    fit wins (a body turned 180 degrees fills the silhouette as well as the right
-        #    one, but its knees and elbows bend the wrong way), then the penalty goes to full
-        #    strength and the shape is freed
+        #    penalty, neutral shape) and a first full-pose fit without the arms; the best of
+        #    each side (front, back) then gets the whole start (bent legs, arms placed, frame
+        #    0 fitted at full outside strength with the shape freed) and the lower loss wins
         f0 = np.array([0])
         all_weights = obj.vertex_weight
         dominant = _dominant_bones(body)
         arm_vertices = np.flatnonzero(_arm_sides(dominant))
         not_arm = np.ones(body.n_vertices)  # the arms are placed after the facing: leave them out
         not_arm[arm_vertices] = 0.0
-        obj.vertex_weight = all_weights * torch.from_numpy(not_arm)
-        best = best_facing(obj, f0, cloth[0], trans[:1], logits, o, say)
-        # the legs' starts refit the winner from bent legs; the arms are placed on the
-        # straight-legged winner's torso either way (a bent torso moved the placement's
-        # targets and one arm with them), and frame 0's fit runs from both
-        bent = bent_legs(obj, f0, best, trans[:1], logits, o, say)
-        _, p0, t0, yaw_best, pitch_best = best
-        stages: dict[str, FloatArray] = {}
-
-        def snapshot(name: str, p: FloatArray, t: FloatArray, lg: FloatArray) -> None:
-            """Frame 0 after a stage, posed on the result's body."""
-            pose = np.zeros((1, body.n_joints, 3))
-            pose[0, obj.bones] = p[0]
-            phen = dict(zip(body.shape_names, 1 / (1 + np.exp(-lg)), strict=True))
-            stages[name] = result_body.posed_vertices(phen, pose, t)[0]
-
-        snapshot("facing", p0, t0, logits)
+        without_arms = all_weights * torch.from_numpy(not_arm)
+        obj.vertex_weight = without_arms
+        sides = best_facings(obj, f0, cloth[0], trans[:1], logits, o, say)
         clock.lap("init")
+        starts = [frame0_start(obj, f0, side, trans[:1], logits, o, say, clock, result_body,
+                               without_arms, all_weights, dominant, arm_vertices)
+                  for side in sides]  # two: inherent
+        p0, t0, logits, loss, yaw_best, pitch_best, stages = min(starts, key=lambda s: s[3])
         obj.vertex_weight = all_weights
-        p0, line, targets = _place_arms(obj, p0, t0, logits, dominant,
-                                        o.scaled(ARM_ITERATIONS, "init_iterations"))
-        if len(targets):
-            obj.arm_targets = (torch.from_numpy(targets), torch.from_numpy(arm_vertices))
-        say(line)
-        snapshot("arms placed", p0, t0, logits)
-        say(f"arms: placed in {clock.lap('arms'):.1f} s")
-        obj.outside_scale = 1.0
-
-        fitted = fit_frame0(obj, f0, p0, t0, logits, o)
-        if bent is not None:  # the bent legs' root, torso and legs with the placed arms
-            arms = _arm_columns(obj)
-            p_bent = bent[1].copy()
-            p_bent[:, arms] = p0[:, arms]
-            from_bent = fit_frame0(obj, f0, p_bent, bent[2], logits, o)
-            say(f"init: frame 0 from the bent legs -> loss {from_bent[3]:.4f} (straight "
-                f"{fitted[3]:.4f})")
-            if from_bent[3] < fitted[3]:
-                fitted = from_bent
-        p0, t0, logits, loss = fitted
-        obj.arm_targets = None
-        snapshot("frame 0 fitted", p0, t0, logits)
-        clock.lap("frame 0")
         say(f"init: frame 0 fitted from facing {np.degrees(yaw_best):.1f} deg, pitch "
             f"{pitch_best:.1f} deg, loss {loss:.4f}")
 

@@ -171,13 +171,21 @@ def _facing_fit(objective: _Objective, f0: IntArray, yaw: float, pitch: float,
     return loss, p, t
 
 
-def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: FloatArray,
-                logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
-                ) -> Facing:
-    """Every facing candidate of frame 0 through :func:`_facing_fit`; the lowest loss wins.
+def best_facings(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: FloatArray,
+                 logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
+                 ) -> list[Facing]:
+    """Every facing candidate of frame 0 through :func:`_facing_fit`: the best of each facing.
 
-    The pitches after the first (:data:`INIT_PITCHES`) are tried only on the facing that won
-    the upright ones.
+    A facing is one of the two directions along one axis (:func:`facing_candidates`: the
+    whole body's, and the chest's where it differs). The upright candidates are fitted
+    first; each facing's best is then also tried at the further pitches
+    (:data:`INIT_PITCHES`). Every facing's best is returned, because this short fit, without
+    the arms and from straight legs, does not tell them apart on a closed surface in a hard
+    pose: on the capture-like known truth of the dance CC 005_02 (legs crossed, leaning) the
+    wrong facing scored 19.5 against 20.8, and only frame 0's whole start, which
+    :func:`clothlayer.estimation.pipeline.estimate_body` runs from each, separates them
+    (arms placed, frame 0 fitted: 18.7 against 50.7); on female_elegantsuit01 under that
+    dance the true facing was on the chest's axis, which the short fit had not preferred.
 
     Parameters
     ----------
@@ -194,37 +202,48 @@ def best_facing(objective: _Objective, f0: IntArray, cloth0: FloatArray, trans: 
 
     Returns
     -------
-    Facing
-        The winner's loss, pose, translation, yaw and pitch.
+    list of Facing
+        Each facing's best loss, pose, translation, yaw and pitch, the lowest upright loss
+        first (2 or 4).
     """
-    best: Facing | None = None
     yaws = facing_candidates(cloth0, INIT_YAW_OFFSETS)  # the two facings alternate
     # a candidate's group: its axis (whole body, chest) and which of that axis's facings
     group = [(i // (2 * len(INIT_YAW_OFFSETS)), i % 2) for i in range(len(yaws))]
-    won = group[0]
-    for k, pitch in enumerate(INIT_PITCHES):
-        for i, yaw in enumerate(yaws):  # a few candidates: inherent
-            if k > 0 and group[i] != won:  # a further tilt: only on the facing that won
-                continue
-            loss, p, t = _facing_fit(objective, f0, yaw, pitch, trans, logits, o)
-            say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
-                f"-> loss {loss:.4f}")
-            if best is None or loss < best[0]:
-                best = (loss, p, t, float(yaw), float(pitch))
-                won = group[i]
-    assert best is not None
+    upright: list[Facing] = []
+    for yaw in yaws:  # a few candidates: inherent
+        loss, p, t = _facing_fit(objective, f0, yaw, INIT_PITCHES[0], trans, logits, o)
+        say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {INIT_PITCHES[0]:.1f} deg "
+            f"-> loss {loss:.4f}")
+        upright.append((loss, p, t, float(yaw), INIT_PITCHES[0]))
+    # each facing's best upright candidate, the lowest loss first
+    sides = sorted((min((i for i in range(len(yaws)) if group[i] == g),
+                        key=lambda i: upright[i][0]) for g in sorted(set(group))),
+                   key=lambda i: upright[i][0])
+    best: list[Facing] = []
+    for side in sides:
+        winner = upright[side]
+        for pitch in INIT_PITCHES[1:]:  # a further tilt, on this facing's candidates
+            for i, yaw in enumerate(yaws):
+                if group[i] != group[side]:
+                    continue
+                loss, p, t = _facing_fit(objective, f0, yaw, pitch, trans, logits, o)
+                say(f"init: facing {np.degrees(yaw):.1f} deg, pitch {pitch:.1f} deg "
+                    f"-> loss {loss:.4f}")
+                if loss < winner[0]:
+                    winner = (loss, p, t, float(yaw), float(pitch))
+        best.append(winner)
     return best
 
 
 def bent_legs(objective: _Objective, f0: IntArray, best: Facing, trans: FloatArray,
               logits: FloatArray, o: EstimationOptions, say: Callable[[str], None],
               ) -> tuple[float, FloatArray, FloatArray] | None:
-    """The winning facing refitted from each of :data:`_LEG_STARTS`.
+    """A facing refitted from each of :data:`_LEG_STARTS`.
 
     Parameters
     ----------
     best : Facing
-        :func:`best_facing`'s winner.
+        One of :func:`best_facings`.
     trans : (1, 3) float
         The root's start.
     logits : (S,) float

@@ -66,7 +66,7 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     assert any(line.startswith("done") for line in lines)
     assert any(line.startswith("low-pass: pose and translation averaged over 5") for line in lines)
     # both facings upright (along the chest's axis too where it differs), then the tilted
-    # candidates on the facing that won only
+    # candidates of each facing (axis and direction)
     facing = [re.match(r"init: facing (\S+) deg, pitch (\S+) deg -> loss (\S+)", line)
               for line in lines if line.startswith("init: facing")]
     yaw_, pitch_, loss_ = (np.array([float(m[g]) for m in facing if m]) for g in (1, 2, 3))
@@ -75,16 +75,22 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
     n_off, pitches = len(INIT_YAW_OFFSETS), INIT_PITCHES
     upright_count = len(facing_candidates(clothing.vertices[0], INIT_YAW_OFFSETS))
     assert upright_count in (2 * n_off, 4 * n_off)
-    assert len(yaw_) == upright_count + n_off * (len(pitches) - 1)
+    n_facings = upright_count // n_off
+    assert len(yaw_) == 2 * upright_count
     upright = pitch_ == pitches[0]
-    won = yaw_[upright][np.argmin(loss_[upright])]
-    assert (np.abs(np.angle(np.exp(1j * np.radians(yaw_[~upright] - won)))) < np.pi / 2).all()
-    # every leg start refits the winner; frame 0's fit runs from one that scores lower too
+    assert upright.sum() == upright_count
+    assert sorted(np.round(yaw_[~upright], 1)) == sorted(np.round(yaw_[upright], 1))
+    # each facing's whole start: every leg start refits it, frame 0's fit runs from one that
+    # scores lower too, and the lowest frame-0 loss of all wins
     legs = [re.match(r"init: legs (.+) -> loss (\S+)", line)
             for line in lines if line.startswith("init: legs")]
-    assert [m[1] for m in legs if m] == list(_LEG_STARTS)
-    bent_won = min(float(m[2]) for m in legs if m) < loss_.min()
-    assert bent_won == any(line.startswith("init: frame 0 from the bent legs") for line in lines)
+    assert [m[1] for m in legs if m] == n_facings * list(_LEG_STARTS)
+    sides = [re.match(r"init: frame 0 from facing (\S+) deg -> loss (\S+)", line)
+             for line in lines if line.startswith("init: frame 0 from facing")]
+    side_loss = [float(m[2]) for m in sides if m]
+    assert len(side_loss) == n_facings
+    chosen = next(line for line in lines if line.startswith("init: frame 0 fitted from"))
+    assert float(chosen.rsplit("loss", 1)[1]) == pytest.approx(min(side_loss), abs=1e-4)
     # The issue's bound: never more than 5 mm outside on more than 2 % of the body's vertices.
     assert est.outside_fraction.mean() <= 0.02, est.outside_fraction
     # ... on every frame: the containment pass pulls the frames the tracker let drift back in
