@@ -15,8 +15,7 @@ reference, and prints one row per sequence:
   refused (it raises :class:`~clothlayer.simulation.SimulationExploded`); here the check only
   records, so the row still has the whole sequence's figures;
 - ``body m/s``: the body's fastest vertex (any vertex, hands included) between two frames;
-- ``pin mm``: the deepest a waistband target sits inside the body (the kinematic pins cannot
-  be pushed out by the solver);
+- ``pin mm``: the deepest a vertex of the pinned band (``hang == 0``) lies inside the body;
 - ``arm mm``: the deepest a forearm or hand vertex of the posed body lies inside its trunk and
   legs (the clip's own self-intersection, which no cloth can be outside of), and ``raw`` the
   same for the raw retarget, before :func:`clothlayer.bvh.clear_arms`;
@@ -42,7 +41,7 @@ the bench used then (the pseudo-normal's), 5 of 16 with the winding number's it 
 vertex 62 mm from a fingertip, outside by the winding number and by the simulator's own
 check).
 
-What is left is mostly the pinned band: it lies 2 mm or more inside the body in 10 of the 11
+What was left then was mostly the pinned band: it lies 2 mm or more inside the body in 10 of the 11
 rows outside the limits (``pin mm``: dress 16-32 mm, skirt 16 and 20 mm on the jump and on
 131_01 from 2.5 s, 2.9 on the dribble) and is the deepest cloth vertex in 9 (``pin mm``
 equals ``pen mm``): the kinematic band follows one blended transform, a crouch or a bend
@@ -55,6 +54,53 @@ jump 1.85x, 15 mm -> 2.40x, 53 mm (the band itself 15 -> 25 mm inside, most like
 belly folds onto the thighs), dribble 2.9 -> 72 mm, and the dress's top band, anchored
 partly to the arms, exploded at frame 0 on every mocap row (7.6-11.0x; 2.84x on the walk);
 that patch is not kept.
+
+The band is now held by soft pins (``clothlayer.simulation.DEFAULT_PIN_STIFFNESS``, 50 N/m):
+every band vertex keeps its mass and is tied to its target by a zero-length spring, so the
+body's contact (1e4 N/m over the 5 mm thickness) pushes it out where the one transform takes
+it in. Where the error came from first (scratch diagnosis, kinematic targets, no simulation):
+on the dress every deepest band point lies inside an upper arm or forearm (the band stands
+20-111 mm off the chest, 43 mm at the sides, and an arm lowered from the rest pose's A hangs
+0-35 mm from the chest at the band's height, 8 mm on the jump, 4 on the dance, 0 on 131_01
+0-2.5 s: the band passes through it); on the skirt (jump, 131_01 from 2.5 s) inside a thigh
+raised against the belly by a crouch or a bend, where Anny's skin meets or overlaps itself
+(131_01 from 2.5 s, along the ray from the band's centre through its deepest vertex: belly
+surface at 107 mm, thigh from 111 to 223 mm, band at 123 mm). No transform of the band
+avoids that: per-vertex weights (arms left out or not, smoothed around the ring or not) left
+the targets 14-43 mm inside on the same rows, and the band's blend without the arms' weights
+exploded the dress on the dance once it was soft; targets drawn to within 8 mm of the trunk
+stretched the dress 2.8x at a walk (its band is cut 20-111 mm off the chest) and left the
+skirt's band 8 mm inside the body. Before -> after on this machine (main 5aa9183 -> soft
+pins; stretch max, pen mm, pin mm; no explosion in either):
+
+==============  =========================  =========================
+row             kinematic pins (before)    soft pins, 50 N/m (after)
+==============  =========================  =========================
+skirt walk      1.12  0.00  0.0            1.09  0.00  0.0
+skirt run       1.21  0.00  0.0            1.16  0.00  0.0
+skirt jump      1.62 15.71 15.7            1.57 13.44  5.4
+skirt dance     1.16  1.05  1.1            1.15  0.00  0.0
+skirt dribble   1.14  2.88  2.9            1.12  0.00  0.0
+skirt 131_01a   1.18  3.62  0.0            1.26  1.91  0.0
+skirt 131_01b   2.09 20.58 20.0            1.43 21.00  9.9
+skirt 131_02    1.19  0.00  0.0            1.30  0.00  0.0
+dress walk      1.10  0.00  0.0            1.09  0.00  0.0
+dress run       1.33 15.81 15.8            1.40  0.53  0.0
+dress jump      1.89 31.71 31.7            1.76  4.71  4.7
+dress dance     1.65 31.80 31.8            1.36  0.00  0.0
+dress dribble   1.15 18.79 18.8            1.11  1.00  0.0
+dress 131_01a   1.33 28.41 28.4            1.57  4.21  4.2
+dress 131_01b   1.65 29.79 29.8            1.80 12.99 13.0
+dress 131_02    1.30 22.35 22.4            1.22  5.10  5.1
+==============  =========================  =========================
+
+Within every limit 5 -> 10 of 16; stretch within 1.5x 11 -> 12; the walks' rows no worse
+(1.12 -> 1.09, 1.10 -> 1.09). The stiffness was chosen on these 16 rows (within the limits:
+25 N/m 10 of 16 with a worst stretch of 1.92x, 50 N/m 10, 100 N/m 7, 200 N/m 6; 1000 N/m,
+run on the jump and 131_01 from 2.5 s only, left all four outside at 1.73-2.87x). What is left:
+the skirt's deepest vertices sit where a raised thigh meets or overlaps the belly (13-21 mm,
+just below the band, rings 2-3), and the dress's band where the arm lies against the chest
+(4-13 mm) and stretches where the arm pushes it aside (1.57-1.80x on the jump and 131_01).
 
 The correction's cost (``--retarget-cost``, CMU 131_01 whole, 995 frames at 120 fps, load
 1-2 on 2 cores): the retarget takes 2.8 s instead of 0.20 s on the small body, and 3.0 s
@@ -219,7 +265,8 @@ def arm_depth_mm(body: AnnyBody, frames: FloatArray) -> float:
     return 1000.0 * deepest
 
 
-def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
+def run_one(body: AnnyBody, kind: str, name: str, spec: str,
+            **settings: Any) -> dict[str, Any]:
     """Simulate one garment under one sequence and measure it."""
     rest = body.rest_vertices({})
     garment = sized_garment(kind, body, rest, DEFAULT_SIZES[kind], n_rings=RINGS,
@@ -233,7 +280,7 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
         result = simulation.simulate_garment(body, garment, pose=pose, translation=translation,
                                              fps=FPS, substeps=SUBSTEPS,
                                              iterations=ITERATIONS, preroll_frames=PREROLL,
-                                             name=name)
+                                             name=name, **settings)
     cloth = result.clothing.vertices
     depth = inside_depth_mm(body, frames, cloth)
     pinned = np.flatnonzero(garment.hang == 0)

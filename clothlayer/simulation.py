@@ -14,8 +14,13 @@ How a garment is simulated (:func:`simulate_garment`):
   per-vertex velocities are overwritten every substep (linear interpolation between frames),
   then refitted; its broad-phase box is widened after ``finalize`` or contacts vanish once the
   body walks out of its first-frame bounds;
-- the waistband (or any pinned vertices) is kinematic (zero mass) and follows the *average*
-  blended transform of all pinned vertices' anchors: a per-vertex pin transform tears edges;
+- the waistband (or any pinned vertices) is held by a soft pin: each pinned vertex keeps its
+  mass and is tied by a stiff zero-length spring to a kinematic anchor particle, and the
+  anchors follow the *average* blended transform of all pinned vertices' anchors (a
+  per-vertex pin transform tears edges). One transform cannot follow a crouch or an arm
+  lowered against the chest; the body's contact pushes the soft band out where it does
+  (kinematic pins, ``pin_stiffness=None``, left it 16-32 mm inside the body under fast
+  mocap);
 - a preroll turns the body from the standard pose into frame 0, every joint along its shortest
   arc, so the cloth settles before the recorded frames start (a blend along straight lines
   between rest and posed vertex positions drove limbs through the garment: CMU 006_10 from
@@ -59,6 +64,13 @@ EXPLODED_DISTANCE_M = 1.0
 #: Normal contact stiffness between cloth and body, N/m (stiff enough that the 5 mm contact
 #: thickness holds a skirt off the thighs at a walk; higher needs more substeps).
 DEFAULT_CONTACT_STIFFNESS = 1.0e4
+#: Stiffness of the zero-length spring that holds each pinned vertex to its target, N/m
+#: (``None``: kinematic pins). Soft enough that the body's contact (``DEFAULT_CONTACT_STIFFNESS``
+#: over the 5 mm thickness) wins where a crouch or a lowered arm comes through the band's one
+#: transform, stiff enough that the band holds the garment within a millimetre at a walk
+#: (a 48-vertex skirt band carries 75 g: 0.3 mm of sag). Chosen on
+#: ``bench/simulation_quality.py`` from 25, 50, 100, 200 and 1000 N/m (module docstring).
+DEFAULT_PIN_STIFFNESS: float | None = 50.0
 #: Extra contact detection distance beyond the particle radius, metres.
 CONTACT_GAP_M = 0.01
 #: Body vertices within this height band under a skirt's waist ring are its waist girth.
@@ -578,6 +590,7 @@ def simulate_garment(
     pin: PinMode | IntArray = "waistband",
     preroll_frames: int = 10,
     contact_stiffness: float = DEFAULT_CONTACT_STIFFNESS,
+    pin_stiffness: float | None = DEFAULT_PIN_STIFFNESS,
     garment_body: AnnyBody | None = None,
     name: str = "simulation",
     on_frame: FrameFn | None = None,
@@ -603,15 +616,21 @@ def simulate_garment(
         Solver substeps per frame and VBD iterations per substep (prefer more substeps over
         more iterations).
     pin : {"waistband", "top", "tops", "none"} or (k,) int
-        Kinematic vertices: the garment's band it hangs from (``hang == 0``: a skirt's or
-        trousers' waistband, a dress's top band, a T-shirt's shoulders), the garment's top
-        1.5 cm, the top 1.5 cm of each separate piece (a MakeHuman suit: the jacket's collar
-        and the trousers' waistband), nothing, or explicit indices.
+        Pinned vertices (see ``pin_stiffness``): the garment's band it hangs from
+        (``hang == 0``: a skirt's or trousers' waistband, a dress's top band, a T-shirt's
+        shoulders), the garment's top 1.5 cm, the top 1.5 cm of each separate piece (a
+        MakeHuman suit: the jacket's collar and the trousers' waistband), nothing, or
+        explicit indices.
     preroll_frames : int
         Unrecorded frames that turn the body from the standard pose into frame 0 (every joint's
         rotation blended along its shortest arc, the root moved in a straight line).
     contact_stiffness : float
         Normal contact stiffness cloth-body, N/m.
+    pin_stiffness : float or None
+        Stiffness of the zero-length spring that ties every pinned vertex to its target, N/m
+        (:data:`DEFAULT_PIN_STIFFNESS`): the body's contact can push a soft pin out of the
+        body where the band's one transform takes it in. ``None``: kinematic pins (zero
+        mass, exactly on their targets).
     garment_body : AnnyBody, optional
         The topology the binding refers to when it is not ``body``'s (MakeHuman garments bind
         to ``anny-full``).
@@ -645,7 +664,9 @@ def simulate_garment(
     translation = np.asarray(translation, dtype=np.float64)
     checks = [("substeps", substeps >= 1), ("iterations", iterations >= 1),
               ("preroll_frames", preroll_frames >= 0), ("fps", math.isfinite(fps) and fps > 0),
-              ("contact_stiffness", math.isfinite(contact_stiffness) and contact_stiffness > 0)]
+              ("contact_stiffness", math.isfinite(contact_stiffness) and contact_stiffness > 0),
+              ("pin_stiffness", pin_stiffness is None
+               or (math.isfinite(pin_stiffness) and pin_stiffness > 0))]
     for key, ok in checks:
         if not ok:
             raise ValidationError("invalid simulation setting", field=key,
@@ -689,6 +710,7 @@ def simulate_garment(
     first_recorded = len(blend) - 1  # index into the tracks of recorded frame 0
 
     # --- the newton model
+    start = skinned0 if preroll_frames == 0 else cloth_rest
     builder = newton.ModelBuilder(gravity=GRAVITY)
     builder.add_cloth_mesh(
         pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), scale=1.0, vel=wp.vec3(0.0, 0.0, 0.0),
@@ -697,8 +719,21 @@ def simulate_garment(
         tri_kd=mat.stretch_damping, edge_ke=mat.bend_stiffness, edge_kd=mat.bend_damping,
         particle_radius=mat.thickness,
     )
-    for i in pinned:
-        builder.particle_mass[int(i)] = 0.0
+    soft = bool(pinned.size) and pin_stiffness is not None
+    if soft and pin_stiffness is not None:  # each band vertex keeps its mass, tied to a
+        # kinematic anchor particle by a spring
+        first_anchor = builder.particle_count
+        builder.add_particles(pos=[wp.vec3(*p) for p in cloth_rest[pinned]],
+                              vel=[wp.vec3(0.0, 0.0, 0.0)] * pinned.size,
+                              mass=[0.0] * pinned.size, radius=[mat.thickness] * pinned.size,
+                              flags=[0] * pinned.size)  # inactive: no contact, no dynamics
+        for j, i in enumerate(pinned):
+            builder.add_spring(int(i), first_anchor + j, float(pin_stiffness), 0.0, 0.0)
+        driven = np.arange(first_anchor, first_anchor + pinned.size)
+    else:
+        for i in pinned:
+            builder.particle_mass[int(i)] = 0.0
+        driven = pinned
     collider = newton.Mesh(body_track[0].astype(np.float32), body.faces.ravel(),
                            compute_inertia=False, enable_surface_velocity=True)
     cfg = newton.ModelBuilder.ShapeConfig(ke=contact_stiffness, kd=1e-2, mu=mat.friction)
@@ -713,11 +748,14 @@ def simulate_garment(
     model.shape_collision_aabb_lower.assign(np.full((model.shape_count, 3), -1e3, np.float32))
     model.shape_collision_aabb_upper.assign(np.full((model.shape_count, 3), 1e3, np.float32))
     pipeline = newton.CollisionPipeline(model, soft_contact_gap=CONTACT_GAP_M)
+    if soft:
+        model.spring_rest_length.zero_()  # a pin's target is a point, not a distance
     solver = newton.solvers.SolverVBD(model, iterations=iterations, collision_pipeline=pipeline)
     state_a, state_b, control = model.state(), model.state(), model.control()
-    start = (skinned0 if preroll_frames == 0 else cloth_rest).astype(np.float32)
-    state_a.particle_q.assign(start)
-    state_b.particle_q.assign(start)
+    for state in (state_a, state_b):
+        q = state.particle_q.numpy()
+        q[:garment.n_vertices] = start
+        q[driven] = pin_track[0]
     mesh = collider.mesh
     points = mesh.points.numpy()  # zero-copy views on the CPU
     velocities = mesh.velocities.numpy()
@@ -745,8 +783,8 @@ def simulate_garment(
             mesh.refit()
             if pinned.size:
                 q, qd = state_a.particle_q.numpy(), state_a.particle_qd.numpy()
-                q[pinned] = (1 - a) * pin_track[k - 1] + a * pin_track[k]
-                qd[pinned] = pin_velocity
+                q[driven] = (1 - a) * pin_track[k - 1] + a * pin_track[k]
+                qd[driven] = pin_velocity
             solver.step(state_a, state_b, control, None, dt)
             state_a, state_b = state_b, state_a
         f = k - first_recorded
@@ -754,7 +792,7 @@ def simulate_garment(
             if on_frame is not None:
                 on_frame(f, n_frames)
             continue
-        x = state_a.particle_q.numpy().astype(np.float64)
+        x = state_a.particle_q.numpy()[:garment.n_vertices].astype(np.float64)
         _check_frame(x, f, edges, rest_lengths, lo_box, hi_box, name)
         out[f] = x
         wp.launch(depth_kernel, dim=garment.n_vertices,
@@ -768,7 +806,7 @@ def simulate_garment(
         out[0] = skinned0
         points[:] = body_track[0]
         mesh.refit()
-        state_a.particle_q.assign(skinned0.astype(np.float32))
+        state_a.particle_q.numpy()[:garment.n_vertices] = skinned0
         wp.launch(depth_kernel, dim=garment.n_vertices,
                   inputs=[mesh.id, state_a.particle_q, 1.0, depth], device="cpu")
         penetration[0] = 1000.0 * float(depth.numpy().max())
@@ -776,7 +814,8 @@ def simulate_garment(
     seconds = time.perf_counter() - started
     settings = {"material": mat.to_dict(), "substeps": substeps, "iterations": iterations,
                 "preroll_frames": preroll_frames, "contact_stiffness": contact_stiffness,
-                "pinned_vertices": int(pinned.size), "solver": "newton.SolverVBD",
+                "pinned_vertices": int(pinned.size),
+                "pin_stiffness": pin_stiffness if soft else None, "solver": "newton.SolverVBD",
                 "newton_version": str(getattr(newton, "__version__", "unknown"))}
     return SimulationResult(
         clothing=MeshSequence(out, garment.faces, fps=fps, uvs=garment.uvs,

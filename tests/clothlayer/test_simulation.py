@@ -347,3 +347,29 @@ def test_a_window_that_starts_with_a_hand_at_the_skirt_starts_within_quality_lim
                               **SIM)
     assert result.stretch[:, 2].max() < 1.5
     assert result.penetration_mm.max() < 2.0
+
+
+def test_a_soft_pin_lets_the_body_push_the_band_out_where_a_kinematic_one_stays_inside(
+        small_body, rest, shared_dir) -> None:  # type: ignore[no-untyped-def]
+    from clothlayer.cli_simulate import _clip_motions
+    from clothlayer.garment_sizes import DEFAULT_SIZES, sized_garment
+
+    # CMU 002_04 (a jump) from 0.5 s: the arms come down against the chest, through the
+    # dress's top band, which follows one blended transform of its anchors. Kinematic pins
+    # cannot be moved by the contact and end 31.7 mm inside the upper arm; soft ones (the
+    # default) are pushed out by it
+    clip = shared_dir / "data/motion/cmu-cc/002_04.bvh"
+    _, pose, translation, _ = _clip_motions(f"{clip}:0.5s-0.8s", small_body, FPS, 0, "auto",
+                                            False)[0]
+    dress = sized_garment("dress", small_body, rest, DEFAULT_SIZES["dress"], n_rings=16,
+                          n_around=48)
+    runs = {k: simulate_garment(small_body, dress, pose=pose, translation=translation, fps=FPS,
+                                pin_stiffness=k, **SIM) for k in (None, 50.0)}
+    kinematic, soft = runs[None], runs[50.0]
+    assert kinematic.settings["pin_stiffness"] is None and soft.settings["pin_stiffness"] == 50.0
+    assert kinematic.penetration_mm.max() > 20.0
+    assert soft.penetration_mm.max() < 0.2 * kinematic.penetration_mm.max()
+    assert soft.stretch[:, 2].max() < 1.5
+    with pytest.raises(ValidationError, match="invalid simulation setting"):
+        simulate_garment(small_body, dress, pose=pose[:2], translation=translation[:2], fps=FPS,
+                         pin_stiffness=0.0)
