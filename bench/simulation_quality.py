@@ -101,6 +101,12 @@ run on the jump and 131_01 from 2.5 s only, left all four outside at 1.73-2.87x)
 the skirt's deepest vertices sit where a raised thigh meets or overlaps the belly (13-21 mm,
 just below the band, rings 2-3), and the dress's band where the arm lies against the chest
 (4-13 mm) and stretches where the arm pushes it aside (1.57-1.80x on the jump and 131_01).
+Also tried, not kept: a detection gap of 30 mm instead of 10 (on the 10 rows run, all within
+0.01x and 0.1 mm but skirt 131_01 0-2.5 s, 1.91 -> 0.00 mm), a
+contact stiffness of 3e4 N/m (stretch worse: dress 131_01 1.95x and 2.04x), and letting a pin
+go while its target is inside the body (spring scaled down to 0 over 5 mm of depth: the dress's
+stretch fell to 1.17-1.58x but its run rose to 1.51x and the skirt's band sank to 12-18 mm,
+9 of 16 within the limits).
 
 The correction's cost (``--retarget-cost``, CMU 131_01 whole, 995 frames at 120 fps, load
 1-2 on 2 cores): the retarget takes 2.8 s instead of 0.20 s on the small body, and 3.0 s
@@ -265,8 +271,7 @@ def arm_depth_mm(body: AnnyBody, frames: FloatArray) -> float:
     return 1000.0 * deepest
 
 
-def run_one(body: AnnyBody, kind: str, name: str, spec: str,
-            **settings: Any) -> dict[str, Any]:
+def run_one(body: AnnyBody, kind: str, name: str, spec: str) -> dict[str, Any]:
     """Simulate one garment under one sequence and measure it."""
     rest = body.rest_vertices({})
     garment = sized_garment(kind, body, rest, DEFAULT_SIZES[kind], n_rings=RINGS,
@@ -280,7 +285,7 @@ def run_one(body: AnnyBody, kind: str, name: str, spec: str,
         result = simulation.simulate_garment(body, garment, pose=pose, translation=translation,
                                              fps=FPS, substeps=SUBSTEPS,
                                              iterations=ITERATIONS, preroll_frames=PREROLL,
-                                             name=name, **settings)
+                                             name=name)
     cloth = result.clothing.vertices
     depth = inside_depth_mm(body, frames, cloth)
     pinned = np.flatnonzero(garment.hang == 0)
