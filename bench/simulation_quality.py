@@ -101,6 +101,11 @@ run on the jump and 131_01 from 2.5 s only, left all four outside at 1.73-2.87x)
 the skirt's deepest vertices sit where a raised thigh meets or overlaps the belly (13-21 mm,
 just below the band, rings 2-3), and the dress's band where the arm lies against the chest
 (4-13 mm) and stretches where the arm pushes it aside (1.57-1.80x on the jump and 131_01).
+The other procedural garments gain too (``--garments tshirt,trousers --only
+walk,dance,131_02``, main -> soft pins; stretch max, pen mm, pin mm): tshirt walk 1.06 0.00 0.0
+-> 1.07 0.00 0.0, dance 3.15 28.66 20.5 and exploded at frame 61 -> 1.89 28.75 4.1 and no
+explosion, 131_02 1.90 31.57 31.6 -> 1.25 7.43 7.4; trousers walk 1.26 -> 1.22, dance 1.38
+1.76 -> 1.18 0.00, 131_02 1.31 -> 1.20 (0 mm in both).
 Also tried, not kept: a detection gap of 30 mm instead of 10 (on the 10 rows run, all within
 0.01x and 0.1 mm but skirt 131_01 0-2.5 s, 1.91 -> 0.00 mm), a
 contact stiffness of 3e4 N/m (stretch worse: dress 131_01 1.95x and 2.04x), and letting a pin
