@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 import os
 import re
 import sys
@@ -111,6 +112,10 @@ def add_simulate_command(subparsers: Any) -> None:
     sim.add_argument("--substeps", type=int, default=10)
     sim.add_argument("--iterations", type=int, default=5)
     sim.add_argument("--preroll", type=int, default=20, help="unrecorded settling frames")
+    sim.add_argument("--pin-stiffness", default=None, metavar="N/M",
+                     help="stiffness of the springs that hold the garment's band to where the "
+                          "body carries it, N/m (default 50), or 'kinematic' for zero-mass "
+                          "pins the body's contact cannot move")
     sim.add_argument("--rings", type=int, default=16, help="skirt/dress resolution: rings")
     sim.add_argument("--around", type=int, default=48, help="skirt/dress resolution: around")
     sim.add_argument("--subdivisions", type=int, default=0,
@@ -200,6 +205,24 @@ def _window_frame(value: str, fps: float, spec: str, what: str) -> int | None:
                               field="bvh", value=spec) from None
 
 
+def _pin_stiffness(value: str | None) -> float | None:
+    """``--pin-stiffness``: N/m, the default's when omitted, ``None`` for ``kinematic``."""
+    from clothlayer.simulation import DEFAULT_PIN_STIFFNESS
+
+    if value is None:
+        return DEFAULT_PIN_STIFFNESS
+    if value == "kinematic":
+        return None
+    try:
+        stiffness = float(value)
+    except ValueError:
+        stiffness = math.nan
+    if not (math.isfinite(stiffness) and stiffness > 0):
+        raise ValidationError("--pin-stiffness must be a positive number (N/m) or 'kinematic'",
+                              field="pin_stiffness", value=value)
+    return stiffness
+
+
 def _clip_motions(spec: str, body: Any, fps: float, n_frames: int, units: str,
                   mirrored: bool, keep_arms_clear: bool = True
                   ) -> list[tuple[str, Any, Any, dict[str, Any]]]:
@@ -268,6 +291,7 @@ def _run(args: argparse.Namespace) -> int:
     materials = [_parse_material(m) for m in (args.material or ["cotton"])]
     sizes = [] if makehuman else [_parse_size(s, garment) for s in (args.size or [])]
     shape = _parse_shape(args.shape)
+    pin_stiffness = _pin_stiffness(args.pin_stiffness)
     body = load_body_model(f"anny:{args.topology}")
     body.shape_vector(shape)  # refuses unknown names and values outside [0, 1]
     fps = args.fps
@@ -327,7 +351,8 @@ def _run(args: argparse.Namespace) -> int:
     sim = simulate_dataset(
         body, cases, shape=shape, fps=fps,
         substeps=args.substeps, iterations=args.iterations, preroll_frames=args.preroll,
-        pin=pin, garment_body=garment_body, parameters=groups or ("material", "fit"),
+        pin=pin, pin_stiffness=pin_stiffness, garment_body=garment_body,
+        parameters=groups or ("material", "fit"),
         name=args.output.stem, bundle=args.output, progress=progress,
     )
     report = {"bundle": str(args.output), "motions": {m[0]: m[3] for m in motions},

@@ -900,6 +900,7 @@ def simulate_dataset(
     iterations: int = 5,
     pin: PinMode | IntArray = "waistband",
     preroll_frames: int = 10,
+    pin_stiffness: float | None = DEFAULT_PIN_STIFFNESS,
     parameters: Sequence[str] = ("material", "fit"),
     garment_body: AnnyBody | None = None,
     name: str = "simulated",
@@ -914,9 +915,9 @@ def simulate_dataset(
     body : AnnyBody
     cases : sequence of SimulationCase
         All garments must share one topology (sizes of one pattern).
-    shape, pose, translation, fps, substeps, iterations, pin, preroll_frames, garment_body
-        As in :func:`simulate_garment`; pose ``(T, J, 3)``, translation ``(T, 3)``: the
-        motion of every case that brings none of its own.
+    shape, pose, translation, fps, substeps, iterations, pin, preroll_frames, pin_stiffness
+        As in :func:`simulate_garment` (so is ``garment_body``); pose ``(T, J, 3)``,
+        translation ``(T, 3)``: the motion of every case that brings none of its own.
     parameters : sequence of {"material", "fit"}
         The per-sequence semantic parameters to record: ``material`` is
         :meth:`Material.to_vector` (log10 of every parameter, :meth:`Material.names` order),
@@ -957,7 +958,8 @@ def simulate_dataset(
             body, case.garment, shape=shape, pose=case_pose, translation=case_translation,
             fps=fps,
             material=case.material, substeps=substeps, iterations=iterations, pin=pin,
-            preroll_frames=preroll_frames, garment_body=garment_body, name=case.name,
+            preroll_frames=preroll_frames, pin_stiffness=pin_stiffness,
+            garment_body=garment_body, name=case.name,
             on_frame=None if on_frame is None else functools.partial(on_frame, case.name),
         )
         values: dict[str, float | list[float]] = {}

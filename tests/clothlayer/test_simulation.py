@@ -236,6 +236,19 @@ def test_simulate_command_writes_a_bundle_and_refuses_bad_materials(tmp_path, ca
                              '{"preset": "silk", "stiffness": 3}', *common])
     assert bad.func(bad) == 2
     assert "material.stiffness" in capsys.readouterr().err
+    assert report["sequences"]["skirt_m0_l0.45_w1.6"]["pin_stiffness"] == 50.0
+
+    kinematic = parser.parse_args(["simulate", str(tmp_path / "kinematic.zip"), *common,
+                                   "--pin-stiffness", "kinematic", "--report",
+                                   str(tmp_path / "kinematic.json")])
+    assert kinematic.func(kinematic) == 0
+    report = json.loads((tmp_path / "kinematic.json").read_text())
+    assert [s["pin_stiffness"] for s in report["sequences"].values()] == [None]
+    for value in ("0", "soft"):
+        bad = parser.parse_args(["simulate", str(tmp_path / "bad.zip"), *common,
+                                 "--pin-stiffness", value])
+        assert bad.func(bad) == 2
+        assert "pin_stiffness" in capsys.readouterr().err
 
 
 def test_simulate_command_resamples_a_bvh_clip_to_its_frame_rate(tmp_path, shared_dir) -> None:  # type: ignore[no-untyped-def]
