@@ -96,8 +96,13 @@ dress 131_02    1.30 22.35 22.4            1.22  5.10  5.1
 
 Within every limit 5 -> 10 of 16; stretch within 1.5x 11 -> 12; the walks' rows no worse
 (1.12 -> 1.09, 1.10 -> 1.09). The stiffness was chosen on these 16 rows (within the limits:
-25 N/m 10 of 16 with a worst stretch of 1.92x, 50 N/m 10, 100 N/m 7, 200 N/m 6; 1000 N/m,
-run on the jump and 131_01 from 2.5 s only, left all four outside at 1.73-2.87x). What is left:
+25 N/m 10 of 16 with a worst stretch of 1.92x, 50 N/m 10, 100 N/m 7, 200 N/m 6, 500 N/m 6
+and the dress exploded on the dance; 1000 N/m, run on the jump and 131_01 from 2.5 s only,
+left all four outside at 1.73-2.87x). The price: at 50 N/m the band sits below its targets,
+13 mm on the skirt standing still and 12-19 mm at a walk (scratch measurement against the
+kinematic run), where statics give 0.4 mm: VBD's solve is not converged at 5 iterations (20
+iterations: 3.3 mm), and stiffer springs, which sag less (500 N/m: 1.3 mm), lose the gains
+above. What is left:
 the skirt's deepest vertices sit where a raised thigh meets or overlaps the belly (13-21 mm,
 just below the band, rings 2-3), and the dress's band where the arm lies against the chest
 (4-13 mm) and stretches where the arm pushes it aside (1.57-1.80x on the jump and 131_01).

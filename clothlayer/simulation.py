@@ -15,12 +15,12 @@ How a garment is simulated (:func:`simulate_garment`):
   then refitted; its broad-phase box is widened after ``finalize`` or contacts vanish once the
   body walks out of its first-frame bounds;
 - the waistband (or any pinned vertices) is held by a soft pin: each pinned vertex keeps its
-  mass and is tied by a stiff zero-length spring to a kinematic anchor particle, and the
+  mass and is tied by a soft zero-length spring to a kinematic anchor particle, and the
   anchors follow the *average* blended transform of all pinned vertices' anchors (a
   per-vertex pin transform tears edges). One transform cannot follow a crouch or an arm
   lowered against the chest; the body's contact pushes the soft band out where it does
   (kinematic pins, ``pin_stiffness=None``, left it 16-32 mm inside the body under fast
-  mocap);
+  mocap); the soft band hangs 1-2 cm below its targets (see :data:`DEFAULT_PIN_STIFFNESS`);
 - a preroll turns the body from the standard pose into frame 0, every joint along its shortest
   arc, so the cloth settles before the recorded frames start (a blend along straight lines
   between rest and posed vertex positions drove limbs through the garment: CMU 006_10 from
@@ -67,9 +67,11 @@ DEFAULT_CONTACT_STIFFNESS = 1.0e4
 #: Stiffness of the zero-length spring that holds each pinned vertex to its target, N/m
 #: (``None``: kinematic pins). Soft enough that the body's contact (``DEFAULT_CONTACT_STIFFNESS``
 #: over the 5 mm thickness) wins where a crouch or a lowered arm comes through the band's one
-#: transform, stiff enough that the band holds the garment within a millimetre at a walk
-#: (a 48-vertex skirt band carries 75 g: 0.3 mm of sag). Chosen on
-#: ``bench/simulation_quality.py`` from 25, 50, 100, 200 and 1000 N/m (module docstring).
+#: transform. Chosen on ``bench/simulation_quality.py`` from 25, 50, 100, 200, 500 and 1000 N/m
+#: (its module docstring). The band sits lower than its targets: 13 mm on the default skirt
+#: standing still, 12-19 mm at a walk, where statics give 0.4 mm (its 97 g over 48 springs);
+#: that is VBD's unconverged solve at 5 iterations (20 iterations: 3.3 mm), and 500 N/m
+#: (1.3 mm) let the dress explode on the dance.
 DEFAULT_PIN_STIFFNESS: float | None = 50.0
 #: Extra contact detection distance beyond the particle radius, metres.
 CONTACT_GAP_M = 0.01
