@@ -522,7 +522,9 @@ def train_model(
     def reg_progress(fraction: float) -> None:
         report("regression", 0.45 + 0.45 * fraction)
 
-    regressor.fit(x_train, a_train, progress=reg_progress)
+    # validation holds out whole sequences (or blocks of one): see clothlayer.regression
+    groups = np.concatenate([np.full(int(m.sum()), i) for i, m in enumerate(train_masks)])
+    regressor.fit(x_train, a_train, groups=groups, progress=reg_progress)
 
     report("evaluation", 0.92)
     e_train = posed_error_mm(pca.inverse_transform(regressor.predict(x_train)), train_masks)

@@ -2,22 +2,27 @@
 
 An MLP extrapolates without limit: driven by a motion outside its training (a mocap clip for a
 model trained on walks) it returned PCA coefficients many times the training range, garment
-vertices that jumped 0.74 m from one frame to the next (issue 20). Two saturations, both smooth
-(:func:`soft_clamp`: the identity inside the range, C¹ at its edges, never further than a small
-softness beyond it), keep it in:
+vertices that jumped 0.74 m from one frame to the next (issue 20). Three bounds keep it in:
 
 1. **Inputs** (γ): every column saturates at its training range (``model.input_ranges``, with
-   the range warnings' tolerance as softness), so the network is only ever evaluated where it
-   saw data, or just beyond. The range warnings are still computed on the raw inputs.
-2. **Coefficients**: every predicted PCA coefficient saturates at the range of the training
+   the range warnings' tolerance as softness; :func:`soft_clamp`: the identity inside the
+   range, C¹ at its edges, never further than the softness beyond it), so the network is only
+   ever evaluated where it saw data, or just beyond. The range warnings are still computed on
+   the raw inputs.
+2. **Distance**: a column-by-column saturation misses frames whose columns are each in range
+   but combined as in no training frame. The network's departure from the training mean
+   coefficients (the quasi-static layer: the mean offsets on every frame) is scaled by
+   :meth:`ClothingRegressor.support`: 1 while the raw inputs' Mahalanobis distance from the
+   training inputs is within that of the unseen validation sequences, (reference/distance)²
+   beyond, so the synthesis falls back to the quasi-static layer as the motion leaves what
+   the network was trained and validated on.
+3. **Coefficients**: every predicted PCA coefficient saturates at the range of the training
    frames' coefficients (``COEFFICIENT_SOFTNESS`` of the range as softness), so the offsets
-   stay inside the box of offsets the training set spanned even where the network combines
-   saturated inputs in a way it never saw.
+   stay inside the box of offsets the training set spanned.
 
-A blend towards the quasi-static layer was not chosen: it needs a second model at synthesis and
-it changes the result inside the training range too. Models saved before the coefficient
-ranges were stored fall back to ±3 standard deviations from the PCA's singular values
-(:func:`clothlayer.envelope.derived_envelope`). ``extrapolation="free"`` turns both off.
+Models saved before the coefficient ranges were stored fall back to ±3 standard deviations from
+the PCA's singular values (:func:`clothlayer.envelope.derived_envelope`); models saved before the
+distance was stored get a support of 1. ``extrapolation="free"`` turns all three off.
 """
 
 from __future__ import annotations
@@ -123,5 +128,10 @@ def predict_coefficients(model: ClothingModel, inputs: FloatArray, extrapolation
                               field="extrapolation", value=extrapolation)
     if extrapolation == "free":
         return np.asarray(model.regressor.predict(inputs), dtype=np.float64)
-    coefficients = model.regressor.predict(bound_inputs(model, inputs, tolerance))
+    reg = model.regressor
+    coefficients = reg.predict(bound_inputs(model, inputs, tolerance))
+    # the network's departure from the training mean (the quasi-static layer), scaled by how
+    # far the raw inputs sit from the training distribution
+    support = reg.support(inputs)[:, None]
+    coefficients = reg.y_mean_ + support * (coefficients - reg.y_mean_)
     return bound_coefficients(model.training_envelope(), coefficients)
