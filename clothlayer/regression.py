@@ -119,6 +119,10 @@ class ClothingRegressor:
         Seeds the split, the noise and the initial weights.
     """
 
+    #: Inverse second-moment matrix of the standardised training inputs (None: a model saved
+    #: before the distance existed).
+    inverse_covariance_: FloatArray | None
+
     def __init__(
         self,
         hidden_units: tuple[int, ...] = HIDDEN_UNITS,
