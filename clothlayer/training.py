@@ -80,7 +80,10 @@ class TrainingConfig:
     max_iterations : int
         L-BFGS iteration cap.
     validation_fraction : float
-        Share of training frames used for early stopping (paper: 20 %).
+        Share of training frames each validation fold holds out for early stopping (paper:
+        20 %): ``1 / validation_fraction`` networks, each stopped on its fold (whole
+        sequences when there are several), averaged and shrunk toward the mean offsets
+        (:mod:`clothlayer.regression`).
     test_fraction : float
         Share of each sequence's frames held out for E_pred (paper: 20 %).
     parameter_noise : float
