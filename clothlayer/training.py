@@ -80,7 +80,10 @@ class TrainingConfig:
     max_iterations : int
         L-BFGS iteration cap.
     validation_fraction : float
-        Share of training frames used for early stopping (paper: 20 %).
+        Share of training frames each validation fold holds out for early stopping (paper:
+        20 %): ``1 / validation_fraction`` networks, each stopped on its fold (whole
+        sequences when there are several), averaged and shrunk toward the mean offsets
+        (:mod:`clothlayer.regression`).
     test_fraction : float
         Share of each sequence's frames held out for E_pred (paper: 20 %).
     parameter_noise : float
@@ -522,7 +525,9 @@ def train_model(
     def reg_progress(fraction: float) -> None:
         report("regression", 0.45 + 0.45 * fraction)
 
-    regressor.fit(x_train, a_train, progress=reg_progress)
+    # validation holds out whole sequences (or blocks of one): see clothlayer.regression
+    groups = np.concatenate([np.full(int(m.sum()), i) for i, m in enumerate(train_masks)])
+    regressor.fit(x_train, a_train, groups=groups, progress=reg_progress)
 
     report("evaluation", 0.92)
     e_train = posed_error_mm(pca.inverse_transform(regressor.predict(x_train)), train_masks)
