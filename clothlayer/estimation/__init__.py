@@ -14,7 +14,8 @@ translation per frame, by gradient descent through Anny's own forward pass (torc
   clothing's lowest point. For each facing, both arms are then moved onto the clothing the
   rest of the body (the straight-legged fit's) leaves unexplained, from several start
   poses (:func:`_place_arms`), and frame 0's fit keeps them on it, from the straight and
-  from a bent-legged start that scored lower; the lowest loss of all wins, so the facings
+  from a bent-legged start that scored lower (with those arms, and with arms placed on
+  its own torso); the lowest loss of all wins, so the facings
   (front and back, and the two axes) are told apart by the whole fit, arms included, not by
   the first one alone.
 - **Objective** per frame (``_Objective``):

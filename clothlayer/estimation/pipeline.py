@@ -66,8 +66,10 @@ def frame0_start(obj: _Objective, f0: IntArray, side: Facing, trans: FloatArray,
                  clock: _StageClock, result_body: AnnyBody, without_arms: Any,
                  all_weights: Any, dominant: list[str], arm_vertices: IntArray) -> Frame0:
     """Frame 0's whole start from one facing (:func:`best_facings`): the legs' starts refit
-    it from bent legs; the arms are placed on the straight-legged torso either way (a bent
-    torso moved the placement's targets and one arm with them); frame 0's fit runs from both.
+    it from bent legs; the arms are placed on the straight-legged torso, and frame 0's fit
+    runs from it and from the best bent start that scored lower, with those arms and with
+    arms placed on the bent torso itself (:data:`~clothlayer.estimation.start._LEG_STARTS`);
+    the lowest loss wins.
 
     Returns
     -------
@@ -105,6 +107,17 @@ def frame0_start(obj: _Objective, f0: IntArray, side: Facing, trans: FloatArray,
             f"{fitted[3]:.4f})")
         if from_bent[3] < fitted[3]:
             fitted = from_bent
+        obj.arm_targets = None
+        obj.outside_scale = 0.2
+        p_own, _, own_targets = _place_arms(obj, bent[1], bent[2], logits, dominant,
+                                            o.scaled(ARM_ITERATIONS, "init_iterations"))
+        if len(own_targets):
+            obj.arm_targets = (torch.from_numpy(own_targets), torch.from_numpy(arm_vertices))
+        obj.outside_scale = 1.0
+        own = fit_frame0(obj, f0, p_own, bent[2], logits, o)
+        say(f"init: frame 0 from the bent legs, arms placed on them -> loss {own[3]:.4f}")
+        if own[3] < fitted[3]:
+            fitted = own
     obj.arm_targets = None
     p, t, lg, loss = fitted
     stages["frame 0 fitted"] = posed(p, t, lg)

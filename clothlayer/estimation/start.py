@@ -40,13 +40,17 @@ DISTINCT_AXES_DEG = 20.0
 #: of each thigh's and shin's rotation vector, (left, right); a negative thigh value swings
 #: the knee forward, a positive shin value bends the knee. The winning facing candidate is
 #: refitted from each (:func:`bent_legs`); when one scores lower, frame 0's fit also runs from
-#: it (its root, torso and legs with the arms placed on the straight-legged winner) and the
-#: lower loss of the two wins. CMU's walks step with bent knees, and from straight legs
-#: male_worksuit01 / 131_02 kept its legs 43 mm and its feet 77 mm from the truth (the
-#: sequence 22.1 mm; 12.9 with these starts). Placing the arms on the bent start's own torso
-#: instead moved the arm placement's targets (904 clothing vertices instead of 952 on
-#: male_worksuit01 / 131_01) and its left hand 69 mm off, and the tracking then lost that hand
-#: as it dropped 25 cm in 10 frames: 34.4 mm against 13.8 (15.8 with these starts).
+#: it twice, with the arms placed on the straight-legged fit and with the arms placed on its
+#: own torso, and the lowest loss of the three wins. CMU's walks step with bent knees, and
+#: from straight legs male_worksuit01 / 131_02 kept its legs 43 mm and its feet 77 mm from
+#: the truth (the sequence 22.1 mm; 12.9 with these starts). Placing the arms only on the
+#: bent start's own torso moved the arm placement's targets (904 clothing vertices instead
+#: of 952 on male_worksuit01 / 131_01) and its left hand 69 mm off, and the tracking then
+#: lost that hand as it dropped 25 cm in 10 frames: 34.4 mm against 13.8 (15.8 with these
+#: starts). Only with the straight fit's arms, the capture-like dance (skirt / CC 005_02,
+#: legs crossed, leaning) kept the straight legs' swapped feet, 245 mm off: a bent torso is
+#: not the straight one, and the arms placed for one did not fit the other (frame 0 from
+#: the bent start 22.3 against 18.7 straight; with its own arms it wins, feet 16 mm).
 _LEG_STARTS: dict[str, dict[str, tuple[float, float]]] = {
     "knees bent": {"upperleg01": (-0.3, -0.3), "lowerleg01": (0.4, 0.4)},
     "left stride": {"upperleg01": (-0.4, 0.2), "lowerleg01": (0.3, 0.2)},

@@ -89,6 +89,9 @@ def test_estimate_meets_targets(small_body, garment: str,  # type: ignore[no-unt
              for line in lines if line.startswith("init: frame 0 from facing")]
     side_loss = [float(m[2]) for m in sides if m]
     assert len(side_loss) == n_facings
+    # a bent start that scored lower is fitted with the straight fit's arms and with its own
+    bent_fits = [line for line in lines if line.startswith("init: frame 0 from the bent legs")]
+    assert sum("arms placed on them" in line for line in bent_fits) * 2 == len(bent_fits)
     chosen = next(line for line in lines if line.startswith("init: frame 0 fitted from"))
     assert float(chosen.rsplit("loss", 1)[1]) == pytest.approx(min(side_loss), abs=1e-4)
     # The bound: never more than 5 mm outside on more than 2 % of the body's vertices.
