@@ -82,6 +82,18 @@ def frame0_start(obj: _Objective, f0: IntArray, side: Facing, trans: FloatArray,
     def posed(p: FloatArray, t: FloatArray, lg: FloatArray) -> FloatArray:
         return _posed(result_body, obj.bones, p, t, lg)
 
+    def place(pose: FloatArray, t: FloatArray) -> tuple[FloatArray, str]:
+        """The arms placed on ``pose``'s torso (under the facing fit's outside penalty), their
+        clothing kept as frame 0's arm targets."""
+        obj.arm_targets = None
+        obj.outside_scale = 0.2
+        placed, line, targets = _place_arms(obj, pose, t, logits, dominant,
+                                            o.scaled(ARM_ITERATIONS, "init_iterations"))
+        if len(targets):
+            obj.arm_targets = (torch.from_numpy(targets), torch.from_numpy(arm_vertices))
+        obj.outside_scale = 1.0
+        return placed, line
+
     obj.vertex_weight = without_arms
     obj.nn_cache = None  # correspondences of the other side's fit
     bent = bent_legs(obj, f0, side, trans, logits, o, say)
@@ -89,14 +101,10 @@ def frame0_start(obj: _Objective, f0: IntArray, side: Facing, trans: FloatArray,
     stages = {"facing": posed(p0, t0, logits)}
     clock.lap("init")
     obj.vertex_weight = all_weights
-    p0, line, targets = _place_arms(obj, p0, t0, logits, dominant,
-                                    o.scaled(ARM_ITERATIONS, "init_iterations"))
-    if len(targets):
-        obj.arm_targets = (torch.from_numpy(targets), torch.from_numpy(arm_vertices))
+    p0, line = place(p0, t0)
     say(line)
     stages["arms placed"] = posed(p0, t0, logits)
     say(f"arms: placed in {clock.lap('arms'):.1f} s")
-    obj.outside_scale = 1.0
     fitted = fit_frame0(obj, f0, p0, t0, logits, o)
     if bent is not None:  # the bent legs' root, torso and legs with the placed arms
         arms = _arm_columns(obj)
@@ -107,13 +115,9 @@ def frame0_start(obj: _Objective, f0: IntArray, side: Facing, trans: FloatArray,
             f"{fitted[3]:.4f})")
         if from_bent[3] < fitted[3]:
             fitted = from_bent
-        obj.arm_targets = None
-        obj.outside_scale = 0.2
-        p_own, _, own_targets = _place_arms(obj, bent[1], bent[2], logits, dominant,
-                                            o.scaled(ARM_ITERATIONS, "init_iterations"))
-        if len(own_targets):
-            obj.arm_targets = (torch.from_numpy(own_targets), torch.from_numpy(arm_vertices))
-        obj.outside_scale = 1.0
+        clock.lap("frame 0")
+        p_own, _ = place(bent[1], bent[2])
+        clock.lap("arms")
         own = fit_frame0(obj, f0, p_own, bent[2], logits, o)
         say(f"init: frame 0 from the bent legs, arms placed on them -> loss {own[3]:.4f}")
         if own[3] < fitted[3]:
