@@ -49,6 +49,8 @@ class Runtime:
             s.s3_bucket, cache_dir=s.resolved_store_dir, prefix=s.s3_prefix,
             endpoint_url=s.s3_endpoint_url, region=s.s3_region,
             access_key_id=s.s3_access_key_id, secret_access_key=s.s3_secret_access_key,
+            cache_max_bytes=s.s3_store_cache_max_bytes,
+            cache_min_idle_seconds=s.s3_cache_min_idle_seconds,
         ))
 
     def ensure_dirs(self) -> None:

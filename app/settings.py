@@ -15,6 +15,8 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from models_store.cache import DEFAULT_MAX_BYTES, DEFAULT_MIN_IDLE_SECONDS, DEFAULT_STORE_MAX_BYTES
+
 _DEFAULT_DATA_DIR = Path("var")
 
 
@@ -42,6 +44,14 @@ class Settings(BaseSettings):
     #: Credentials; unset, boto3's usual chain (``AWS_*`` variables, profile, instance role).
     s3_access_key_id: str | None = Field(default=None, repr=False)
     s3_secret_access_key: str | None = Field(default=None, repr=False)
+    #: On S3, each host keeps local copies of what it read: at most this many bytes of files
+    #: (uploads, arrays, results) in ``data_dir/cache`` and of model versions in ``store_dir``,
+    #: the least recently used deleted first (models_store.cache) ...
+    s3_cache_max_bytes: int = Field(default=DEFAULT_MAX_BYTES, ge=0)
+    s3_store_cache_max_bytes: int = Field(default=DEFAULT_STORE_MAX_BYTES, ge=0)
+    #: ... but never a copy used within this many seconds (so the caches may exceed their bound
+    #: while that much is in use).
+    s3_cache_min_idle_seconds: float = Field(default=DEFAULT_MIN_IDLE_SECONDS, ge=0)
 
     # --- uploads (tus) ---------------------------------------------------------------------
     #: Largest accepted upload, bytes (announced as Tus-Max-Size).

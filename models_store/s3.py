@@ -16,7 +16,8 @@ ignores ``If-None-Match`` would let two publishers take one number; :meth:`check
 refuses such a store.
 
 Readers get local folders: a version is downloaded once into ``cache_dir`` (every file checked
-against the manifest's sha256, :class:`IntegrityError` otherwise) and renamed into place whole.
+against the manifest's sha256, :class:`IntegrityError` otherwise) and renamed into place whole;
+beyond ``cache_max_bytes`` the least recently used versions are deleted (``models_store.cache``).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import boto3
 from botocore.config import Config
 from botocore.exceptions import ClientError
 
+from models_store.cache import DEFAULT_MIN_IDLE_SECONDS, DEFAULT_STORE_MAX_BYTES, LocalCache
 from models_store.storage import (
     VERSION_FILE,
     IntegrityError,
@@ -72,12 +74,17 @@ class S3Storage(Storage):
     """Versions and aliases in ``bucket`` under ``prefix``; ``cache_dir`` holds local copies."""
 
     def __init__(self, client: Any, bucket: str, *, prefix: str = "",
-                 cache_dir: Path | str, sweep_interval_seconds: float = 3600.0) -> None:
+                 cache_dir: Path | str, sweep_interval_seconds: float = 3600.0,
+                 cache_max_bytes: int = DEFAULT_STORE_MAX_BYTES,
+                 cache_min_idle_seconds: float = DEFAULT_MIN_IDLE_SECONDS) -> None:
         self.client = client
         self.bucket = bucket
         self.prefix = prefix.strip("/")
         self.root = Path(cache_dir)
         self.staging_root = self.root / ".staging"
+        #: bounds the cached versions (models_store.cache: least recently used evicted first)
+        self.cache = LocalCache(self.root, max_bytes=cache_max_bytes,
+                                min_idle_seconds=cache_min_idle_seconds, marker=VERSION_FILE)
         self._conditional_checked = False
         #: A sweep of the whole bucket (``clean_staging`` without a key, which the reaper calls
         #: every few seconds) lists every object: done at most this often per process.
@@ -88,12 +95,15 @@ class S3Storage(Storage):
     def connect(cls, bucket: str, *, cache_dir: Path | str, prefix: str = "",
                 endpoint_url: str | None = None, region: str | None = None,
                 access_key_id: str | None = None,
-                secret_access_key: str | None = None) -> S3Storage:
+                secret_access_key: str | None = None,
+                cache_max_bytes: int = DEFAULT_STORE_MAX_BYTES,
+                cache_min_idle_seconds: float = DEFAULT_MIN_IDLE_SECONDS) -> S3Storage:
         """A store on ``bucket`` at ``endpoint_url`` (AWS when None). Credentials left None
         come from boto3's usual chain (``AWS_*`` variables, profile, instance role)."""
         client = make_client(endpoint_url=endpoint_url, region=region,
                              access_key_id=access_key_id, secret_access_key=secret_access_key)
-        return cls(client, bucket, prefix=prefix, cache_dir=cache_dir)
+        return cls(client, bucket, prefix=prefix, cache_dir=cache_dir,
+                   cache_max_bytes=cache_max_bytes, cache_min_idle_seconds=cache_min_idle_seconds)
 
     def _key(self, key: str) -> str:
         return f"{self.prefix}/{key}" if self.prefix else key
@@ -180,11 +190,14 @@ class S3Storage(Storage):
             os.rename(staged, target)
         except OSError:  # already cached by a reader: the staging folder is removed as usual
             pass
+        else:
+            self.cache.added(target)
         return True
 
     def local_path(self, version_key: str, manifest: dict[str, Any]) -> Path:
         target = self.root / version_key
-        if self._cached(target) == manifest:
+        # marked used first: an eviction then keeps it, or it is gone and fetched again below
+        if self.cache.use(target) and self._cached(target) == manifest:
             return target  # published versions never change: the copy made earlier stands
         self.staging_root.mkdir(parents=True, exist_ok=True)
         if target.exists():  # a copy of another version under this number (a bucket emptied
@@ -227,6 +240,7 @@ class S3Storage(Storage):
                     raise
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
+        self.cache.added(target)
         return target
 
     @staticmethod

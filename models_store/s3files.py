@@ -29,7 +29,8 @@ since, the part's recorded ETag no longer matches and completing the upload fail
 :class:`UploadCorrupted` instead of assembling a mix.
 
 Readers of whole objects get local copies in ``cache_dir`` (fetched once; objects are written
-once and never changed) or a stream of the object's body.
+once and never changed; the least recently used deleted beyond ``cache_max_bytes``, see
+``models_store.cache``) or a stream of the object's body.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from typing import Any
 
 from botocore.exceptions import ClientError
 
+from models_store.cache import DEFAULT_MAX_BYTES, DEFAULT_MIN_IDLE_SECONDS, LocalCache
 from models_store.files import STREAM_BLOCK, Appender, Files, UploadCorrupted
 from models_store.s3 import _MISSING, _code, make_client
 
@@ -64,22 +66,29 @@ class S3Files(Files):
     """The service's files in ``bucket`` under ``prefix``; local copies in ``cache_dir``."""
 
     def __init__(self, client: Any, bucket: str, *, prefix: str = "",
-                 cache_dir: Path | str) -> None:
+                 cache_dir: Path | str, cache_max_bytes: int = DEFAULT_MAX_BYTES,
+                 cache_min_idle_seconds: float = DEFAULT_MIN_IDLE_SECONDS) -> None:
         self.client = client
         self.bucket = bucket
         self.prefix = prefix.strip("/")
         self.cache_dir = Path(cache_dir)
         self.tmp_root = self.cache_dir / ".tmp"
+        #: bounds the local copies (models_store.cache: least recently used evicted first)
+        self.cache = LocalCache(self.cache_dir, max_bytes=cache_max_bytes,
+                                min_idle_seconds=cache_min_idle_seconds)
 
     @classmethod
     def connect(cls, bucket: str, *, cache_dir: Path | str, prefix: str = "",
                 endpoint_url: str | None = None, region: str | None = None,
                 access_key_id: str | None = None,
-                secret_access_key: str | None = None) -> S3Files:
+                secret_access_key: str | None = None,
+                cache_max_bytes: int = DEFAULT_MAX_BYTES,
+                cache_min_idle_seconds: float = DEFAULT_MIN_IDLE_SECONDS) -> S3Files:
         return cls(make_client(endpoint_url=endpoint_url, region=region,
                                access_key_id=access_key_id,
                                secret_access_key=secret_access_key),
-                   bucket, prefix=prefix, cache_dir=cache_dir)
+                   bucket, prefix=prefix, cache_dir=cache_dir, cache_max_bytes=cache_max_bytes,
+                   cache_min_idle_seconds=cache_min_idle_seconds)
 
     def _key(self, key: str) -> str:
         return f"{self.prefix}/{key}" if self.prefix else key
@@ -98,6 +107,8 @@ class S3Files(Files):
             os.replace(src, cached)  # the writer's copy is the object's cached copy
         except OSError:
             src.unlink()
+        else:
+            self.cache.added(cached)
 
     def size(self, key: str) -> int:
         try:
@@ -118,7 +129,7 @@ class S3Files(Files):
 
     def local(self, key: str) -> Path:
         cached = self.cache_dir / key
-        if cached.is_file():
+        if self.cache.use(cached):
             return cached
         cached.parent.mkdir(parents=True, exist_ok=True)
         self.tmp_root.mkdir(parents=True, exist_ok=True)
@@ -134,6 +145,7 @@ class S3Files(Files):
         finally:
             with contextlib.suppress(FileNotFoundError):
                 os.unlink(tmp)
+        self.cache.added(cached)
         return cached
 
     def materialize(self, key: str, dest: Path) -> None:
