@@ -72,13 +72,20 @@ def tus_patch(c: httpx.Client, uid: str, offset: int, data: Any,
     return c.patch(f"/v1/uploads/{uid}", content=data, headers=headers)
 
 
-def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
-    """Create a tus upload named ``name`` with ``c`` and send ``data`` in one PATCH; its id."""
-    meta = f"filename {base64.b64encode(name.encode()).decode()}"
-    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data)),
+def tus_create(c: httpx.Client, length: int, filename: str = "data.bin") -> str:
+    """Create a tus upload of ``length`` bytes named ``filename``; its id."""
+    meta = f"filename {base64.b64encode(filename.encode()).decode()}"
+    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(length),
                                        "Upload-Metadata": meta})
     assert r.status_code == 201, r.text
-    uid = r.headers["Location"].rsplit("/", 1)[1]
+    assert r.headers["Tus-Resumable"] == "1.0.0"
+    assert "Upload-Expires" in r.headers
+    return str(r.headers["Location"].rsplit("/", 1)[1])
+
+
+def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
+    """Create a tus upload named ``name`` with ``c`` and send ``data`` in one PATCH; its id."""
+    uid = tus_create(c, len(data), name)
     r = c.patch(f"/v1/uploads/{uid}", content=data, headers={
         **TUS, "Upload-Offset": "0", "Content-Type": "application/offset+octet-stream"})
     assert r.status_code == 204, r.text

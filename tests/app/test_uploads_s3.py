@@ -14,7 +14,15 @@ from typing import Any
 
 import httpx
 import pytest
-from service_env import ApiProcess, ServiceEnv, s3_settings, service_env, tus_patch
+from service_env import (
+    TUS,
+    ApiProcess,
+    ServiceEnv,
+    s3_settings,
+    service_env,
+    tus_create,
+    tus_patch,
+)
 
 from app.db import unit_of_work, utcnow
 from app.models import Upload
@@ -24,7 +32,6 @@ from tests.s3server import S3Server
 
 pytestmark = pytest.mark.slow
 
-TUS = {"Tus-Resumable": "1.0.0"}
 MIB = 1024 * 1024
 
 
@@ -35,13 +42,6 @@ def s3up(s3_server: S3Server, tmp_path_factory: pytest.TempPathFactory
     with service_env("postgres", tmp_path_factory.mktemp("s3up"),
                      **s3_settings(s3_server, prefix)) as env:
         yield env, prefix
-
-
-def _create(c: httpx.Client, length: int) -> str:
-    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(length),
-                                       "Upload-Metadata": "filename ZGF0YS5iaW4="})
-    assert r.status_code == 201, r.text
-    return r.headers["Location"].rsplit("/", 1)[1]
 
 
 def _offset(c: httpx.Client, uid: str) -> int:
@@ -75,7 +75,7 @@ def test_upload_resumes_on_a_new_api_after_the_api_is_killed_mid_chunk(
     api = ApiProcess(env.env, tmp_path / "api-1.log").start()
     try:
         with httpx.Client(base_url=api.url, headers=auth, timeout=60) as c:
-            uid = _create(c, len(data))
+            uid = tus_create(c, len(data))
             studio = c.get("/v1/me").json()["studio_id"]
             obj = f"{prefix}/uploads/{studio}/{uid}"
             # 3 MiB: shorter than a part, staged as the tail; no part yet
@@ -151,7 +151,7 @@ def test_terminated_and_expired_uploads_abort_their_multipart_upload(
         studio = c.get("/v1/me").json()["studio_id"]
         ids = []
         for _ in range(2):
-            uid = _create(c, 20 * MIB)
+            uid = tus_create(c, 20 * MIB)
             r = tus_patch(c, uid, 0, os.urandom(PART_SIZE + MIB))  # a part and a tail
             assert r.status_code == 204, r.text
             obj = f"{prefix}/uploads/{studio}/{uid}"
@@ -186,12 +186,12 @@ def test_small_chunks_and_an_empty_upload(s3up: tuple[ServiceEnv, str],
     step = 700_000
     with env.client(key) as c:
         studio = c.get("/v1/me").json()["studio_id"]
-        uid = _create(c, len(data))
+        uid = tus_create(c, len(data))
         for off in range(0, len(data), step):
             r = tus_patch(c, uid, off, data[off:off + step])
             assert r.status_code == 204, r.text
         assert c.get(f"/v1/uploads/{uid}").json()["state"] == "complete"
-        empty = _create(c, 0)
+        empty = tus_create(c, 0)
         assert c.get(f"/v1/uploads/{empty}").json()["state"] == "complete"
     objects = _objects(s3_server, prefix)
     assert objects[f"uploads/{studio}/{uid}"] == len(data)
@@ -216,7 +216,7 @@ def test_a_reader_completes_an_upload_whose_api_died_before_completing_it(
         raise OSError("the process died here")
 
     with env.client(key) as c:
-        uid = _create(c, len(data))
+        uid = tus_create(c, len(data))
         studio = c.get("/v1/me").json()["studio_id"]
         with monkeypatch.context() as m:
             m.setattr(S3Files, "finish", dies)

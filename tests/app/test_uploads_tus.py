@@ -2,35 +2,26 @@
 
 from __future__ import annotations
 
-import base64
 import hashlib
 import os
 from pathlib import Path
 
-import httpx
 import pytest
-from service_env import ServiceEnv, on_s3, stored_file, stored_keys, tus_patch
+from service_env import (
+    TUS,
+    ServiceEnv,
+    on_s3,
+    stored_file,
+    stored_keys,
+    tus_create,
+    tus_patch,
+)
 from tusclient import client as tus_client
 from tusclient.uploader import Uploader
-
-TUS = {"Tus-Resumable": "1.0.0"}
 
 
 class Sha256Uploader(Uploader):  # type: ignore[misc]
     CHECKSUM_ALGORITHM_PAIR = ("sha256", hashlib.sha256)
-
-
-def _meta(**kv: str) -> str:
-    return ",".join(f"{k} {base64.b64encode(v.encode()).decode()}" for k, v in kv.items())
-
-
-def _create(c: httpx.Client, length: int, filename: str = "data.bin") -> str:
-    r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(length),
-                                       "Upload-Metadata": _meta(filename=filename)})
-    assert r.status_code == 201, r.text
-    assert r.headers["Tus-Resumable"] == "1.0.0"
-    assert "Upload-Expires" in r.headers
-    return r.headers["Location"].rsplit("/", 1)[1]
 
 
 def _files(env: ServiceEnv, uid: str) -> list[str]:
@@ -58,7 +49,7 @@ def test_chunks_with_checksums_interruption_and_resume(env: ServiceEnv) -> None:
     key = env.new_studio(f"tus-{env.backend}")
     data = os.urandom(300_000)
     with env.client(key) as c:
-        uid = _create(c, len(data))
+        uid = tus_create(c, len(data))
         head = c.head(f"/v1/uploads/{uid}", headers=TUS)
         assert head.headers["Upload-Offset"] == "0"
         assert head.headers["Upload-Length"] == str(len(data))
@@ -108,7 +99,7 @@ def test_size_limit_and_bad_headers(env: ServiceEnv) -> None:
         assert r.status_code == 412 and r.headers["Tus-Version"] == "1.0.0"
         r = c.post("/v1/uploads", headers={**TUS, "Upload-Metadata": "filename !!!"})
         assert r.status_code == 400
-        uid = _create(c, 10)
+        uid = tus_create(c, 10)
         # A chunk running past Upload-Length is refused and nothing of it is kept.
         r = tus_patch(c, uid, 0, b"0123456789ABC")
         assert r.status_code == 413
@@ -130,13 +121,13 @@ def test_termination_and_expiry(env: ServiceEnv) -> None:
 
     key = env.new_studio(f"tus-term-{env.backend}")
     with env.client(key) as c:
-        uid = _create(c, 100)
+        uid = tus_create(c, 100)
         assert tus_patch(c, uid, 0, b"a" * 50).status_code == 204
         r = c.delete(f"/v1/uploads/{uid}", headers=TUS)
         assert r.status_code == 204
         assert c.head(f"/v1/uploads/{uid}", headers=TUS).status_code == 404
         assert _files(env, uid) == []
-        old = _create(c, 100)
+        old = tus_create(c, 100)
         with unit_of_work(env.runtime.session_factory) as s:
             s.get(Upload, old).expires_at = utcnow().replace(year=2000)  # type: ignore[union-attr]
         assert c.head(f"/v1/uploads/{old}", headers=TUS).status_code == 410
@@ -178,7 +169,7 @@ def test_other_studios_upload_is_404(env: ServiceEnv, path: str) -> None:
     a = env.new_studio(f"tus-a-{env.backend}")
     b = env.new_studio(f"tus-b-{env.backend}")
     with env.client(a) as ca, env.client(b) as cb:
-        uid = _create(ca, 10)
+        uid = tus_create(ca, 10)
         for method in ("HEAD", "PATCH", "DELETE", "GET"):
             headers = {**TUS, "Upload-Offset": "0",
                        "Content-Type": "application/offset+octet-stream"}
