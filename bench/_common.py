@@ -112,3 +112,44 @@ def option_setting(defaults: Any, text: str) -> tuple[str, Any]:
     if isinstance(default, tuple):
         return name, tuple(float(v) for v in value.split(",") if v)
     return name, type(default)(value)
+
+
+# --- the service benchmarks (bench_scale, bench_storage_jobs) -------------------------------
+
+#: A small dataset's body (Anny with most toes collapsed) and a quick training of it.
+SERVICE_TOPOLOGY = "notoes_collapse10pc"
+SERVICE_TRAINING: dict[str, Any] = {"n_components": 4, "max_iterations": 50}
+#: Job settings of a benchmarked service: quiet logs; leases, requeues and the reaper slow
+#: enough to cost nothing during a run, unlike the tests' fast ones.
+SERVICE_JOB_SETTINGS: dict[str, Any] = {
+    "log_level": "WARNING", "job_lease_seconds": 60, "job_heartbeat_seconds": 5,
+    "job_requeue_after_seconds": 600, "reaper_interval_seconds": 5}
+
+
+def synthesis_request(seq: Any) -> dict[str, Any]:
+    """A synthesis request replaying ``seq``'s body motion on a taller body."""
+    return {"shape": {"height": 0.5}, "parameters": {},
+            "motion": {"arrays": {"pose": seq.body.pose.tolist(),
+                                  "translation": seq.body.translation.tolist(), "fps": 30}}}
+
+
+def ingest_dataset(c: Any, tmp: Path, ds: Any) -> str:
+    """Upload ``ds``'s sequences (tus, with the client ``c``) into a new dataset and add them;
+    its id (the request answers once a worker has ingested them). Needs tests/app on the path."""
+    from service_env import upload_bytes
+
+    from clothlayer import formats
+
+    items = []
+    for seq in ds.sequences:
+        formats.write_sequence(tmp / f"{seq.name}.zip", seq.clothing)
+        formats.write_body(tmp / f"{seq.name}.npz", seq.body)
+        items.append({"name": seq.name, "fps": 30, "units": "m", "up_axis": "z",
+                      "clothing_upload_id": upload_bytes(c, f"{seq.name}.zip", (
+                          tmp / f"{seq.name}.zip").read_bytes()),
+                      "body_upload_id": upload_bytes(c, f"{seq.name}.npz", (
+                          tmp / f"{seq.name}.npz").read_bytes())})
+    d = c.post("/v1/datasets", json={"name": "bench"}).json()
+    r = c.post(f"/v1/datasets/{d['id']}/sequences", json={"sequences": items})
+    assert r.status_code == 201, r.text
+    return str(d["id"])

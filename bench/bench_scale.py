@@ -35,13 +35,19 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "app"))
 
-from bench_storage_jobs import CONFIG, TOPOLOGY, _ingest  # noqa: E402
+from _common import (  # noqa: E402
+    SERVICE_JOB_SETTINGS,
+    SERVICE_TOPOLOGY,
+    SERVICE_TRAINING,
+    ingest_dataset,
+    synthesis_request,
+)
 from service_env import ServiceEnv, s3_settings, service_env, wait_job  # noqa: E402
 
 #: The simulation of tests/app/test_simulate.py (a 256-vertex skirt, 4 frames, one material).
 TINY: dict[str, Any] = {
     "materials": ["silk"],
-    "body_model": f"anny:{TOPOLOGY}", "rings": 8, "around": 32,
+    "body_model": f"anny:{SERVICE_TOPOLOGY}", "rings": 8, "around": 32,
     "motion": {"frames": 4, "fps": 30, "speed": 1.0}, "substeps": 5, "iterations": 3,
     "preroll_frames": 2,
 }
@@ -86,15 +92,11 @@ def main() -> int:
     parser.add_argument("--s3", action="store_true", help="files and store on moto's S3")
     args = parser.parse_args()
     counts = [int(x) for x in args.workers.split(",")]
-    ds = generate_dataset(n_sequences=2, n_frames=args.frames, topology=TOPOLOGY,
+    ds = generate_dataset(n_sequences=2, n_frames=args.frames, topology=SERVICE_TOPOLOGY,
                           garment="skirt", seed=0)
     seq = ds.sequences[0]
-    synth = {"shape": {"height": 0.5}, "parameters": {},
-             "motion": {"arrays": {"pose": seq.body.pose.tolist(),
-                                   "translation": seq.body.translation.tolist(), "fps": 30}}}
-    quiet = {"log_level": "WARNING", "sync_max_frames": 0, "job_lease_seconds": 60,
-             "job_heartbeat_seconds": 5, "job_requeue_after_seconds": 600,
-             "reaper_interval_seconds": 5}
+    synth = synthesis_request(seq)
+    quiet = {**SERVICE_JOB_SETTINGS, "sync_max_frames": 0}
     rows: list[tuple[int, str, dict[str, float]]] = []
     loads: list[tuple[float, float, float]] = [os.getloadavg()]
     with tempfile.TemporaryDirectory() as tmpdir, contextlib.ExitStack() as stack:
@@ -107,12 +109,12 @@ def main() -> int:
         env = stack.enter_context(service_env("postgres", tmp, **quiet, **extra))
         c = stack.enter_context(env.client(env.new_studio("bench")))
         ingester = _workers(env, 1, "default")
-        dataset = _ingest(c, tmp, ds)  # answered once the worker has ingested it
+        dataset = ingest_dataset(c, tmp, ds)  # answered once the worker has ingested it
         _stop(env, ingester)
 
         def train() -> str:
             r = c.post("/v1/models/skirt/versions", json={"dataset_id": dataset,
-                                                           "config": CONFIG})
+                                                           "config": SERVICE_TRAINING})
             assert r.status_code == 202, r.text
             return str(r.json()["id"])
 
@@ -142,7 +144,8 @@ def main() -> int:
             loads.append(os.getloadavg())
             _stop(env, workers)
     print(f"bench_scale: {os.cpu_count()} cores; training {len(ds.sequences)} sequences x "
-          f"{args.frames} frames x {seq.clothing.n_vertices} vertices ({TOPOLOGY}, {CONFIG}); "
+          f"{args.frames} frames x {seq.clothing.n_vertices} vertices ({SERVICE_TOPOLOGY}, "
+          f"{SERVICE_TRAINING}); "
           f"synthesis {args.frames} frames; simulation {TINY['rings']}x{TINY['around']} "
           f"skirt, {TINY['motion']['frames']} frames; files on "
           f"{'S3 (moto)' if args.s3 else 'the local folder'}; "

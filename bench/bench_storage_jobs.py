@@ -30,30 +30,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "app"))
 
-from service_env import s3_settings, service_env, upload_bytes, wait_job  # noqa: E402
+from _common import (  # noqa: E402
+    SERVICE_JOB_SETTINGS,
+    SERVICE_TOPOLOGY,
+    SERVICE_TRAINING,
+    ingest_dataset,
+    synthesis_request,
+)
+from service_env import s3_settings, service_env, wait_job  # noqa: E402
 
 from tests.s3server import moto_server  # noqa: E402
-
-TOPOLOGY = "notoes_collapse10pc"
-CONFIG = {"n_components": 4, "max_iterations": 50}
-
-
-def _ingest(c: Any, tmp: Path, ds: Any) -> str:
-    from clothlayer import formats
-
-    items = []
-    for seq in ds.sequences:
-        formats.write_sequence(tmp / f"{seq.name}.zip", seq.clothing)
-        formats.write_body(tmp / f"{seq.name}.npz", seq.body)
-        items.append({"name": seq.name, "fps": 30, "units": "m", "up_axis": "z",
-                      "clothing_upload_id": upload_bytes(c, f"{seq.name}.zip", (
-                          tmp / f"{seq.name}.zip").read_bytes()),
-                      "body_upload_id": upload_bytes(c, f"{seq.name}.npz", (
-                          tmp / f"{seq.name}.npz").read_bytes())})
-    d = c.post("/v1/datasets", json={"name": "bench"}).json()
-    r = c.post(f"/v1/datasets/{d['id']}/sequences", json={"sequences": items})
-    assert r.status_code == 201, r.text
-    return str(d["id"])
 
 
 def main() -> int:
@@ -62,7 +48,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--frames", type=int, default=40)
-    parser.add_argument("--topology", default=TOPOLOGY, help="Anny's topology (anny: dense)")
+    parser.add_argument("--topology", default=SERVICE_TOPOLOGY,
+                        help="Anny's topology (anny: dense)")
     parser.add_argument("--resolution", default="",
                         help="the skirt's rings,around (100,100: 10k vertices); default small")
     args = parser.parse_args()
@@ -70,12 +57,8 @@ def main() -> int:
     ds = generate_dataset(n_sequences=2, n_frames=args.frames, topology=args.topology,
                           garment="skirt", seed=0, resolution=resolution)  # type: ignore[arg-type]
     seq = ds.sequences[0]
-    synth = {"shape": {"height": 0.5}, "parameters": {},
-             "motion": {"arrays": {"pose": seq.body.pose.tolist(),
-                                   "translation": seq.body.translation.tolist(), "fps": 30}}}
-    quiet = {"log_level": "WARNING", "sync_wait_seconds": 300, "job_lease_seconds": 60,
-             "job_heartbeat_seconds": 5, "job_requeue_after_seconds": 600,
-             "reaper_interval_seconds": 5}
+    synth = synthesis_request(seq)
+    quiet = {**SERVICE_JOB_SETTINGS, "sync_wait_seconds": 300}
     with tempfile.TemporaryDirectory() as tmpdir, moto_server() as s3, \
             contextlib.ExitStack() as stack:
         tmp = Path(tmpdir)
@@ -87,13 +70,13 @@ def main() -> int:
             env = stack.enter_context(service_env("postgres", folder, **quiet, **extra))
             env.start_worker()
             c = stack.enter_context(env.client(env.new_studio("bench")))
-            clients[label] = (c, _ingest(c, tmp, ds))
+            clients[label] = (c, ingest_dataset(c, tmp, ds))
 
         def train(label: str) -> float:
             c, dataset = clients[label]
             t = time.perf_counter()
             r = c.post("/v1/models/skirt/versions", json={"dataset_id": dataset,
-                                                           "config": CONFIG})
+                                                           "config": SERVICE_TRAINING})
             job = wait_job(c, r.json()["id"], 600)
             assert job["state"] == "succeeded", job
             return time.perf_counter() - t
@@ -116,7 +99,7 @@ def main() -> int:
     load = os.getloadavg()
     print(f"training ({len(ds.sequences)} sequences x {args.frames} frames x "
           f"{seq.clothing.n_vertices} vertices, {args.topology}, "
-          f"{CONFIG}) and a synchronous synthesis of {args.frames} frames; medians of "
+          f"{SERVICE_TRAINING}) and a synchronous synthesis of {args.frames} frames; medians of "
           f"{args.repeat}; {os.cpu_count()} cores, load average {load[0]:.2f} {load[1]:.2f} "
           f"{load[2]:.2f} at the end ({time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())})")
     for stage in ("training", "synthesis"):
