@@ -38,11 +38,19 @@ REDIS_URL = os.environ.get("CLOTHLAYER_TEST_REDIS_URL", "redis://127.0.0.1:6379/
 CORE_CACHE = Path.home() / ".cache" / "clothlayer"
 #: ``s3`` runs every service of the suite on S3 (moto's server, one per test process, each
 #: service under its own prefix) instead of the local folder; ``local`` (the default) leaves
-#: the storage to each test. The suite runs on the folder in CI; the S3-specific paths have
-#: their own tests (test_*s3*.py), and ``CLOTHLAYER_TEST_STORAGE=s3`` checks all the rest.
+#: the storage to each test. The suite runs on the folder in CI, but for the modules that add
+#: ``ALSO_ON_S3`` (below) and the S3-specific tests (test_*s3*.py);
+#: ``CLOTHLAYER_TEST_STORAGE=s3`` checks all the rest.
 TEST_STORAGE = os.environ.get("CLOTHLAYER_TEST_STORAGE", "local")
 if TEST_STORAGE not in ("local", "s3"):
     raise ValueError(f"CLOTHLAYER_TEST_STORAGE must be local or s3, not {TEST_STORAGE!r}")
+#: The backend a module adds to its fixture's ``postgres`` and ``sqlite`` to run on S3 in the
+#: suite's own pass too (the README's test command, CI): ``postgres+s3`` is PostgreSQL with its
+#: files and store on the test process's moto server. Under ``CLOTHLAYER_TEST_STORAGE=s3``
+#: every service is on S3 already, so it is not added. test_flow.py uses it: its upload,
+#: ingest, training, alias, synthesis, every download format and worker killed mid-training
+#: go through every storage path; the S3 tests (test_*s3*.py) cover the rest.
+ALSO_ON_S3: list[str] = ["postgres+s3"] if TEST_STORAGE == "local" else []
 
 #: Short leases and intervals so that death, loss and re-delivery happen within seconds.
 FAST_JOB_SETTINGS: dict[str, Any] = {
@@ -385,8 +393,15 @@ class ServiceEnv:
 def service_env(
     backend: str, tmp: Path, *, broker_url: str | None = None, **overrides: Any
 ) -> Iterator[ServiceEnv]:
-    """Database + broker + data folders + migrations + API server + admin key."""
+    """Database + broker + data folders + migrations + API server + admin key.
+
+    ``backend`` is ``postgres`` or ``sqlite``, with ``+s3`` the files and store on the test
+    process's moto server (as every service under ``CLOTHLAYER_TEST_STORAGE=s3``)."""
     from app.main import create_app
+
+    database, _, storage = backend.partition("+")
+    if storage not in ("", "s3"):
+        raise ValueError(backend)
 
     with contextlib.ExitStack() as stack:
         values: dict[str, Any] = {
@@ -397,16 +412,16 @@ def service_env(
             "warp_cache_path": CORE_CACHE / "warp",
             "secret_key": uuid.uuid4().hex,
         }
-        if backend == "postgres":
+        if database == "postgres":
             values["database_url"] = stack.enter_context(postgres_database())
             values["broker_url"] = broker_url or REDIS_URL
             values["broker_key_prefix"] = f"cltest-{uuid.uuid4().hex[:8]}:"
-        elif backend == "sqlite":
+        elif database == "sqlite":
             values["database_url"] = f"sqlite:///{tmp / 'data' / 'clothlayer.sqlite'}"
             values["broker_url"] = broker_url or f"sqla+sqlite:///{tmp / 'data' / 'broker.sqlite'}"
         else:
             raise ValueError(backend)
-        if TEST_STORAGE == "s3" and "s3_bucket" not in overrides:
+        if (storage == "s3" or TEST_STORAGE == "s3") and "s3_bucket" not in overrides:
             server = suite_s3()
             values.update(s3_settings(server, server.new_prefix()))
         values.update(overrides)

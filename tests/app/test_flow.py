@@ -19,7 +19,7 @@ import httpx
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
-from service_env import ServiceEnv, service_env, stored_keys, wait_job, wait_until
+from service_env import ALSO_ON_S3, ServiceEnv, service_env, stored_keys, wait_job, wait_until
 from tusclient import client as tus_client
 
 pytestmark = pytest.mark.slow
@@ -50,7 +50,7 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             "root": root}
 
 
-@pytest.fixture(scope="module", params=["postgres", "sqlite"])
+@pytest.fixture(scope="module", params=["postgres", "sqlite", *ALSO_ON_S3])
 def fenv(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
          ) -> Iterator[ServiceEnv]:
     with service_env(request.param, tmp_path_factory.mktemp(f"flow-{request.param}")) as env:
