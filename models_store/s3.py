@@ -27,8 +27,10 @@ import json
 import os
 import shutil
 import tempfile
+import threading
 import time
 import uuid
+from collections import OrderedDict
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -53,6 +55,8 @@ _MISSING = {"NoSuchKey", "404", "NotFound"}
 #: the store's sweep leaves them alone (studio names are the service's hex ids).
 FILE_AREAS = frozenset({"uploads", "sequences", "results"})
 _CONFLICT = {"PreconditionFailed", "412", "ConditionalRequestConflict", "409"}
+#: Manifests a process keeps in memory (a few kB each), the least recently read dropped first.
+MANIFESTS_KEPT = 4096
 
 
 def _code(exc: ClientError) -> str:
@@ -90,6 +94,10 @@ class S3Storage(Storage):
         #: every few seconds) lists every object: done at most this often per process.
         self.sweep_interval_seconds = sweep_interval_seconds
         self._last_sweep: float | None = None
+        #: Manifests read, by key: finding a job's version (find_by_key, on every training)
+        #: reads every manifest of the model, one GET each, and they never change.
+        self._manifests: OrderedDict[str, bytes] = OrderedDict()
+        self._manifests_lock = threading.Lock()
 
     @classmethod
     def connect(cls, bucket: str, *, cache_dir: Path | str, prefix: str = "",
@@ -134,6 +142,13 @@ class S3Storage(Storage):
 
     # --- small objects ----------------------------------------------------------------------
     def read(self, key: str) -> bytes:
+        manifest = key.endswith(f"/{VERSION_FILE}")
+        if manifest:
+            with self._manifests_lock:
+                cached = self._manifests.get(key)
+                if cached is not None:
+                    self._manifests.move_to_end(key)
+                    return cached
         try:
             body: bytes = self.client.get_object(Bucket=self.bucket, Key=self._key(key))[
                 "Body"].read()
@@ -141,6 +156,11 @@ class S3Storage(Storage):
             if _code(exc) in _MISSING:
                 raise FileNotFoundError(key) from None
             raise
+        if manifest:  # written once with If-None-Match, never changed: read once per process
+            with self._manifests_lock:
+                self._manifests[key] = body
+                while len(self._manifests) > MANIFESTS_KEPT:
+                    self._manifests.popitem(last=False)
         return body
 
     def replace(self, key: str, data: bytes) -> None:
@@ -182,6 +202,8 @@ class S3Storage(Storage):
             if _code(exc) in _CONFLICT:  # another publisher took this number
                 return False
             raise
+        with self._manifests_lock:
+            self._manifests[f"{version_key}/{VERSION_FILE}"] = manifest
         # the staged files are the version's: they become its cached copy, not fetched again
         (staged / VERSION_FILE).write_bytes(manifest)
         target = self.root / version_key
@@ -264,7 +286,7 @@ class S3Storage(Storage):
                 return removed
             self._last_sweep = now_m
         trees: dict[str, list[dict[str, Any]]] = {}
-        named: set[str] = set()
+        manifests: list[tuple[list[str], str]] = []
         for obj in (o for top in self._studios() for o in self._keys(top)):
             parts = obj["Key"].split("/")
             if len(parts) >= 5 and parts[2] == "objects":
@@ -272,8 +294,11 @@ class S3Storage(Storage):
                 if key is None or parts[3].startswith(f"{key}-"):
                     trees.setdefault(tree, []).append(obj)
             elif len(parts) == 5 and parts[2] == "versions" and parts[4] == VERSION_FILE:
-                manifest = json.loads(self.read(obj["Key"]))
-                named.add(f"{parts[0]}/{parts[1]}/{manifest.get('objects')}")
+                manifests.append((parts, obj["Key"]))
+        named: set[str] = set()
+        for parts, manifest_key in manifests if trees else []:  # nothing to keep without trees
+            manifest = json.loads(self.read(manifest_key))
+            named.add(f"{parts[0]}/{parts[1]}/{manifest.get('objects')}")
         now = datetime.now(UTC).timestamp()
         for tree, objs in trees.items():
             if tree in named:

@@ -312,3 +312,27 @@ def test_s3_cache_follows_the_bucket(s3_server: S3Server, tmp_path: Path) -> Non
     info = second.store(cache).get("studio", "skirt", 1, verify=True)
     assert info.manifest["key"] == "b" and (info.path / "arrays.npz").read_bytes() == b"second"
     assert list((cache / ".staging").iterdir()) == []
+
+
+def test_s3_reads_each_manifest_once_per_process(s3_server: S3Server, tmp_path: Path) -> None:
+    """Every training looks for its job's version among the model's (find_by_key) and cleans
+    its key's leftovers: on S3 that was one GET per version per call (about 2 s per training
+    at 100 versions on moto). Manifests never change, so a process reads each once, and a
+    clean-up with no leftover tree reads none."""
+    backend = Backend("s3", tmp_path, s3_server)
+    publisher = backend.store()
+    for i in range(5):
+        _publish(publisher, f"k{i}")
+    reader = backend.store()  # another host: same bucket (and client), its own process state
+    gets: list[str] = []
+    backend.client.meta.events.register(  # a real client's own event: the GETs it sends
+        "provide-client-params.s3.GetObject", lambda params, **_: gets.append(params["Key"]))
+    assert reader.find_by_key("studio", "skirt", "absent") is None
+    assert len(gets) == 5 and all(k.endswith("/version.json") for k in gets)
+    assert reader.find_by_key("studio", "skirt", "k3").number == 4  # type: ignore[union-attr]
+    assert reader.clean_staging(key="absent") == 0
+    assert reader.get("studio", "skirt", 2, verify=True).manifest["key"] == "k1"
+    assert [k for k in gets if k.endswith("/version.json")] == gets[:5]  # none read again
+    del gets[:]  # the publisher knows its own manifests without reading them back
+    assert publisher.find_by_key("studio", "skirt", "k4").number == 5  # type: ignore[union-attr]
+    assert gets == []
