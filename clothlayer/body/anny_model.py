@@ -184,7 +184,8 @@ class AnnyBody:
         return mats
 
     def joint_transforms(
-        self, shape: Mapping[str, float], pose: FloatArray, translation: FloatArray
+        self, shape: Mapping[str, float], pose: FloatArray, translation: FloatArray,
+        *, float32: bool = False,
     ) -> FloatArray:
         """Return the skinning transforms that carry the rest body to each frame's pose.
 
@@ -195,6 +196,11 @@ class AnnyBody:
             Local rotations as rotation vectors.
         translation : (T, 3) float
             Root translation, metres.
+        float32 : bool
+            Forward kinematics in float32 without the root translation, which is added in
+            float64 afterwards (1.5x faster for 1,000 frames; rotations and the bones' offsets
+            from the root to ~5e-7, a few 1e-7 m on a body 2 m tall, wherever the body is):
+            synthesis's, which poses in float32 anyway.
 
         Returns
         -------
@@ -202,11 +208,48 @@ class AnnyBody:
         """
         import torch
 
+        if float32 and self._model.pose_parameterization == "local-ref":
+            return self._joint_transforms32(shape, pose, translation)
         _, rest_bone_poses = self._rest(shape)
         mats = self.pose_matrices(pose, translation)
         with torch.no_grad():
             transforms, _ = self._model.get_bone_transforms(mats, rest_bone_poses)
         return transforms.cpu().numpy().astype(np.float64)
+
+    def _joint_transforms32(self, shape: Mapping[str, float], pose: FloatArray,
+                            translation: FloatArray) -> FloatArray:
+        """:meth:`joint_transforms` in float32 about the root (``float32=True``)."""
+        import roma
+        import torch
+        from anny.utils import kinematics
+
+        pose = np.asarray(pose, dtype=np.float64)
+        if pose.ndim != 3 or pose.shape[1:] != (self.n_joints, 3):
+            raise ValidationError(
+                f"pose must have shape (frames, {self.n_joints}, 3) for {self.name}",
+                field="pose", value=tuple(pose.shape),
+            )
+        m = self._model
+        _, rest_bone_poses = self._rest(shape)
+        reference = m.reference_bone_orientations
+        t = pose.shape[0]
+        mats = torch.zeros((t, self.n_joints, 4, 4), dtype=torch.float32)
+        mats[..., :3, :3] = roma.rotvec_to_rotmat(torch.from_numpy(pose.astype(np.float32)))
+        mats[..., 3, 3] = 1.0
+        with torch.no_grad():
+            # anny's get_bone_transforms with float32 tensors (it would mix in the model's
+            # float64 reference orientations): 'local-ref' puts the root's delta translation
+            # d_0 in the world as U_0ᵀ d_0, carried unchanged to every bone
+            transforms, _ = kinematics.forward_kinematic(
+                (m.kinematic_chain_levels, m.kinematic_chain_indices),
+                rest_bone_poses.to(torch.float32).expand(t, -1, 4, 4), mats,
+                m.pose_parameterization,
+                None if reference is None else reference.to(torch.float32))
+        out = transforms.cpu().numpy().astype(np.float64)
+        u0 = (rest_bone_poses[0, 0, :3, :3] if reference is None else reference[0])
+        shift = np.asarray(translation, dtype=np.float64) @ u0.cpu().numpy()
+        out[..., :3, 3] += shift[:, None, :]
+        return out
 
     def posed_vertices(
         self, shape: Mapping[str, float], pose: FloatArray, translation: FloatArray

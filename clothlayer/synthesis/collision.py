@@ -18,7 +18,9 @@ kernels run on one thread), so the test goes in two passes with the same answer:
    cannot have the surface between them, and its ends are on the same side. The garment's
    vertices joined by such edges form components (all frames in one graph, per frame
    disconnected); a component takes the side of its vertices found in pass 1, or of one
-   vertex queried unbounded if none was (one such probe a frame goes with pass 1). A frame
+   vertex queried unbounded if none was (one such probe a frame goes with pass 1, and so do
+   the vertices that were such a part's in earlier frames: a second query after pass 1
+   costs the frame a second refit). A frame
    where anything is found inside is queried whole, unbounded, for the depths and closest
    points, and because the side handed on is the body's inside while the pseudo-normal sign
    is that only where the body does not intersect itself: where it does, the sign can differ
@@ -46,7 +48,6 @@ test and push again, and whatever is still inside after them is moved out alone.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -76,6 +77,10 @@ _DIRECTION_EPS_M = 1.0e-5
 _SIDE_EPS_M = 1.0e-5
 #: The two-pass test holds this many vertex-frames or edge-frames at a time (memory).
 _PRETEST_CHUNK = 2_000_000
+#: At most this many vertices found in lone parts are probed unbounded in later frames' first
+#: pass (3-5 µs a probe; a frame with a lone part costs a second refit, 0.4 ms): on the 10k
+#: skirt walking, 8 vertices made every lone part of 1,000 frames (585 frames refitted twice).
+_MAX_PROBES = 32
 
 
 @functools.lru_cache(maxsize=1)
@@ -115,7 +120,6 @@ def _closest_kernel() -> Any:
     return closest
 
 
-@dataclass(frozen=True)
 class SurfaceQuery:
     """Where garment vertices lie against the body, per frame.
 
@@ -128,21 +132,63 @@ class SurfaceQuery:
         Closest body-surface point (NaN where not sought).
     outward : (T, n, 3) float64
         Unit outward direction of the body at that point (NaN where not sought).
+
+    Parameters
+    ----------
+    signed_distance, nearest, outward
+        As above; ``nearest`` and ``outward`` may be left out for ``sought``.
+    sought : tuple of ((m,) int, (m, 3) float, (m, 3) float), optional
+        The flat indices (into ``T·n``) of the vertex-frames whose closest point was sought,
+        with their ``nearest`` and ``outward``: the dense arrays are then built on first use.
+        The two-pass test seeks a fraction of the vertex-frames, and a synthesis with nothing
+        inside never reads them: filling two (T, n, 3) arrays with NaN cost more than the
+        whole rest of the test's bookkeeping (first touch of 480 MB for 1,000 frames of 10k
+        vertices).
     """
 
-    signed_distance: FloatArray
-    nearest: FloatArray
-    outward: FloatArray
+    def __init__(self, signed_distance: FloatArray, nearest: FloatArray | None = None,
+                 outward: FloatArray | None = None, *,
+                 sought: tuple[IntArray, FloatArray, FloatArray] | None = None) -> None:
+        if (nearest is None or outward is None) and sought is None:
+            raise ValueError("SurfaceQuery needs nearest and outward, or sought")
+        self.signed_distance = signed_distance
+        self._nearest, self._outward, self._sought = nearest, outward, sought
+
+    def _dense(self) -> tuple[FloatArray, FloatArray]:
+        if self._nearest is None or self._outward is None:
+            assert self._sought is not None
+            index, nearest, outward = self._sought
+            shape = (*np.shape(self.signed_distance), 3)
+            dense = []
+            for values in (nearest, outward):
+                full = np.full(shape, np.nan)
+                full.reshape(-1, 3)[index] = values
+                dense.append(full)
+            self._nearest, self._outward = dense
+        return self._nearest, self._outward
+
+    @property
+    def nearest(self) -> FloatArray:
+        return self._dense()[0]
+
+    @property
+    def outward(self) -> FloatArray:
+        return self._dense()[1]
 
     def reshaped(self, t: int, n: int) -> SurfaceQuery:
         """The same query with its points laid out as ``(t, n)``."""
-        return SurfaceQuery(self.signed_distance.reshape(t, n), self.nearest.reshape(t, n, 3),
-                            self.outward.reshape(t, n, 3))
+        if self._nearest is None or self._outward is None:
+            return SurfaceQuery(self.signed_distance.reshape(t, n), sought=self._sought)
+        return SurfaceQuery(self.signed_distance.reshape(t, n), self._nearest.reshape(t, n, 3),
+                            self._outward.reshape(t, n, 3))
 
     @property
     def depth_mm(self) -> FloatArray:
         """How deep each vertex is inside the body, mm (0 outside), ``(T, n)``."""
-        return np.maximum(-self.signed_distance, 0.0) * 1000.0
+        out = np.negative(self.signed_distance)  # one (T, n) array, not three
+        np.maximum(out, 0.0, out=out)
+        out *= 1000.0
+        return out
 
 
 class BodySurface:
@@ -160,15 +206,38 @@ class BodySurface:
     """
 
     def __init__(self, vertices: FloatArray, faces: IntArray) -> None:
-        configure_caches()
-        import warp as wp
-
         v = np.asarray(vertices, dtype=np.float64)
         # each frame about its own centroid: a walk carries the body tens of metres from the
         # origin, where float32's spacing is µm (3.8 µm at 60 m) and a vertex that close to
         # the surface could change side; the queries add the origin back in float64
-        self._origin = v.mean(axis=1)  # (T, 3)
-        self._vertices = np.ascontiguousarray(v - self._origin[:, None, :], dtype=np.float32)
+        origin = v.mean(axis=1)  # (T, 3)
+        self._setup(np.asarray(v - origin[:, None, :], dtype=np.float32), origin, faces)
+
+    @classmethod
+    def from_local(cls, local: FloatArray, origin: FloatArray, faces: IntArray) -> BodySurface:
+        """The surface of a body given about a point inside it per frame, as
+        :func:`clothlayer.synthesis.posing.pose_rest_local` poses it: no float64 copy of the
+        body is made.
+
+        Parameters
+        ----------
+        local : (T, V, 3) float32
+            The posed body minus ``origin``.
+        origin : (T, 3) float64
+            A point inside the body (or near it) per frame.
+        faces : (F, 3) int
+        """
+        surface = cls.__new__(cls)
+        surface._setup(np.asarray(local, dtype=np.float32),
+                       np.asarray(origin, dtype=np.float64), faces)
+        return surface
+
+    def _setup(self, local: FloatArray, origin: FloatArray, faces: IntArray) -> None:
+        configure_caches()
+        import warp as wp
+
+        self._origin = origin
+        self._vertices = np.ascontiguousarray(local, dtype=np.float32)
         f = np.asarray(faces, dtype=np.int32)
         tri = self._vertices[0][f].astype(np.float64)
         if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) < 0:
@@ -209,18 +278,32 @@ class BodySurface:
         hit : (m,) bool
             Whether the body surface lies within ``max_dist``.
         """
-        import warp as wp
-
         m = len(points)
         if m == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=bool)
         origin = self._origin[frames]
-        pts: Any = wp.array(np.ascontiguousarray(points - origin, dtype=np.float32),
-                            dtype=wp.vec3, device="cpu")
-        nearest: Any = wp.zeros(m, dtype=wp.vec3, device="cpu")
-        normal: Any = wp.zeros(m, dtype=wp.vec3, device="cpu")
-        sign: Any = wp.zeros(m, dtype=float, device="cpu")
-        hit: Any = wp.zeros(m, dtype=wp.int32, device="cpu")
+        local, normal, sign, hit = self._launch(
+            np.asarray(points - origin, dtype=np.float32), frames, max_dist)
+        found = local.astype(np.float64)
+        found += origin
+        # where nothing was found the kernel returns the (rounded) point itself: keep it exact
+        found[~hit] = points[~hit]
+        return found, normal.astype(np.float64), sign.astype(np.float64), hit
+
+    def _launch(self, local: FloatArray, frames: IntArray, max_dist: float | FloatArray
+                ) -> tuple[FloatArray, FloatArray, FloatArray, BoolArray]:
+        """The kernel on points given about their frame's origin, ``local (m, 3)`` float32;
+        returns :meth:`_closest`'s arrays as the kernel leaves them (float32, the nearest
+        points about the origin)."""
+        import warp as wp
+
+        m = len(local)
+        pts: Any = wp.array(np.ascontiguousarray(local, dtype=np.float32), dtype=wp.vec3,
+                            device="cpu")
+        nearest: Any = wp.empty(m, dtype=wp.vec3, device="cpu")
+        normal: Any = wp.empty(m, dtype=wp.vec3, device="cpu")
+        sign: Any = wp.empty(m, dtype=float, device="cpu")
+        hit: Any = wp.empty(m, dtype=wp.int32, device="cpu")
         reach: Any = wp.array(np.broadcast_to(np.asarray(max_dist, dtype=np.float32), (m,)).copy(),
                               dtype=float, device="cpu")
         kernel = _closest_kernel()
@@ -229,13 +312,7 @@ class BodySurface:
             wp.launch(kernel, dim=int(stop - start), device="cpu", inputs=[
                 self._at(int(frames[start])), pts, int(start), reach, nearest, normal, sign,
                 hit])
-        found = nearest.numpy().astype(np.float64)
-        found += origin
-        # where nothing was found the kernel returns the (rounded) point itself: keep it exact
-        missed = ~hit.numpy().astype(bool)
-        found[missed] = points[missed]
-        return (found, normal.numpy().astype(np.float64),
-                sign.numpy().astype(np.float64), ~missed)
+        return (nearest.numpy(), normal.numpy(), sign.numpy(), hit.numpy().astype(bool))
 
     def query(self, points: FloatArray, frames: IntArray | None = None,
               edges: IntArray | None = None) -> SurfaceQuery:
@@ -269,17 +346,38 @@ class BodySurface:
             return _surface_query(flat, c, face_normal, s).reshaped(t, n)
         e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         step = max(1, _PRETEST_CHUNK // max(len(e), n))  # frames at a time: bounded memory
-        out = SurfaceQuery(np.empty((t, n)), np.empty((t, n, 3)), np.empty((t, n, 3)))
+        signed = np.empty((t, n))
+        sought: list[tuple[IntArray, FloatArray, FloatArray]] = []
+        # vertices that were a lone part's (below) in earlier frames, counted: they are probed
+        # with pass 1 of the next frames, which spares those frames a second refit each
+        lone_counts = np.zeros(n, dtype=np.int64)
         for i in range(0, t, step):
-            self._pretested(p[i:i + step], which[i:i + step], e,
-                            SurfaceQuery(out.signed_distance[i:i + step],
-                                         out.nearest[i:i + step], out.outward[i:i + step]))
-        return out
+            probes = np.argsort(-lone_counts, kind="stable")[:_MAX_PROBES]
+            index, nearest, outward, lone = self._pretested(
+                p[i:i + step], which[i:i + step], e, signed[i:i + step],
+                probes[lone_counts[probes] > 0])
+            sought.append((index + i * n, nearest, outward))
+            np.add.at(lone_counts, lone, 1)
+        return SurfaceQuery(signed, sought=(np.concatenate([s[0] for s in sought]),
+                                            np.concatenate([s[1] for s in sought]),
+                                            np.concatenate([s[2] for s in sought])))
 
     def _pretested(self, p: FloatArray, which: IntArray, edges: IntArray,
-                   out: SurfaceQuery) -> None:
-        """:meth:`query` in two passes on a few frames ``p`` ``(t, n, 3)``, written to
-        ``out`` (``(t, n)`` views)."""
+                   signed_out: FloatArray, probes: IntArray
+                   ) -> tuple[IntArray, FloatArray, FloatArray, IntArray]:
+        """:meth:`query` in two passes on a few frames ``p`` ``(t, n, 3)``: the signed
+        distances are written to ``signed_out`` ``(t, n)``; ``probes`` (vertex indices) are
+        queried unbounded in every frame with pass 1.
+
+        Returns
+        -------
+        index : (m,) int
+            The flat indices (into ``t·n``) of the vertex-frames whose closest point was found.
+        nearest, outward : (m, 3) float64
+            Theirs.
+        lone : (l,) int
+            The vertex index of each lone part's vertex queried after pass 1.
+        """
         t, n = p.shape[:2]
         # more than half of nearly every edge: two ends both that far share a side
         # (from a few frames: the reach only decides the cost, never the answer)
@@ -290,39 +388,48 @@ class BodySurface:
         # one probe a frame queried unbounded with the rest, the garment's extreme vertex along
         # x (outside on a skirt): the part it is in gets its side without a second refit
         probe = np.arange(t) * n + np.argmax(p[..., 0], axis=1)
-        max_dist = np.full(t * n, reach)
+        max_dist = np.full(t * n, reach, dtype=np.float32)
         max_dist[probe] = _QUERY_DISTANCE_M
-        c, face_normal, s, hit = self._closest(flat, frame_of, max_dist)
-        gap = flat - c
-        bound = np.where(hit, np.sqrt(np.einsum("ij,ij->i", gap, gap)), reach).reshape(t, n)
+        max_dist.reshape(t, n)[:, probes] = _QUERY_DISTANCE_M
+        # pass 1 about each frame's origin in float32; only the vertices found near the body
+        # (a fraction) are carried on in float64
+        local = np.empty((t, n, 3), dtype=np.float32)
+        np.subtract(p, self._origin[which][:, None, :], out=local, casting="same_kind")
+        near32, normal32, sign32, hit = self._launch(local.reshape(-1, 3), frame_of, max_dist)
+        found = np.flatnonzero(hit)
+        c = near32[found].astype(np.float64)
+        c += self._origin[frame_of[found]]
+        gap = flat[found] - c
+        bound = np.full(t * n, reach)
+        bound[found] = np.sqrt(np.einsum("ij,ij->i", gap, gap))
         # the parts joined by edges that cannot cross the surface (an edge longer than its
         # ends' distances together may), each labelled by its first vertex
-        part = same_side_parts(p, bound, edges, _SIDE_EPS_M)
+        part = same_side_parts(p, bound.reshape(t, n), edges, _SIDE_EPS_M)
         first = np.flatnonzero(part == np.arange(t * n))
         # a part with no vertex found near the body: one of its vertices queried unbounded
         seen_in = np.zeros(t * n, dtype=bool)
-        seen_in[part[hit & (s < 0)]] = True
+        seen_in[part[found[sign32[found] < 0]]] = True
         seen = np.zeros(t * n, dtype=bool)
-        seen[part[hit]] = True
+        seen[part[found]] = True
         lone = first[~seen[first]]
-        c[lone], face_normal[lone], s[lone], _ = self._closest(flat[lone], frame_of[lone],
-                                                              _QUERY_DISTANCE_M)
+        c_lone, n_lone, s_lone, _ = self._closest(flat[lone], frame_of[lone], _QUERY_DISTANCE_M)
         hit[lone] = True
-        seen_in[lone] = s[lone] < 0
+        seen_in[lone] = s_lone < 0
         # a frame with anything inside is queried whole: where the body intersects itself the
         # pseudo-normal sign can differ between vertices on one side, and a side handed on
         # would then differ from the unbounded query's
         troubled = seen_in[part].reshape(t, n).any(axis=1)
-        again = ~hit & np.repeat(troubled, n)
-        c[again], face_normal[again], s[again], _ = self._closest(
-            flat[again], frame_of[again], _QUERY_DISTANCE_M)
-        exact = hit | again
-        q = _surface_query(flat[exact], c[exact], face_normal[exact], s[exact])
-        signed = out.signed_distance.reshape(t * n)
-        nearest = out.nearest.reshape(t * n, 3)
-        outward = out.outward.reshape(t * n, 3)
-        signed[:], nearest[:], outward[:] = reach, np.nan, np.nan
-        signed[exact], nearest[exact], outward[exact] = q.signed_distance, q.nearest, q.outward
+        again = np.flatnonzero(~hit & np.repeat(troubled, n))
+        c_again, n_again, s_again, _ = self._closest(flat[again], frame_of[again],
+                                                     _QUERY_DISTANCE_M)
+        exact = np.concatenate([found, lone, again])
+        q = _surface_query(flat[exact], np.concatenate([c, c_lone, c_again]),
+                           np.concatenate([normal32[found].astype(np.float64), n_lone, n_again]),
+                           np.concatenate([sign32[found].astype(np.float64), s_lone, s_again]))
+        signed = signed_out.reshape(t * n)
+        signed[:] = reach
+        signed[exact] = q.signed_distance
+        return exact, q.nearest, q.outward, lone % n
 
     def requery(self, previous: SurfaceQuery, points: FloatArray, frames: IntArray,
                 edges: IntArray | None = None) -> SurfaceQuery:
@@ -403,7 +510,8 @@ def spread_push(push: FloatArray, pushed: BoolArray, adjacency: sparse.csr_matri
 def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
              margin: float = COLLISION_MARGIN_M, rings: int = COLLISION_RINGS,
              rounds: int = COLLISION_ROUNDS, query: SurfaceQuery | None = None,
-             pretest: bool = True) -> tuple[FloatArray, SurfaceQuery]:
+             pretest: bool = True, adjacency: sparse.csr_matrix | None = None
+             ) -> tuple[FloatArray, SurfaceQuery]:
     """Move garment vertices inside the body out to ``margin``, their neighbours with them.
 
     Parameters
@@ -425,18 +533,26 @@ def push_out(garment: FloatArray, faces: IntArray, surface: BodySurface, *,
         way: on a self-intersecting body (an arm on the hip) the bounded pass of a pushed frame
         handed some vertices a side that the unbounded query's pseudo-normal sign did not
         give them, and the push differed by up to 8 mm on one machine's CMU 131_01 frames.
+    adjacency : (n, n) sparse, optional
+        :func:`garment_adjacency` of ``faces``, when the caller has it.
 
     Returns
     -------
     garment : (T, n, 3) float64
-        Every vertex outside the body (to float32 precision of the queries).
+        Every vertex outside the body (to float32 precision of the queries); ``garment``
+        itself (not a copy) when it is float64 and no vertex was inside.
     query : SurfaceQuery
         The final positions against the body.
     """
-    out = np.array(garment, dtype=np.float64, copy=True)
-    adjacency = garment_adjacency(faces, out.shape[1])
     if query is None:
-        query = surface.query(out, edges=unique_edges(np.asarray(faces)) if pretest else None)
+        query = surface.query(garment,
+                              edges=unique_edges(np.asarray(faces)) if pretest else None)
+    inside = query.signed_distance < 0
+    if not inside.any():  # nothing to push (every frame of a walk like the training's)
+        return np.asarray(garment, dtype=np.float64), query
+    out = np.array(garment, dtype=np.float64, copy=True)
+    if adjacency is None:
+        adjacency = garment_adjacency(faces, out.shape[1])
     for _ in range(rounds):
         inside = query.signed_distance < 0
         if not inside.any():

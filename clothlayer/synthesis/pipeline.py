@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy import sparse
 
 from clothlayer.body.anny_model import load_body_model
 from clothlayer.errors import ValidationError
@@ -22,7 +23,7 @@ from clothlayer.sequence import MeshSequence
 from clothlayer.simulation import unique_edges
 from clothlayer.synthesis import posing
 from clothlayer.synthesis.bounds import Extrapolation, predict_coefficients
-from clothlayer.synthesis.collision import BodySurface, push_out
+from clothlayer.synthesis.collision import BodySurface, garment_adjacency, push_out
 from clothlayer.synthesis.kernels import edge_lengths
 from clothlayer.synthesis.quality import (
     QualityReport,
@@ -31,7 +32,7 @@ from clothlayer.synthesis.quality import (
     quality_report,
 )
 from clothlayer.training import model_inputs
-from clothlayer.typed import BoolArray, FloatArray
+from clothlayer.typed import BoolArray, FloatArray, IntArray
 
 #: A column may leave its training range by this share of the range before a warning.
 RANGE_TOLERANCE = 0.05
@@ -63,13 +64,27 @@ class SynthesisResult:
 
 
 def _components32(model: ClothingModel) -> FloatArray:
-    """The PCA components as float32 ``(k, 3 n_C)``, cached on the model: the decode's
+    """The PCA components as float32 ``(k, 3 n_C)`` with their coordinates ahead of their
+    vertices (:func:`~clothlayer.synthesis.posing.coordinates_first`: the decode is then laid
+    out ``(T, 3, n_C)`` as the skinning products want it), cached on the model: the decode's
     rounding (~1e-7 of an offset of a few cm) is far below the 0.1 mm the synthesis keeps."""
     cached = getattr(model, "_components32", None)
-    if cached is None or cached.shape != model.pca.components_.shape:
-        cached = np.ascontiguousarray(model.pca.components_, dtype=np.float32)
+    if cached is None or cached[0] is not model.pca.components_:
+        comps = model.pca.components_
+        cached = (comps, posing.coordinates_first(comps.astype(np.float32)))
         model._components32 = cached  # type: ignore[attr-defined]
-    return cached
+    return cached[1]
+
+
+def _topology(model: ClothingModel) -> tuple[IntArray, sparse.csr_matrix]:
+    """The garment's edges and vertex adjacency, cached on the model (the inside test, the
+    push and the quality report each need them; 30-80 ms to build for 10k vertices)."""
+    cached = getattr(model, "_topology", None)
+    if cached is None or cached[0] is not model.faces:
+        cached = (model.faces, unique_edges(model.faces),
+                  garment_adjacency(model.faces, model.n_vertices))
+        model._topology = cached  # type: ignore[attr-defined]
+    return cached[1], cached[2]
 
 
 def range_warnings(model: ClothingModel, inputs: FloatArray,
@@ -157,34 +172,40 @@ def synthesize(
     outside = outside_range(inputs, model.input_columns, model.input_ranges, RANGE_TOLERANCE)
     warnings = range_warnings(model, inputs, outside)
     coefficients = predict_coefficients(model, inputs, extrapolation, RANGE_TOLERANCE)
-    transforms = body.joint_transforms(shape, pose, translation)
+    transforms = body.joint_transforms(shape, pose, translation, float32=True)
     rest = body.rest_vertices(shape)
     w_c = model.cloth_weights()
     # the PCA decode without its mean in float32 (the mean rides with the anchors): the garment
     # is LBS(anchors + mean + d_t), the mean garment LBS(anchors + mean) (module posing)
     displacement = (coefficients.astype(np.float32) @ _components32(model)).reshape(
-        len(pose), model.n_vertices, 3)
+        len(pose), 3, model.n_vertices)
     mean_rest = model.offset_layer().anchors(rest) + model.pca.mean_.reshape(model.n_vertices, 3)
     # the mean garment carried by the body: what the motion alone does to it
-    clothing, mean_garment = posing.repose(w_c, transforms, mean_rest, displacement)
+    clothing, mean_garment = posing.repose_coordinates(w_c, transforms, mean_rest,
+                                                       displacement)
     del displacement
-    body_vertices = posing.pose_rest(body.skinning_weights, transforms, rest)
-    surface = BodySurface(body_vertices, body.faces)
-    query = surface.query(clothing, edges=unique_edges(model.faces))
+    # the body about its root joint in float32, queried as it is (no float64 copy unless asked)
+    body_local, body_origin = posing.pose_rest_local(body.skinning_weights, transforms, rest)
+    surface = BodySurface.from_local(body_local, body_origin, body.faces)
+    edges, adjacency = _topology(model)
+    query = surface.query(clothing, edges=edges)
     before = None
     if resolve_collisions:
         before = query.depth_mm
-        clothing, query = push_out(clothing, model.faces, surface, query=query)
+        clothing, query = push_out(clothing, model.faces, surface, query=query,
+                                   adjacency=adjacency)
     envelope = model.training_envelope()
     reference = envelope.edge_lengths
     if reference is None:  # an older model: the mean garment's, over the synthesized poses
-        reference = np.median(edge_lengths(mean_garment, unique_edges(model.faces)), axis=0)
+        reference = np.median(edge_lengths(mean_garment, edges), axis=0)
     per_column, frames_out = out_of_range(outside, model.input_columns)
     quality = quality_report(clothing, model.faces, query.depth_mm, fps, envelope, reference,
                              mean_garment, per_column, frames_out,
-                             resolved_depth_mm=before)
+                             resolved_depth_mm=before, edges=edges)
     body_seq = None
     if include_body:
+        body_vertices = body_local.astype(np.float64)
+        body_vertices += body_origin[:, None, :]
         body_seq = MeshSequence(body_vertices, body.faces, fps=fps, source=body.name)
     return SynthesisResult(
         clothing=MeshSequence(clothing, model.faces, fps=fps, uvs=model.uvs,

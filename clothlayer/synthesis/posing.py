@@ -49,9 +49,10 @@ def _local(joint_transforms: FloatArray, cols: IntArray) -> tuple[FloatArray, Fl
     return affine, origin
 
 
-def pose_rest(weights: sparse.csr_matrix, joint_transforms: FloatArray,
-              rest: FloatArray) -> FloatArray:
-    """Pose points fixed in the rest pose with LBS, every frame in one float32 product.
+def pose_rest_local(weights: sparse.csr_matrix, joint_transforms: FloatArray,
+                    rest: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Pose points fixed in the rest pose with LBS, every frame in one float32 product, about
+    each frame's root joint.
 
     Parameters
     ----------
@@ -64,8 +65,11 @@ def pose_rest(weights: sparse.csr_matrix, joint_transforms: FloatArray,
 
     Returns
     -------
-    (T, n, 3) float64
-        Equal to :func:`clothlayer.body.skinning.skin` to float32 precision near the body.
+    local : (T, n, 3) float32
+        The posed points minus ``origin``: near the body, where float32's spacing is below
+        0.1 µm (:class:`~clothlayer.synthesis.collision.BodySurface` queries them as they are).
+    origin : (T, 3) float64
+        Each frame's root joint translation.
     """
     w, cols = _used_joints(weights)
     affine, origin = _local(joint_transforms, cols)
@@ -84,6 +88,28 @@ def pose_rest(weights: sparse.csr_matrix, joint_transforms: FloatArray,
              (np.repeat(coo.row, 4), (4 * coo.col[:, None] + np.arange(4)).ravel())),
             shape=(n, 4 * n_j))
         local = np.asarray(q_sparse @ m).reshape(n, n_t, 3).transpose(1, 0, 2)
+    return local, origin
+
+
+def pose_rest(weights: sparse.csr_matrix, joint_transforms: FloatArray,
+              rest: FloatArray) -> FloatArray:
+    """Pose points fixed in the rest pose with LBS, every frame in one float32 product.
+
+    Parameters
+    ----------
+    weights : (n, J) sparse
+        Skinning weights of the points (rows sum to 1).
+    joint_transforms : (T, J, 4, 4) float
+        Skinning transforms per frame.
+    rest : (n, 3) float
+        The points in the rest pose.
+
+    Returns
+    -------
+    (T, n, 3) float64
+        Equal to :func:`clothlayer.body.skinning.skin` to float32 precision near the body.
+    """
+    local, origin = pose_rest_local(weights, joint_transforms, rest)
     out = local.astype(np.float64)
     out += origin[:, None, :]
     return out
@@ -105,18 +131,29 @@ def rotate(weights: sparse.csr_matrix, joint_transforms: FloatArray,
     -------
     (T, n, 3) float32
     """
+    d = np.asarray(displacement, dtype=np.float32).transpose(0, 2, 1)
+    return np.ascontiguousarray(_rotate_coordinates(weights, joint_transforms, d)
+                                .transpose(0, 2, 1))
+
+
+def _rotate_coordinates(weights: sparse.csr_matrix, joint_transforms: FloatArray,
+                        d: FloatArray) -> FloatArray:
+    """:func:`rotate` with the coordinates ahead of the points: ``d (T, 3, n)`` float32 ->
+    ``(T, 3, n)`` float32, the layout the products make (no transposed copies)."""
     w, cols = _used_joints(weights)
     n_t, n = len(joint_transforms), w.shape[0]
     linear = np.asarray(joint_transforms)[:, cols, :3, :3].astype(np.float32)  # (T, J', 3, 3)
     # (T·9, J') @ (J', n): the blended linear part laid out (T, r, c, n)
     flat = np.ascontiguousarray(linear.transpose(0, 2, 3, 1)).reshape(9 * n_t, len(cols))
     blended = (flat @ w.toarray().astype(np.float32).T).reshape(n_t, 3, 3, n)
-    d = np.ascontiguousarray(np.asarray(displacement, dtype=np.float32).transpose(0, 2, 1))
-    # (T, 3, n): x_r = Σ_c A_rc d_c as three multiply-adds over every frame and point
+    # (T, 3, n): x_r = Σ_c A_rc d_c as three multiply-adds over every frame and point, one
+    # temporary reused
     out = blended[:, :, 0] * d[:, None, 0]
-    out += blended[:, :, 1] * d[:, None, 1]
-    out += blended[:, :, 2] * d[:, None, 2]
-    return np.ascontiguousarray(out.transpose(0, 2, 1))
+    term = np.empty_like(out)
+    for c in (1, 2):
+        np.multiply(blended[:, :, c], d[:, None, c], out=term)
+        out += term
+    return out
 
 
 def repose(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: FloatArray,
@@ -135,10 +172,41 @@ def repose(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: Float
     Returns
     -------
     posed : (T, n, 3) float64
-        ``LBS(rest + d_t)``.
+        ``LBS(rest + d_t)``, C-contiguous.
     carried : (T, n, 3) float64
-        ``LBS(rest)``: the rest points carried by the motion alone.
+        ``LBS(rest)``: the rest points carried by the motion alone, C-contiguous.
     """
-    carried = pose_rest(weights, joint_transforms, rest)
-    posed = carried + rotate(weights, joint_transforms, displacement)
+    return _repose(weights, joint_transforms, rest,
+                   np.asarray(displacement, dtype=np.float32).transpose(0, 2, 1))
+
+
+def repose_coordinates(weights: sparse.csr_matrix, joint_transforms: FloatArray,
+                       rest: FloatArray, displacement: FloatArray
+                       ) -> tuple[FloatArray, FloatArray]:
+    """:func:`repose` of displacements laid out ``(T, 3, n)`` (coordinates ahead of points:
+    the PCA decode with its components reordered so, :func:`coordinates_first`)."""
+    return _repose(weights, joint_transforms, rest, np.asarray(displacement, dtype=np.float32))
+
+
+def coordinates_first(components: FloatArray) -> FloatArray:
+    """PCA components ``(k, 3 n)`` (points ahead of coordinates) reordered ``(k, 3, n)`` and
+    flattened, so that ``coefficients @ them`` is the decode laid out ``(T, 3, n)``."""
+    k = len(components)
+    return np.ascontiguousarray(np.asarray(components).reshape(k, -1, 3).transpose(0, 2, 1)
+                                ).reshape(k, -1)
+
+
+def _repose(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: FloatArray,
+            d: FloatArray) -> tuple[FloatArray, FloatArray]:
+    local, origin = pose_rest_local(weights, joint_transforms, rest)
+    n_t, n = local.shape[:2]
+    # summed in float32 about the root joint, where both terms are near the body, in the
+    # products' (T, 3, n) layout; each float64 result written once, its origin added on the way
+    moved = _rotate_coordinates(weights, joint_transforms, d)
+    moved += local.transpose(0, 2, 1)
+    posed = np.empty((n_t, n, 3))
+    np.add(moved.transpose(0, 2, 1), origin[:, None, :], out=posed)
+    del moved
+    carried = np.empty((n_t, n, 3))
+    np.add(local, origin[:, None, :], out=carried)
     return posed, carried

@@ -224,7 +224,8 @@ def quality_report(clothing: FloatArray, faces: IntArray, depth_mm: FloatArray, 
                    envelope: TrainingEnvelope, reference_lengths: FloatArray,
                    carried: FloatArray,
                    inputs_out_of_range: dict[str, float], frames_out_of_range: float,
-                   resolved_depth_mm: FloatArray | None = None) -> QualityReport:
+                   resolved_depth_mm: FloatArray | None = None,
+                   edges: IntArray | None = None) -> QualityReport:
     """Measure a synthesized garment and give the verdict.
 
     Parameters
@@ -246,13 +247,16 @@ def quality_report(clothing: FloatArray, faces: IntArray, depth_mm: FloatArray, 
         From :func:`out_of_range`.
     resolved_depth_mm : (T, n) float, optional
         Depths before the collision pass, when it ran.
+    edges : (E, 2) int, optional
+        ``unique_edges(faces)``, when the caller has it.
 
     Returns
     -------
     QualityReport
     """
     v = np.asarray(clothing, dtype=np.float64)
-    edges, lengths = unique_edges(faces), np.maximum(reference_lengths, 1e-12)
+    edges = unique_edges(faces) if edges is None else edges
+    lengths = np.maximum(reference_lengths, 1e-12)
     stretch = stretch_stats(v, edges, lengths)
     counted = np.asarray(depth_mm) > PENETRATION_COUNT_MM
     values: dict[str, Any] = {

@@ -14,7 +14,7 @@ from clothlayer.constants import COLLISION_MARGIN_M
 from clothlayer.model import ClothingModel
 from clothlayer.motion import WalkParameters, read_bvh, resample_motion, walk
 from clothlayer.simulation import edge_lengths, unique_edges
-from clothlayer.synthesis import synthesize
+from clothlayer.synthesis import collision, synthesize
 from clothlayer.synthesis.bounds import soft_clamp
 from clothlayer.synthesis.collision import BodySurface, push_out
 from tests.conftest import SHARED
@@ -104,11 +104,13 @@ def _motions(body, shared: Path, frames: int = 150) -> dict[str, tuple[np.ndarra
     return motions
 
 
-def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel) -> None:
+def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """Same vertices inside, same depths, same closest points and the same push, on a walk and
     on a CMU clip where many vertices penetrate (and where, on frames 89-99, warp's sign
     differs between neighbouring vertices on one side of the body); vertices left out are
-    truly further than the lower bound they get."""
+    truly further than the lower bound they get. Also a few frames at a time, so that the
+    vertices of lone parts found in earlier frames are probed in later ones."""
     body = load_body_model(skirt_model.body_model)
     edges = unique_edges(skirt_model.faces)
     for name, (pose, trans) in _motions(body, SHARED).items():
@@ -130,6 +132,15 @@ def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel
         np.testing.assert_array_equal(fast.nearest[sought], full.nearest[sought], err_msg=name)
         np.testing.assert_array_equal(fast.outward[sought], full.outward[sought], err_msg=name)
         assert (full.signed_distance[~sought] >= fast.signed_distance[~sought]).all(), name
+        with monkeypatch.context() as patch:
+            patch.setattr(collision, "_PRETEST_CHUNK", 7 * max(len(edges), garment.shape[1]))
+            chunked = surface.query(garment, edges=edges)
+        np.testing.assert_array_equal(chunked.depth_mm, full.depth_mm, err_msg=name)
+        sought = ~np.isnan(chunked.nearest[..., 0])
+        assert sought[inside].all(), name
+        np.testing.assert_array_equal(chunked.nearest[sought], full.nearest[sought],
+                                      err_msg=name)
+        assert (full.signed_distance[~sought] >= chunked.signed_distance[~sought]).all(), name
         out_full, after_full = push_out(garment, skirt_model.faces, surface, pretest=False)
         out_fast, after_fast = push_out(garment, skirt_model.faces, surface)
         np.testing.assert_array_equal(out_fast, out_full, err_msg=name)

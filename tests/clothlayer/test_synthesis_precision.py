@@ -155,3 +155,41 @@ def test_posed_error_sum_equals_the_reposed_garment_against_the_truth() -> None:
                          - truth[frames], axis=-1).sum()
     got = kernels.posed_error_sum(body.skinning_weights, transforms, rest, d, truth, frames)
     assert got == pytest.approx(ref, rel=1e-12)
+
+
+def test_float32_kinematics_equal_the_float64_far_from_the_origin() -> None:
+    """Synthesis's forward kinematics (float32 without the root translation, which is added in
+    float64) against Anny's float64 ones, on a random pose 60 m from the origin."""
+    body = load_body_model("anny:notoes_collapse10pc")
+    rng = np.random.default_rng(7)
+    pose = rng.normal(scale=0.4, size=(5, body.n_joints, 3))
+    translation = rng.normal(scale=1.0, size=(5, 3)) + np.array([60.0, -35.0, 1.0])
+    reference = body.joint_transforms(SHAPE, pose, translation)
+    fast = body.joint_transforms(SHAPE, pose, translation, float32=True)
+    assert fast.dtype == np.float64 and fast.shape == reference.shape
+    assert np.abs(fast[..., :3, :3] - reference[..., :3, :3]).max() < 1e-5
+    assert np.abs(fast[..., :3, 3] - reference[..., :3, 3]).max() < 1e-5  # metres
+    np.testing.assert_array_equal(fast[..., 3, :], reference[..., 3, :])
+
+
+def test_a_surface_from_local_vertices_answers_like_one_from_float64_vertices() -> None:
+    """``BodySurface.from_local`` (the body about its root, float32, as synthesis poses it)
+    against ``BodySurface`` of the same body in float64, on points around it."""
+    body = load_body_model("anny:notoes_collapse10pc")
+    pose, translation = walk(body.joint_names, 4, 30.0, WalkParameters(speed=1.4))
+    translation = translation + np.array([60.0, -35.0, 0.0])
+    transforms = body.joint_transforms({}, pose, translation)
+    rest = body.rest_vertices({})
+    local, origin = posing.pose_rest_local(body.skinning_weights, transforms, rest)
+    vertices = posing.pose_rest(body.skinning_weights, transforms, rest)
+    rng = np.random.default_rng(2)
+    points = vertices[:, ::7] + rng.normal(scale=0.02, size=vertices[:, ::7].shape)
+    a = BodySurface.from_local(local, origin, body.faces).query(points)
+    b = BodySurface(vertices, body.faces).query(points)
+    assert (a.signed_distance < 0).any() and (a.signed_distance > 0).any()
+    np.testing.assert_array_equal(a.signed_distance < 0, b.signed_distance < 0)
+    assert np.abs(a.signed_distance - b.signed_distance).max() < 1e-5
+    # the closest point itself can move along the surface where two faces are nearly as
+    # close (0.02 mm seen): within the budget everywhere, at rounding almost everywhere
+    gap = np.abs(a.nearest - b.nearest).max(axis=-1)
+    assert gap.max() < BUDGET_M and np.median(gap) < 1e-6
