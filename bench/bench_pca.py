@@ -118,6 +118,7 @@ def bench_size(n_frames: int, n_vertices: int, other: Any = None) -> None:
         ("OffsetPCA gram", lambda: OffsetPCA(K, solver="gram").fit(X)),
         ("OffsetPCA randomized", lambda: OffsetPCA(K, solver="randomized").fit(X)),
         ("OffsetPCA randomized32", lambda: OffsetPCA(K, solver="randomized32").fit(X)),
+        ("OffsetPCA gram32", lambda: OffsetPCA(K, solver="gram32").fit(X)),
     ]
     if other is not None:
         runs.insert(1, ("other auto", lambda: other(K).fit(X)))

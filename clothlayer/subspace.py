@@ -26,16 +26,31 @@ subtracting the mean on the fly; no centred copy of ``X`` ever exists:
     ``X``. For large ``N`` when only ``k ≪ N`` components are
     wanted.
 ``"randomized32"``
-    The subspace found in float32, the answer computed in float64: one float32 copy of the
-    centred ``X`` (half its size), ``k + 30`` probe vectors and one power iteration in float32
-    (three products), then the Rayleigh-Ritz step ``B = Qᵀ X_c`` and the exact projection in
-    float64 (two streamed passes). Float32 rounding only perturbs the span of ``Q`` (by ~1e-7 of
-    ``σ_max``); the singular values, components and coefficients are those of ``X_c`` restricted
-    to that span, exactly. Its mean vertex error stays within 1 % of the exact solver's (on
-    ``bench_pca``'s cloth-like matrices 1.000003x at 2,000 × 30,000; the wider oversampling
-    replaces scikit-learn's 7 float64 power iterations, ``tests/clothlayer/test_subspace.py``).
+    Randomized range finding in float32 for many frames (``N`` well above ``k``): one float32
+    copy of the centred ``X`` (half its size), ``l = k + 50`` probe vectors from a sparse sign
+    sketch (about one addition per entry of ``X``, :func:`_sketch`) and no power iteration
+    (Halko et al. Algorithm 4.1: the wide oversampling replaces scikit-learn's 7 float64 power
+    iterations), then the Rayleigh-Ritz step ``B = Qᵀ X_c`` in float32 and the small
+    eigenproblem of ``B Bᵀ`` in float64. One float32 product over ``X`` in all. The
+    components are orthonormal in float64 and span ``Q``'s best ``k`` directions; float32
+    rounding perturbs them by ~1e-7 of ``σ_max``, far below what the error curve resolves: the
+    mean vertex error stays within 1 % of the exact solver's (on ``bench_pca``'s cloth-like
+    2,000 × 30,000 matrix, k = 40: 1.00015-1.00024x over three seeds;
+    ``tests/clothlayer/test_subspace.py``).
+``"gram32"``
+    The Gram route in float32 for few frames: ``G = X_c X_cᵀ`` and the components
+    ``Λ^{-1/2} Uᵀ X_c`` as float32 products over the float32 copy of ``X_c``, the eigenproblem
+    in float64, the components re-orthonormalised in float64 (Cholesky QR). Singular values to
+    ~1e-5 relative (5e-6 measured at 175 × 30,006), mean vertex error 1.000001x the exact one.
+    Both float32 solvers hand over to the float64 ones (``"gram"``, ``"randomized"``) when the
+    ``k``-th singular value is below ``1e-3 σ_max`` (float32 would not resolve it) or the data
+    hold fewer than ``k`` components; ``solver_`` names the solver that ran. Neither forms the
+    training coefficients unless asked (:meth:`OffsetPCA.fit_transform`, ``target_error_mm``):
+    they are then the exact float64 projection onto the components, one more pass.
 ``"auto"``
-    ``"gram"`` unless ``n_components`` is given and ``N`` is large (see :func:`_choose_solver`).
+    ``"gram"`` when every component is wanted (``n_components=None``); for a given ``k`` and
+    ``X`` in memory, ``"gram32"`` for few frames and ``"randomized32"`` for many; for a memory
+    map, ``"gram"`` unless ``N`` is large (see :func:`_choose_solver`).
 
 scikit-learn is not needed: its ``PCA`` wants the whole centred matrix in memory.
 """
@@ -53,9 +68,9 @@ import scipy.linalg
 from clothlayer.errors import NotFittedError, ValidationError
 from clothlayer.typed import FloatArray
 
-Solver = Literal["auto", "gram", "randomized", "randomized32"]
+Solver = Literal["auto", "gram", "randomized", "randomized32", "gram32"]
 
-_SOLVERS = ("auto", "gram", "randomized", "randomized32")
+_SOLVERS = ("auto", "gram", "randomized", "randomized32", "gram32")
 _EPS = float(np.finfo(np.float64).eps)
 #: Offsets are in metres; the error curve is reported in millimetres like the paper's Table 1.
 _MM_PER_M = 1000.0
@@ -76,29 +91,45 @@ _AUTO_GRAM_MAX_FRAMES = 3000
 
 
 #: Probe vectors beyond ``k`` and float32 power iterations of ``"randomized32"``: on
-#: ``bench_pca``'s 2,000 × 30,000 matrix (k = 40) the mean vertex error over the exact one was
-#: 1.0073 with 10 probes and 1 iteration, 1.00027 with 20 and 1, 1.000003 with 30 and 1,
-#: 1.0005 with 10 and 2 (an iteration costs two passes over ``X``, 20 more probes less than
-#: one: 30 and 1 is the closest for the price; 175 × 30,006: 0.999997 with 30 and 1).
-_OVERSAMPLES_32 = 30
-_POWER_ITERATIONS_32 = 1
+#: ``bench_pca``'s 2,000 × 30,000 matrix (k = 40, the sketch of :func:`_sketch`, seeds 0-2)
+#: the mean vertex error over the exact one was 1.0037-1.0063 with 30 probes and no
+#: iteration, 1.0005-1.0013 with 40, 1.00015-1.00024 with 50, 1.00002-1.00004 with 60 (the
+#: same at 1,000 × 30,000). 50 keeps 40 times the issue's 1 % in hand; a power iteration
+#: would cost two more products over ``X`` where more probes cost a part of one.
+_OVERSAMPLES_32 = 50
+_POWER_ITERATIONS_32 = 0
+#: ``"randomized32"``'s sparse sketch has about this many buckets per probe vector
+#: (:func:`_sketch`): enough that the Gaussian mixing them sees many independent sums.
+_SKETCH_BUCKETS_PER_PROBE = 4
+#: ``"auto"`` takes ``"gram32"`` up to this many frames per probe vector of ``"randomized32"``:
+#: the Gram product costs ``N / 2`` multiply-adds per entry of ``X``, the randomized solver
+#: ``l`` and the passes of its sketch, about ``2 l`` in all.
+_GRAM32_FRAMES_PER_PROBE = 4
+#: The float32 solvers hand over to the float64 ones when the ``k``-th singular value is below
+#: this share of the largest: float32's rounding of the products (~1e-7 relative, growing with
+#: the square of ``σ_max / σ_k`` in the Gram route: 5e-6 of ``σ_k`` at a ratio of 9e-3) would
+#: then no longer be far below the singular value.
+_FLOAT32_MIN_RATIO = 1e-3
 
 
 def _choose_solver(n_frames: int, n_components: int | None, in_memory: bool = False
-                   ) -> Literal["gram", "randomized", "randomized32"]:
+                   ) -> Literal["gram", "randomized", "randomized32", "gram32"]:
     """Pick the solver of ``solver="auto"``.
 
-    The exact Gram solver needs all components when ``n_components`` is None, and is cheapest
-    while ``N`` is small or ``k`` is a sizeable fraction of ``N``; beyond that the randomized
-    solvers' cost grows with ``N·D·k`` instead of ``N²·D``. ``"randomized32"`` holds a float32
-    copy of ``X``, so only for an ``X`` in memory (not a memory map): its five passes over
-    ``l = k + 30`` vectors cost about ``4 l`` of the Gram product's ``N / 2`` multiply-adds
-    per entry of ``X`` (three float32 at half price, two float64), so it is taken from
-    ``N > 8 l``.
+    The exact Gram solver needs all components when ``n_components`` is None. For a given
+    ``k`` and ``X`` in memory the float32 solvers (they hold a float32 copy of ``X``, so not
+    for a memory map): ``"gram32"`` while its ``N / 2`` multiply-adds per entry of ``X`` cost
+    no more than ``"randomized32"``'s ``2 l`` (``l = k + 50`` probes; its sketch, its
+    product ``Qᵀ X_c`` and its passes over ``X``), that is up to
+    ``N = 4 l``. A memory map: the exact Gram solver while ``N`` is small or ``k`` a sizeable
+    fraction of it, beyond that the streamed randomized solver, whose cost grows with
+    ``N·D·k`` instead of ``N²·D``.
     """
     if n_components is None:
         return "gram"
-    if in_memory and n_frames > 8 * (n_components + _OVERSAMPLES_32):
+    if in_memory:
+        if n_frames <= _GRAM32_FRAMES_PER_PROBE * (n_components + _OVERSAMPLES_32):
+            return "gram32"
         return "randomized32"
     if n_frames <= _AUTO_GRAM_MAX_FRAMES or 4 * (n_components + _OVERSAMPLES) >= n_frames:
         return "gram"
@@ -118,8 +149,8 @@ class OffsetPCA:
     target_error_mm : float or None, default None
         Keep the smallest ``k`` whose mean vertex position error on the training data is at most
         this many millimetres (see :meth:`fit` for how it is searched).
-    solver : {"auto", "gram", "randomized", "randomized32"}, default "auto"
-        See the module docstring. ``"randomized"`` and ``"randomized32"`` need
+    solver : {"auto", "gram", "randomized", "randomized32", "gram32"}, default "auto"
+        See the module docstring. ``"randomized"``, ``"randomized32"`` and ``"gram32"`` need
         ``n_components``.
     block_size : int, default 8192
         Columns of ``X`` read at a time (rounded down to a multiple of 3 so a block holds whole
@@ -148,7 +179,7 @@ class OffsetPCA:
         ``N``, the number of training frames.
     n_features_ : int
         ``D``.
-    solver_ : {"gram", "randomized", "randomized32"}
+    solver_ : {"gram", "randomized", "randomized32", "gram32"}
         The solver that ran.
     clipped_ : bool
         True when ``n_components`` asked for more components than the data hold.
@@ -203,7 +234,7 @@ class OffsetPCA:
         per-vertex norms falls with ``k`` in practice but, unlike the RMS error, is not
         guaranteed to.)
         """
-        self._fit(X)
+        self._fit(X, need_coefficients=False)
         return self
 
     def fit_transform(self, X: FloatArray) -> FloatArray:
@@ -219,9 +250,11 @@ class OffsetPCA:
         (N, k) float64
             PCA coefficients of the training frames (equal to ``fit(X).transform(X)``).
         """
-        return self._fit(X)
+        coef = self._fit(X)
+        assert coef is not None
+        return coef
 
-    def _fit(self, X: FloatArray) -> FloatArray:
+    def _fit(self, X: FloatArray, need_coefficients: bool = True) -> FloatArray | None:
         self._validate_hyper_parameters()
         X = _as_offsets(X, "X")
         n_frames, n_features = X.shape
@@ -230,7 +263,7 @@ class OffsetPCA:
         solver = self.solver
         if solver == "auto":
             solver = _choose_solver(n_frames, k_req, in_memory=not isinstance(X, np.memmap))
-        if solver in ("randomized", "randomized32") and k_req is None:
+        if solver in ("randomized", "randomized32", "gram32") and k_req is None:
             raise ValidationError(
                 "solver='randomized' needs n_components (with target_error_mm, as the largest "
                 "k allowed); use solver='gram' to keep all components",
@@ -238,20 +271,23 @@ class OffsetPCA:
                 value=k_req,
             )
 
-        if solver == "gram":
-            mean, coef, comps, sing, total_ss = _fit_gram(
-                X, block, None if self.target_error_mm is not None else k_req
-            )
-        elif solver == "randomized32":
+        # the coefficients the float32 solvers and the randomized one form only when used
+        need_coefficients = need_coefficients or self.target_error_mm is not None
+        fitted: _Fitted | None = None
+        if solver in ("gram32", "randomized32"):
             assert k_req is not None
-            mean, coef, comps, sing, total_ss = _fit_randomized32(
-                X, block, k_req, self.random_state
-            )
+            fit32 = _fit_gram32 if solver == "gram32" else _fit_randomized32
+            fitted = fit32(X, block, k_req, self.random_state, need_coefficients)
+            if fitted is None:  # float32 would not resolve the k-th component: float64
+                solver = "gram" if solver == "gram32" else "randomized"
+        if fitted is not None:
+            pass
+        elif solver == "gram":
+            fitted = _fit_gram(X, block, None if self.target_error_mm is not None else k_req)
         else:
             assert k_req is not None
-            mean, coef, comps, sing, total_ss = _fit_randomized(
-                X, block, k_req, self.random_state
-            )
+            fitted = _fit_randomized(X, block, k_req, self.random_state, need_coefficients)
+        mean, coef, comps, sing, total_ss = fitted
 
         n_found = sing.shape[0]
         if self.target_error_mm is not None:
@@ -268,7 +304,8 @@ class OffsetPCA:
                     stacklevel=3,
                 )
 
-        coef, comps, sing = coef[:, :k], comps[:k], sing[:k]
+        coef = None if coef is None else coef[:, :k]
+        comps, sing = comps[:k], sing[:k]
         comps, coef = _fix_signs(comps, coef)
         dof = max(n_frames - 1, 1)
         self.mean_ = mean
@@ -293,7 +330,7 @@ class OffsetPCA:
         X: FloatArray,
         block: int,
         mean: FloatArray,
-        coef: FloatArray,
+        coef: FloatArray | None,
         comps: FloatArray,
         sing: FloatArray,
         total_ss: float,
@@ -307,6 +344,8 @@ class OffsetPCA:
         rms_mm = np.sqrt(tail / n_vertices) * _MM_PER_M
         meets = np.flatnonzero(rms_mm <= target)
         hi = int(meets[0]) if meets.size else k_max
+
+        assert coef is not None
 
         def mean_error(k: int) -> float:
             return float(_error_pass(X, block, mean, coef, comps, [k])[0][0])
@@ -598,6 +637,11 @@ class OffsetPCA:
 # ---------------------------------------------------------------------- helpers
 
 
+#: ``mean (D,), coefficients (N, r) or None (not formed), components (r, D), singular values
+#: (r,), total sum of squares of the centred data``.
+_Fitted = tuple[FloatArray, FloatArray | None, FloatArray, FloatArray, float]
+
+
 def _as_offsets(X: Any, field: str, *, check_values: bool = False) -> FloatArray:
     """``X`` as a 2-D real array without copying arrays and memmaps (values are checked per
     block as they are read)."""
@@ -746,8 +790,8 @@ def _reorthonormalise(comps: FloatArray, coef: FloatArray) -> tuple[FloatArray, 
 
 
 def _fit_randomized(
-    X: FloatArray, block: int, k: int, random_state: int | None
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
+    X: FloatArray, block: int, k: int, random_state: int | None, coefficients: bool = True
+) -> _Fitted:
     """Randomized subspace iteration (Halko et al. 2011, Alg. 4.4), streamed by column blocks.
 
     Returns the same tuple as :func:`_fit_gram`.
@@ -799,45 +843,133 @@ def _fit_randomized(
     comps = vt[keep]
     # Q Ũ Σ would skip a pass but is the projection onto span(Q), not onto the components:
     # project exactly so that fit_transform(X) equals fit(X).transform(X).
-    return mean, _project(X, block, mean, comps, check=False), comps, sing[keep], total_ss
+    coef = _project(X, block, mean, comps, check=False) if coefficients else None
+    return mean, coef, comps, sing[keep], total_ss
+
+
+def _centred32(X: FloatArray, block: int) -> tuple[FloatArray, FloatArray, float, float]:
+    """The float32 solvers' first pass: ``mean (D,)`` float64, the centred ``X`` as float32
+    ``(N, D)``, and the raw and centred sums of squares (float64).
+
+    One float64 reduction for the mean, whose finiteness checks the values (a NaN or an
+    infinity reaches its column's mean; only then is ``X`` searched for it, to name the
+    frame), one BLAS dot for the sums of squares, one subtraction written as float32."""
+    n_frames = X.shape[0]
+    mean = np.asarray(X.mean(axis=0, dtype=np.float64))
+    if not np.isfinite(mean).all():
+        for j0, xb in _blocks(X, block):  # raises naming the frame (or the sum overflowed)
+            del j0, xb
+    x32 = np.empty(X.shape, dtype=np.float32)
+    np.subtract(X, mean, out=x32, casting="same_kind")
+    if X.dtype == np.float64:
+        raw_ss = float(np.vdot(X, X))
+    else:
+        raw_ss = sum(float(np.vdot(xb, xb)) for _, xb in _blocks(X, block))
+    # Σ (x - μ)² = Σ x² - N |μ|²: for offsets a few times their spread, a loss of a few eps
+    total_ss = max(raw_ss - n_frames * float(mean @ mean), 0.0)
+    return mean, x32, raw_ss, total_ss
+
+
+def _resolved32(sing: FloatArray, k: int) -> bool:
+    """Whether float32 resolves the ``k`` components (:data:`_FLOAT32_MIN_RATIO`)."""
+    return len(sing) >= k > 0 and bool(sing[k - 1] > _FLOAT32_MIN_RATIO * sing[0] > 0)
+
+
+def _fit_gram32(
+    X: FloatArray, block: int, k: int, random_state: int | None, coefficients: bool
+) -> _Fitted | None:
+    """The Gram route in float32 (module docstring, ``"gram32"``); None hands over to the
+    float64 one."""
+    del random_state  # exact: no probes
+    n_frames, n_features = X.shape
+    if k == 0 or k >= n_frames:
+        return None
+    mean, x32, _, total_ss = _centred32(X, block)
+    gram = (x32 @ x32.T).astype(np.float64)  # sgemm's syrk, half the flops of float64's
+    evals, evecs = scipy.linalg.eigh(
+        gram, subset_by_index=[n_frames - k, n_frames - 1], overwrite_a=True
+    )
+    sing = np.sqrt(np.maximum(evals[::-1], 0.0))
+    if not _resolved32(sing, k):
+        return None
+    scaled = (evecs[:, ::-1] / sing).T.astype(np.float32)  # (k, N)
+    # float32's rounding leaves the rows orthonormal to ~1e-6: made so in float64
+    comps = _orthonormal_rows((scaled @ x32).astype(np.float64))
+    del x32
+    coef = _project(X, block, mean, comps, check=False) if coefficients else None
+    return mean, coef, comps, sing, total_ss
 
 
 def _fit_randomized32(
-    X: FloatArray, block: int, k: int, random_state: int | None
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float]:
-    """The span found in float32, the answer in float64 (module docstring, ``"randomized32"``).
-
-    Returns the same tuple as :func:`_fit_gram`.
-    """
+    X: FloatArray, block: int, k: int, random_state: int | None, coefficients: bool = True
+) -> _Fitted | None:
+    """The span found in float32, the components from a float64 eigenproblem (module
+    docstring, ``"randomized32"``); None hands over to the float64 randomized solver."""
     n_frames, n_features = X.shape
     n_probe = min(k + _OVERSAMPLES_32, n_frames, n_features)
-    # Pass 1: mean, sums of squares and the centred float32 copy.
-    mean = np.empty(n_features)
-    x32 = np.empty((n_frames, n_features), dtype=np.float32)
-    raw_ss = total_ss = 0.0
-    for cols, xb in _blocks(X, block):
-        raw_ss += float(np.vdot(xb, xb))
-        mean[cols] = _centre_in_place(xb)
-        total_ss += float(np.vdot(xb, xb))
-        x32[:, cols] = xb
-    if k == 0 or total_ss <= 0.0:
-        return mean, np.zeros((n_frames, 0)), np.zeros((0, n_features)), np.zeros(0), total_ss
+    if k == 0 or n_probe <= k:
+        return None
+    mean, x32, _, total_ss = _centred32(X, block)
     rng = np.random.default_rng(random_state)
-    y = x32 @ rng.standard_normal((n_features, n_probe), dtype=np.float32)
+    y = _sketch(x32, n_probe, rng)
     for _ in range(_POWER_ITERATIONS_32):
         y = x32 @ _orth(x32.T @ _orth(y))
+    q = _orth(y)
+    # Rayleigh-Ritz: B = Qᵀ X_c (l × D); its components from the eigenvectors of the small
+    # B Bᵀ (float64; 10 ms where B's SVD took 210 on 2,000 × 30,000): the squared condition
+    # is at most 1e6 here (_FLOAT32_MIN_RATIO), and the rows are re-orthonormalised after
+    b = (q.T @ x32).astype(np.float64)
     del x32
-    q = _orth(y.astype(np.float64))
-    # Rayleigh-Ritz in float64: B = Qᵀ X_c (l × D), whose small SVD gives the components.
-    b = np.empty((q.shape[1], n_features))
-    q_sum = q.sum(axis=0)
-    for cols, xv in _views(X, block, check=False):
-        b[:, cols] = q.T @ xv - np.outer(q_sum, mean[cols])
-    _, sing, vt = scipy.linalg.svd(b, full_matrices=False, lapack_driver="gesdd")
-    keep = sing**2 > _degenerate_eigenvalue(sing[0] ** 2, raw_ss, n_frames, n_features)
-    keep[k:] = False
-    comps = vt[keep]
-    return mean, _project(X, block, mean, comps, check=False), comps, sing[keep], total_ss
+    evals, evecs = scipy.linalg.eigh(b @ b.T, subset_by_index=[len(b) - k, len(b) - 1])
+    sing = np.sqrt(np.maximum(evals[::-1], 0.0))
+    if not _resolved32(sing, k):
+        return None
+    comps = _orthonormal_rows((evecs[:, ::-1] / sing).T @ b)
+    coef = _project(X, block, mean, comps, check=False) if coefficients else None
+    return mean, coef, comps, sing, total_ss
+
+
+def _sketch(x32: FloatArray, n_probe: int, rng: np.random.Generator) -> FloatArray:
+    """``X_c Ω`` for a random ``Ω`` (D × l) at about one addition per entry of ``X``.
+
+    A sparse sign embedding (each column of ``X`` added with a random sign to one of ``p``
+    buckets, Clarkson and Woodruff's CountSketch; Martinsson and Tropp 2020 §9.2), then a
+    ``p × l`` Gaussian. The bucket of column ``j`` is ``j mod p`` with ``p`` the first prime
+    from ``4 l``, so that any period of the column layout shorter than ``p`` (the three
+    coordinates of a vertex, a grid's rings) is spread over every bucket; the buckets are then
+    strided views of ``X``, summed without a copy. A Gaussian ``Ω`` costs ``l`` multiply-adds
+    per entry (0.52 s against 0.03 s on 2,000 × 30,000, l = 110, for the same mean vertex
+    error to 3e-5).
+    """
+    n_frames, n_features = x32.shape
+    p = _prime_from(_SKETCH_BUCKETS_PER_PROBE * n_probe)
+    signs = rng.choice(np.array([-1.0, 1.0], dtype=np.float32), size=n_features)
+    m = n_features // p
+    buckets = np.einsum("nmp,mp->np", x32[:, :m * p].reshape(n_frames, m, p),
+                        signs[:m * p].reshape(m, p))
+    rest = n_features - m * p
+    if rest:
+        buckets[:, :rest] += x32[:, m * p:] * signs[m * p:]
+    out: FloatArray = buckets @ rng.standard_normal((p, n_probe), dtype=np.float32)
+    return out
+
+
+def _prime_from(n: int) -> int:
+    """The first prime ``>= n``."""
+    p = max(int(n), 2)
+    while any(p % d == 0 for d in range(2, math.isqrt(p) + 1)):
+        p += 1
+    return p
+
+
+def _orthonormal_rows(a: FloatArray) -> FloatArray:
+    """Rows of ``a`` (k × D, nearly orthonormal) made orthonormal in float64: Cholesky QR,
+    ``L⁻¹ a`` with the explicit inverse of the small, well-conditioned ``L`` (one product,
+    5x faster than the triangular solve on 40 × 30,000), in C order as a loaded model's (BLAS
+    sums in another order for another layout)."""
+    chol = scipy.linalg.cholesky(a @ a.T, lower=True)
+    out: FloatArray = np.ascontiguousarray(scipy.linalg.inv(chol) @ a)
+    return out
 
 
 def _normalise(a: FloatArray) -> FloatArray:
@@ -854,14 +986,15 @@ def _orth(a: FloatArray) -> FloatArray:
     return out
 
 
-def _fix_signs(comps: FloatArray, coef: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _fix_signs(comps: FloatArray, coef: FloatArray | None
+               ) -> tuple[FloatArray, FloatArray | None]:
     """Make the largest-magnitude entry of each component positive (deterministic output)."""
     if comps.shape[0] == 0:
         return comps, coef
     idx = np.argmax(np.abs(comps), axis=1)
     signs = np.sign(comps[np.arange(comps.shape[0]), idx])
     signs[signs == 0] = 1.0
-    return comps * signs[:, None], coef * signs
+    return comps * signs[:, None], None if coef is None else coef * signs
 
 
 def _project(

@@ -345,7 +345,7 @@ def test_randomized_is_seeded(X: np.ndarray) -> None:
 def test_fit_returns_self(X: np.ndarray) -> None:
     model = OffsetPCA(2)
     assert model.fit(X) is model
-    assert model.solver_ == "gram"
+    assert model.solver_ == "gram32"
 
 
 def test_randomized32_error_within_one_percent_of_the_exact_solver() -> None:
@@ -369,9 +369,64 @@ def test_randomized32_error_within_one_percent_of_the_exact_solver() -> None:
 def test_auto_takes_randomized32_for_many_frames_in_memory_only(tmp_path) -> None:  # type: ignore[no-untyped-def]
     X = offsets(n_frames=500, n_vertices=50, rank=6, seed=2)
     assert OffsetPCA(6).fit(X).solver_ == "randomized32"
-    assert OffsetPCA(6).fit(X[:40]).solver_ == "gram"  # few frames: the Gram product is cheap
+    assert OffsetPCA(6).fit(X[:40]).solver_ == "gram32"  # few frames: the Gram product
     assert OffsetPCA().fit(X).solver_ == "gram"  # every component: exact
     mm = np.lib.format.open_memmap(tmp_path / "x.npy", mode="w+", dtype=np.float64,
                                    shape=X.shape)
     mm[:] = X
     assert OffsetPCA(6).fit(mm).solver_ == "gram"  # no float32 copy of a memory map
+    assert OffsetPCA(6).fit(mm[:40]).solver_ == "gram"
+
+
+@pytest.mark.parametrize("solver", ["gram32", "randomized32"])
+def test_float32_solvers_match_the_exact_solver(solver: str) -> None:
+    """The float32 products with the float64 eigenproblem or SVD: the same error (within the
+    issue's 1 %), the same singular values to float32's resolution, orthonormal components,
+    and the exact projection as coefficients, on a slowly decaying spectrum."""
+    X = offsets(n_frames=400, n_vertices=300, rank=40, decay=0.93, seed=4)
+    exact = OffsetPCA(12, solver="gram").fit(X)
+    fast = OffsetPCA(12, solver=solver).fit(X)  # type: ignore[arg-type]
+    assert fast.solver_ == solver
+    e_exact = exact.error_curve(X, [12])["mean_error_mm"][0]
+    assert fast.error_curve(X, [12])["mean_error_mm"][0] <= 1.01 * e_exact
+    assert_allclose(fast.components_ @ fast.components_.T, np.eye(12), rtol=0, atol=1e-12)
+    assert_allclose(fast.singular_values_, exact.singular_values_, rtol=1e-3)
+    assert_allclose(fast.mean_, exact.mean_, rtol=0, atol=1e-15)
+    assert fast.total_variance_ == pytest.approx(exact.total_variance_, rel=1e-9)
+    assert_allclose(OffsetPCA(12, solver=solver).fit_transform(X), fast.transform(X),  # type: ignore[arg-type]
+                    rtol=0, atol=1e-12)
+
+
+def test_gram32_singular_values_to_float32_resolution() -> None:
+    X = offsets(n_frames=150, n_vertices=2000, rank=40, decay=0.93, seed=6)
+    exact = OffsetPCA(20, solver="gram").fit(X)
+    fast = OffsetPCA(20, solver="gram32").fit(X)
+    assert_allclose(fast.singular_values_, exact.singular_values_, rtol=1e-4)
+    # the same subspace: the projectors agree
+    assert_allclose(fast.components_.T @ fast.components_,
+                    exact.components_.T @ exact.components_, atol=1e-5)
+
+
+@pytest.mark.parametrize("solver", ["gram32", "randomized32"])
+def test_float32_solvers_hand_over_what_float32_cannot_resolve(solver: str) -> None:
+    """Singular values spread over five decades (the k-th below 1e-3 of the largest), or more
+    components than the data hold: the float64 solver runs instead, and says so."""
+    wide = offsets(300, 300, rank=12, noise_m=1e-9, decay=0.3, seed=2)
+    model = OffsetPCA(11, solver=solver).fit(wide)  # type: ignore[arg-type]
+    assert model.solver_ == {"gram32": "gram", "randomized32": "randomized"}[solver]
+    assert_allclose(model.singular_values_,
+                    OffsetPCA(11, solver="gram").fit(wide).singular_values_, rtol=1e-5)
+    with pytest.warns(UserWarning, match="clipped_=True"):
+        small = OffsetPCA(12, solver=solver).fit(offsets(10, 100, rank=4, noise_m=0.0))  # type: ignore[arg-type]
+    assert small.n_components_ == 4 and small.solver_ in ("gram", "randomized")
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+@pytest.mark.parametrize("solver", ["gram32", "randomized32"])
+def test_float32_solvers_refuse_non_finite_values_naming_the_frame(bad: float,
+                                                                   solver: str) -> None:
+    Y = offsets(n_frames=200, n_vertices=400)
+    Y[17, 1000] = bad
+    with pytest.raises(ValidationError) as info:
+        OffsetPCA(3, solver=solver).fit(Y)  # type: ignore[arg-type]
+    assert info.value.frame == 17 and "column 1000" in str(info.value)
