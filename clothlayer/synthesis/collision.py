@@ -237,20 +237,24 @@ class BodySurface:
         import warp as wp
 
         self._origin = origin
-        self._vertices = np.ascontiguousarray(local, dtype=np.float32)
+        # kept as given (synthesis's body is a transposed view of its sparse product): a frame
+        # is made contiguous when the mesh is refitted to it, 165 kB at a time instead of the
+        # whole sequence at once
+        self._vertices = np.asarray(local, dtype=np.float32)
         f = np.asarray(faces, dtype=np.int32)
         tri = self._vertices[0][f].astype(np.float64)
         if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) < 0:
             f = f[:, ::-1]
         self.n_frames = len(self._vertices)
-        self._mesh = wp.Mesh(points=wp.array(self._vertices[0], dtype=wp.vec3, device="cpu"),
+        self._mesh = wp.Mesh(points=wp.array(np.ascontiguousarray(self._vertices[0]),
+                                             dtype=wp.vec3, device="cpu"),
                              indices=wp.array(np.ascontiguousarray(f.ravel()), dtype=wp.int32,
                                               device="cpu"))
         self._frame = 0
 
     def _at(self, frame: int) -> Any:
         if frame != self._frame:
-            self._mesh.points.assign(self._vertices[frame])
+            self._mesh.points.assign(np.ascontiguousarray(self._vertices[frame]))
             self._mesh.refit()
             self._frame = frame
         return self._mesh.id
