@@ -78,7 +78,7 @@ def main() -> None:
     t_synth = best_of(lambda: synthesize(model, pose=pose, translation=translation))
     t_no_push = best_of(lambda: synthesize(model, pose=pose, translation=translation,
                                            resolve_collisions=False))
-    t_fk = best_of(lambda: body.joint_transforms({}, pose, translation))
+    t_fk = best_of(lambda: body.joint_transforms({}, pose, translation, float32=True))
     coeffs = np.random.default_rng(0).normal(size=(n_frames, k))
     comps = model.pca.components_
     t_matmul = best_of(lambda: coeffs @ comps)
@@ -87,7 +87,7 @@ def main() -> None:
     print(f"{'synthesize (all steps)':<40}{t_synth:>10.3f}{n_frames / t_synth:>12.0f}")
     print(f"{'  without the collision pass':<40}{t_no_push:>10.3f}"
           f"{n_frames / t_no_push:>12.0f}")
-    print(f"{'  of which body kinematics (anny FK)':<40}{t_fk:>10.3f}{n_frames / t_fk:>12.0f}")
+    print(f"{'  of which body kinematics (FK, float32)':<40}{t_fk:>10.3f}{n_frames / t_fk:>12.0f}")
     garment = t_synth - t_fk
     print(f"{'  garment (gamma->coeffs->offsets->LBS)':<40}{garment:>10.3f}"
           f"{n_frames / garment:>12.0f}")
