@@ -51,7 +51,8 @@ class BodyModel(Protocol):
         ...
 
     def joint_transforms(
-        self, shape: Mapping[str, float], pose: FloatArray, translation: FloatArray
+        self, shape: Mapping[str, float], pose: FloatArray, translation: FloatArray,
+        *, float32: bool = False,
     ) -> FloatArray:
         """Return the skinning transforms ``(T, J, 4, 4)`` that carry rest to posed space.
 
@@ -62,5 +63,8 @@ class BodyModel(Protocol):
             Local joint rotations as rotation vectors.
         translation : (T, 3) float
             Root translation.
+        float32 : bool
+            The kinematics may run in float32 about the root, the translation added in
+            float64 (synthesis's, which poses in float32); a model may ignore it.
         """
         ...
