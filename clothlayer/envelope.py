@@ -24,6 +24,9 @@ from clothlayer.typed import FloatArray, IntArray
 #: Without stored coefficient ranges, a component's range is taken as this many standard
 #: deviations either side of the mean (a Gaussian puts 99.7 % of frames inside 3 sigma).
 DERIVED_RANGE_SIGMAS = 3.0
+#: Edges whose lengths over every training frame are held at a time by :func:`measure_envelope`
+#: (175 frames x 4096 edges: 6 MB).
+EDGE_BLOCK = 4096
 
 
 @dataclass(frozen=True)
@@ -149,9 +152,16 @@ def measure_envelope(coefficients: FloatArray, clothing: Sequence[FloatArray],
     jitters = [kernels.temporal_jitter_mm(c) * (f / model_fps) ** 2
                for c, f in zip(clothing, fps, strict=True)]
     jitter = float(np.average(jitters, weights=weights)) if sum(weights) else 0.0
-    all_lengths = np.concatenate([kernels.edge_lengths(c, edges) for c in clothing])
-    longest = all_lengths.max(axis=0)
-    lengths = np.median(all_lengths, axis=0, overwrite_input=True)
+    # every frame's edge lengths would be a (frames, edges) matrix the size of the offset
+    # matrix (a skirt has ~3 edges per vertex): taken EDGE_BLOCK edges at a time instead
+    edges = np.asarray(edges)
+    longest = np.empty(len(edges))
+    lengths = np.empty(len(edges))
+    for e0 in range(0, len(edges), EDGE_BLOCK):
+        block = edges[e0:e0 + EDGE_BLOCK]
+        all_lengths = np.concatenate([kernels.edge_lengths(c, block) for c in clothing])
+        longest[e0:e0 + len(block)] = all_lengths.max(axis=0)
+        lengths[e0:e0 + len(block)] = np.median(all_lengths, axis=0, overwrite_input=True)
     stretch = float((longest / np.maximum(lengths, 1e-12)).max())
     return TrainingEnvelope(coef_min=a.min(axis=0), coef_max=a.max(axis=0),
                             coef_std=a.std(axis=0), edge_lengths=lengths, stretch_max=stretch,

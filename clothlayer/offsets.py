@@ -65,7 +65,8 @@ class OffsetLayer:
 
     def extract(
         self, clothing: FloatArray, joint_transforms: FloatArray, body_rest: FloatArray,
-        cloth_weights: sparse.csr_matrix | None = None,
+        cloth_weights: sparse.csr_matrix | None = None, *, frames: IntArray | None = None,
+        out: FloatArray | None = None,
     ) -> FloatArray:
         """Offsets of every clothing frame (Eq. 3–4).
 
@@ -79,13 +80,20 @@ class OffsetLayer:
             The unposed body.
         cloth_weights : (n_C, J) sparse, optional
             Precomputed :attr:`cloth_weights`.
+        frames : (T',) int, optional
+            Only these frames, in this order (no copy of the clothing is made); default all.
+        out : (T', n_C, 3) float64, optional
+            Where to write the offsets (rows of a larger matrix, say).
 
         Returns
         -------
-        (T, n_C, 3) float64
+        (T', n_C, 3) float64
+            ``out`` when given.
         """
         w_c = self.cloth_weights if cloth_weights is None else cloth_weights
-        out = unskin(w_c, joint_transforms, clothing)
+        out = unskin(w_c, joint_transforms, clothing, frames=frames, out=out)
+        if frames is not None and np.ndim(body_rest) == 3:
+            body_rest = body_rest[frames]
         out -= self.anchors(body_rest)  # in place: a second matrix the size of the offsets less
         return out
 
@@ -110,7 +118,7 @@ class OffsetLayer:
         return skin(w_c, joint_transforms, self.anchors(body_rest) + offsets)
 
 
-def offset_spread(offsets: FloatArray) -> FloatArray:
+def offset_spread(offsets: FloatArray, *, overwrite: bool = False) -> FloatArray:
     """How much each clothing vertex's offset varies over frames: its RMS distance to its mean.
 
     A body region whose local frame carries a clothing vertex keeps that vertex's offset nearly
@@ -122,11 +130,20 @@ def offset_spread(offsets: FloatArray) -> FloatArray:
     offsets : (T, n_C, 3) float
         Offsets (Eq. 3–4) of T frames, from one or several sequences.
 
+    overwrite : bool
+        Work in ``offsets`` itself (a float64 array the caller no longer needs), instead of
+        two temporaries its size.
+
     Returns
     -------
     (n_C,) float64
         ``sqrt(mean_t |d_t − mean_t d|²)`` per clothing vertex (metres).
     """
     d = np.asarray(offsets, dtype=np.float64)
-    result: FloatArray = np.sqrt(((d - d.mean(axis=0)) ** 2).sum(axis=2).mean(axis=0))
+    if overwrite and d is offsets:
+        d -= d.mean(axis=0)
+        np.square(d, out=d)
+    else:
+        d = (d - d.mean(axis=0)) ** 2
+    result: FloatArray = np.sqrt(d.sum(axis=2).mean(axis=0))
     return result

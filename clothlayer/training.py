@@ -56,6 +56,9 @@ ASSOCIATION_SCORE_FRAMES = 96
 #: quasi-static layer is 1-2 % worse than with 0 steps and the model within its run-to-run
 #: spread (better on 6 of 15 held-out clips).
 ASSOCIATION_SMOOTHING = 2
+#: Frames decoded and reposed at a time when measuring the posed-space errors: a few MB of a
+#: 10k-vertex garment, and a kernel call per chunk amortised over ~10^6 vertex-frames.
+POSED_ERROR_FRAMES = 32
 
 
 class TrainingCancelled(ClothlayerError):
@@ -166,12 +169,15 @@ class TrainingConfig:
 
 @dataclass
 class PreparedSequence:
-    """A sequence turned into the arrays the fit needs."""
+    """A sequence turned into the arrays the fit needs; its offsets are rows of the matrix
+    :func:`prepare_sequences` returns (``train_frames`` in one block, ``test_frames`` in
+    another)."""
 
     sequence: Sequence
     transforms: FloatArray  # (T, J, 4, 4)
     body_rest: FloatArray  # (V, 3)
-    offsets: FloatArray  # (T, n_C, 3)
+    train_frames: IntArray  # (t,) the frames fitted on, in order
+    test_frames: IntArray  # (T - t,) the frames held out for E_pred, in order
 
 
 def _body_for(dataset: Dataset) -> AnnyBody:
@@ -249,7 +255,8 @@ def score_frames(dataset: Dataset, total: int, usable: Seq[BoolArray] | None = N
 
 
 def associate_dataset(dataset: Dataset, body: AnnyBody, config: TrainingConfig,
-                      usable: Seq[BoolArray] | None = None) -> OffsetLayer:
+                      usable: Seq[BoolArray] | None = None, *,
+                      transforms: Seq[FloatArray] | None = None) -> OffsetLayer:
     """The association of the garment to the body (paper §3.1), made consistent over frames.
 
     The paper associates on one reference frame pair. With ``config.association_frames > 1``
@@ -270,6 +277,9 @@ def associate_dataset(dataset: Dataset, body: AnnyBody, config: TrainingConfig,
         Per sequence, the frames the candidates may be scored on (training passes the frames
         not held out for E_pred); default all. The candidates themselves are made on
         :func:`association_frames`, as the paper's reference frame may be any frame.
+    transforms : sequence of (T_i, J, 4, 4) float, optional
+        Every sequence's joint transforms, all frames, when the caller has them (training
+        does); else those of the frames used are computed here.
 
     Returns
     -------
@@ -290,48 +300,110 @@ def associate_dataset(dataset: Dataset, body: AnnyBody, config: TrainingConfig,
         raise ValidationError("reference frame beyond the sequence", file=ref.name,
                               field="config.reference_frame", value=k)
     frames = association_frames(dataset, (ref_index, k), config.association_frames)
+
+    def frame_transforms(i: int, idx: IntArray) -> FloatArray:
+        if transforms is not None:
+            return transforms[i][idx]
+        seq = dataset.sequences[i]
+        assert seq.body.pose is not None and seq.body.translation is not None
+        return body.joint_transforms(seq.body.shape, seq.body.pose[idx],
+                                     seq.body.translation[idx])
+
     candidates = []
     for i, f in frames:  # a handful of frames, each association vectorised
         seq = dataset.sequences[i]
-        assert seq.body.pose is not None and seq.body.translation is not None
-        transforms = body.joint_transforms(seq.body.shape, seq.body.pose[f:f + 1],
-                                           seq.body.translation[f:f + 1])
-        body_posed = skin(body.skinning_weights, transforms,
+        body_posed = skin(body.skinning_weights, frame_transforms(i, np.array([f])),
                           body.rest_vertices(seq.body.shape))[0]
         candidates.append(associate(seq.clothing.vertices[f], seq.clothing.faces, body_posed,
                                     body.faces, n_f=config.n_fuzzy))
     if len(candidates) == 1:
         return OffsetLayer(candidates[0].indices, candidates[0].weights, body.skinning_weights)
     picked = score_frames(dataset, ASSOCIATION_SCORE_FRAMES, usable)
-    posed = []
-    for seq, idx in zip(dataset.sequences, picked, strict=True):
-        assert seq.body.pose is not None and seq.body.translation is not None
-        posed.append((seq.clothing.vertices[idx],
-                      body.joint_transforms(seq.body.shape, seq.body.pose[idx],
-                                            seq.body.translation[idx]),
-                      body.rest_vertices(seq.body.shape)))
-    spread = np.stack([
-        offset_spread(np.concatenate([layer.extract(*p) for p in posed]))
-        for layer in (OffsetLayer(c.indices, c.weights, body.skinning_weights)
-                      for c in candidates)])
+    rests = [body.rest_vertices(seq.body.shape) for seq in dataset.sequences]
+    # without the caller's transforms, only the scored frames' are computed (and their
+    # clothing copied); with them, the clothing is read in place
+    scored_transforms = (None if transforms is not None else
+                         [frame_transforms(i, idx) for i, idx in enumerate(picked)])
+    rows = np.cumsum([0] + [len(idx) for idx in picked])
+    # one buffer for every candidate's offsets, its spread taken in place: nothing else the
+    # size of the scored offsets is made
+    buffer = np.empty((int(rows[-1]), dataset.sequences[0].clothing.n_vertices, 3))
+    spreads = []
+    for c in candidates:
+        layer = OffsetLayer(c.indices, c.weights, body.skinning_weights)
+        w_c = layer.cloth_weights
+        for i, (seq, idx) in enumerate(zip(dataset.sequences, picked, strict=True)):
+            out = buffer[rows[i]:rows[i + 1]]
+            if scored_transforms is None:
+                assert transforms is not None
+                layer.extract(seq.clothing.vertices, transforms[i], rests[i], w_c, frames=idx,
+                              out=out)
+            else:
+                layer.extract(seq.clothing.vertices[idx], scored_transforms[i], rests[i], w_c,
+                              out=out)
+        spreads.append(offset_spread(buffer, overwrite=True))
+    spread = np.stack(spreads)
     chosen = most_consistent(candidates, spread, cloth_faces=dataset.sequences[0].clothing.faces,
                              smoothing=ASSOCIATION_SMOOTHING)
     return OffsetLayer(chosen.indices, chosen.weights, body.skinning_weights)
 
 
-def prepare_sequences(
-    dataset: Dataset, body: AnnyBody, layer: OffsetLayer
-) -> list[PreparedSequence]:
-    """Offsets (Eq. 3–4) of every frame of every sequence."""
-    w_c = layer.cloth_weights
+def sequence_transforms(dataset: Dataset, body: AnnyBody) -> list[FloatArray]:
+    """Every sequence's joint transforms, all frames: ``(T_i, J, 4, 4)`` each."""
     out = []
     for seq in dataset.sequences:
         assert seq.body.pose is not None and seq.body.translation is not None
-        transforms = body.joint_transforms(seq.body.shape, seq.body.pose, seq.body.translation)
-        rest = body.rest_vertices(seq.body.shape)
-        offsets = layer.extract(seq.clothing.vertices, transforms, rest, cloth_weights=w_c)
-        out.append(PreparedSequence(seq, transforms, rest, offsets))
+        out.append(body.joint_transforms(seq.body.shape, seq.body.pose, seq.body.translation))
     return out
+
+
+def prepare_sequences(
+    dataset: Dataset, body: AnnyBody, layer: OffsetLayer,
+    held_out: Seq[BoolArray] | None = None, transforms: Seq[FloatArray] | None = None,
+) -> tuple[list[PreparedSequence], FloatArray]:
+    """Offsets (Eq. 3–4) of every frame of every sequence, in one matrix.
+
+    The rows are every sequence's training frames (those not ``held_out``), sequence after
+    sequence, then every sequence's held-out frames likewise: the training rows are one block,
+    the PCA's input as a view, and each frame's offsets are written in place (the matrix is
+    the only array its size; issue 21 measured a copy of the training rows and the unposing's
+    temporaries at 4.4x the matrix).
+
+    Parameters
+    ----------
+    dataset : Dataset
+    body : AnnyBody
+    layer : OffsetLayer
+    held_out : sequence of (T_i,) bool, optional
+        The frames held out for E_pred; default none.
+    transforms : sequence of (T_i, J, 4, 4) float, optional
+        :func:`sequence_transforms`, when the caller has them.
+
+    Returns
+    -------
+    prepared : list of PreparedSequence
+    offsets : (Σ T_i, n_C, 3) float64
+    """
+    w_c = layer.cloth_weights
+    if transforms is None:
+        transforms = sequence_transforms(dataset, body)
+    masks = ([np.zeros(s.clothing.n_frames, dtype=bool) for s in dataset.sequences]
+             if held_out is None else [np.asarray(m, dtype=bool) for m in held_out])
+    out = [PreparedSequence(seq, tr, body.rest_vertices(seq.body.shape), np.flatnonzero(~m),
+                            np.flatnonzero(m))
+           for seq, tr, m in zip(dataset.sequences, transforms, masks, strict=True)]
+    n_train = sum(len(p.train_frames) for p in out)
+    offsets = np.empty((n_train + sum(len(p.test_frames) for p in out),
+                        dataset.sequences[0].clothing.n_vertices, 3))
+    starts = {"train": 0, "test": n_train}
+    for split in ("train", "test"):
+        for p in out:
+            frames = p.train_frames if split == "train" else p.test_frames
+            start = starts[split]
+            layer.extract(p.sequence.clothing.vertices, p.transforms, p.body_rest, w_c,
+                          frames=frames, out=offsets[start:start + len(frames)])
+            starts[split] = start + len(frames)
+    return out, offsets
 
 
 def split_frames(n_frames: int, fraction: float, rng: np.random.Generator) -> BoolArray:
@@ -444,16 +516,17 @@ def train_model(
     rng = np.random.default_rng(config.seed)
     test_masks = [split_frames(s.clothing.n_frames, config.test_fraction, rng)
                   for s in dataset.sequences]
+    transforms = sequence_transforms(dataset, body)
     # the association is scored on training frames only: E_pred stays a held-out figure
-    layer = associate_dataset(dataset, body, config, usable=[~m for m in test_masks])
+    layer = associate_dataset(dataset, body, config, usable=[~m for m in test_masks],
+                              transforms=transforms)
     w_c = layer.cloth_weights
     report("offsets", 0.15)
-    prepared = prepare_sequences(dataset, body, layer)
+    prepared, offsets = prepare_sequences(dataset, body, layer, test_masks, transforms)
     n_c = dataset.sequences[0].clothing.n_vertices
-
-    train_offsets = np.concatenate([p.offsets[~m] for p, m in zip(prepared, test_masks,
-                                                                   strict=True)])
-    x_train_off = train_offsets.reshape(len(train_offsets), -1)
+    n_train = sum(len(p.train_frames) for p in prepared)
+    x_train_off = offsets[:n_train].reshape(n_train, 3 * n_c)  # views: no copy of the offsets
+    x_test_off = offsets[n_train:].reshape(len(offsets) - n_train, 3 * n_c)
 
     report("subspace", 0.3)
     full = OffsetPCA(n_components=None).fit(x_train_off)
@@ -469,30 +542,40 @@ def train_model(
 
     anchors = [layer.anchors(p.body_rest) for p in prepared]
 
-    def posed_error_mm(offsets_flat: FloatArray, which: list[BoolArray]) -> float:
-        """Mean vertex error of the garment reposed from offsets ``(Σ frames, 3 n_C)`` of the
-        frames ``which`` picks, against the captured garment: one kernel per sequence, summed
-        without forming the reposed or the captured frames (each would be a copy the size of
-        the offset matrix)."""
+    def posed_error_mm(coef: FloatArray, decode: Callable[[FloatArray], FloatArray],
+                       split: str) -> float:
+        """Mean vertex error of the garment reposed from the offsets ``decode(coef)`` (one
+        row of coefficients per frame of ``split``, "train" or "test", sequence after
+        sequence) against the captured garment. Decoded and measured
+        :data:`POSED_ERROR_FRAMES` frames at a time, one kernel each, summed: neither the
+        reconstructed offsets nor the reposed garment is ever formed whole (each would be a
+        matrix the size of the offsets)."""
         total, count, start = 0.0, 0, 0
-        for p, rest, mask in zip(prepared, anchors, which, strict=True):
-            frames = np.flatnonzero(mask)
-            d = offsets_flat[start:start + len(frames)].reshape(len(frames), n_c, 3)
-            total += posed_error_sum(w_c, p.transforms, rest, d, p.sequence.clothing.vertices,
-                                     frames)
+        for p, rest in zip(prepared, anchors, strict=True):
+            frames = p.train_frames if split == "train" else p.test_frames
+            for c0 in range(0, len(frames), POSED_ERROR_FRAMES):
+                f = frames[c0:c0 + POSED_ERROR_FRAMES]
+                d = decode(coef[start + c0:start + c0 + len(f)]).reshape(len(f), n_c, 3)
+                total += posed_error_sum(w_c, p.transforms, rest, d,
+                                         p.sequence.clothing.vertices, f)
             count += len(frames) * n_c
             start += len(frames)
         return total / max(count, 1) * 1000.0
 
     train_masks = [~m for m in test_masks]
 
-    def posed_error(k: int) -> float:
-        sub = OffsetPCA.from_arrays(_truncate(full, k))
-        return posed_error_mm(sub.inverse_transform(sub.transform(x_train_off)), train_masks)
-
     table1_ks = sorted({k for k in TABLE1_COMPONENTS if k < full.n_components_}
                        | {full.n_components_, pca.n_components_})
-    table1 = {str(k): posed_error(k) for k in table1_ks}
+    table1 = {}
+    for k in table1_ks:
+        sub = OffsetPCA.from_arrays(_truncate(full, k))
+        table1[str(k)] = posed_error_mm(sub.transform(x_train_off), sub.inverse_transform,
+                                        "train")
+    a_train = pca.transform(x_train_off)
+    # the subspace bound on the held-out frames: what a perfect regressor would reach
+    e_pca_test = (posed_error_mm(pca.transform(x_test_off), pca.inverse_transform, "test")
+                  if len(x_test_off) else None)
+    del offsets, x_train_off, x_test_off, full  # the regression needs coefficients only
 
     report("regression", 0.45)
     names = sorted(dataset.sequences[0].parameters)
@@ -512,7 +595,6 @@ def train_model(
                                      axis=1))
     columns = features.names + param_cols
     x_train = np.concatenate([x[m] for x, m in zip(inputs, train_masks, strict=True)])
-    a_train = pca.transform(x_train_off)
     n_motion = len(features.names)
     regressor = ClothingRegressor(
         tuple(config.hidden_units), validation_fraction=config.validation_fraction,
@@ -530,7 +612,7 @@ def train_model(
     regressor.fit(x_train, a_train, groups=groups, progress=reg_progress)
 
     report("evaluation", 0.92)
-    e_train = posed_error_mm(pca.inverse_transform(regressor.predict(x_train)), train_masks)
+    e_train = posed_error_mm(regressor.predict(x_train), pca.inverse_transform, "train")
     metrics: dict[str, Any] = {
         "E_train_mm": e_train,
         "pca_error_mm": table1,
@@ -542,14 +624,9 @@ def train_model(
     }
     if any(m.any() for m in test_masks):
         x_test = np.concatenate([x[m] for x, m in zip(inputs, test_masks, strict=True)])
-        metrics["E_pred_mm"] = posed_error_mm(pca.inverse_transform(regressor.predict(x_test)),
-                                              test_masks)
-        # the subspace bound on the held-out frames: what a perfect regressor would reach
-        test_off = np.concatenate([p.offsets[m] for p, m in zip(prepared, test_masks,
-                                                                strict=True)])
-        flat = test_off.reshape(len(test_off), -1)
-        metrics["E_pca_test_mm"] = posed_error_mm(pca.inverse_transform(pca.transform(flat)),
-                                                  test_masks)
+        metrics["E_pred_mm"] = posed_error_mm(regressor.predict(x_test), pca.inverse_transform,
+                                              "test")
+        metrics["E_pca_test_mm"] = e_pca_test
     x_all = np.concatenate(inputs)
     ranges = {c: [float(lo), float(hi)] for c, lo, hi in
               zip(columns, x_all.min(axis=0), x_all.max(axis=0), strict=True)}

@@ -17,8 +17,11 @@ from clothlayer.typed import FloatArray, IntArray
 #: Frames per chunk when skinning: the (n, chunk, 3, 4) blend of a 10k-vertex garment then
 #: stays a few MB and is consumed while still in cache (8 measured fastest of 8, 32, 64).
 _FRAME_CHUNK = 8
-#: Unposing solves 3x3 systems per point; larger chunks amortise LAPACK's per-call overhead.
-_UNSKIN_CHUNK = 64
+#: Points (vertices x frames) unposed per chunk, so that memory does not grow with the frames:
+#: 4 frames of a 10k-vertex garment, whose blend and LAPACK's copies take ~10 MB. Measured on
+#: 175 frames of 10k vertices: 0.20 s, as fast as 64-frame chunks (0.23 s), which held a
+#: (n, 64, 3, 4) blend and its copies, 120 MiB, 3x the offset matrix (issue 21).
+_UNSKIN_POINTS = 40_000
 
 
 def association_matrix(indices: IntArray, weights: FloatArray, n_body: int) -> sparse.csr_matrix:
@@ -138,7 +141,8 @@ def skin(weights: sparse.csr_matrix, joint_transforms: FloatArray, rest: FloatAr
 
 
 def unskin(
-    weights: sparse.csr_matrix, joint_transforms: FloatArray, posed: FloatArray
+    weights: sparse.csr_matrix, joint_transforms: FloatArray, posed: FloatArray, *,
+    frames: IntArray | None = None, out: FloatArray | None = None,
 ) -> FloatArray:
     """Unpose points with the inverse of their blended LBS transforms, chunked over frames.
 
@@ -147,18 +151,31 @@ def unskin(
     weights : (n, J) sparse
     joint_transforms : (T, J, 4, 4) float
     posed : (T, n, 3) float
+    frames : (T',) int, optional
+        Unpose only these frames (of both ``joint_transforms`` and ``posed``), in this order,
+        without copying the others; default all.
+    out : (T', n, 3) float64, optional
+        Where to write the result (e.g. rows of a larger preallocated matrix).
 
     Returns
     -------
-    (T, n, 3) float64
-        The points in the standard pose.
+    (T', n, 3) float64
+        The points in the standard pose (``out`` when given).
     """
-    t = joint_transforms.shape[0]
     dense, cols = _dense_columns(weights)
-    out = np.empty_like(posed, dtype=np.float64)
-    for start in range(0, t, _UNSKIN_CHUNK):
-        stop = min(start + _UNSKIN_CHUNK, t)
-        m = _blend_affine(dense, cols, joint_transforms[start:stop])  # (n, t', 3, 4)
-        rhs = posed[start:stop].transpose(1, 0, 2) - m[..., 3]
-        out[start:stop] = np.linalg.solve(m[..., :3], rhs[..., None])[..., 0].transpose(1, 0, 2)
+    n = dense.shape[0]
+    picked = np.arange(joint_transforms.shape[0]) if frames is None else np.asarray(frames)
+    t = len(picked)
+    if out is None:
+        out = np.empty((t, n, 3))
+    elif out.shape != (t, n, 3) or out.dtype != np.float64:
+        raise ValueError(f"out must be a float64 array of shape {(t, n, 3)}, not "
+                         f"{out.dtype} {out.shape}")
+    chunk = max(1, _UNSKIN_POINTS // max(n, 1))
+    for start in range(0, t, chunk):
+        idx = picked[start:start + chunk]
+        m = _blend_affine(dense, cols, joint_transforms[idx])  # (n, t', 3, 4)
+        rhs = posed[idx].transpose(1, 0, 2) - m[..., 3]
+        x = np.linalg.solve(m[..., :3], rhs[..., None])[..., 0]  # (n, t', 3)
+        out[start:start + len(idx)] = x.transpose(1, 0, 2)
     return out
