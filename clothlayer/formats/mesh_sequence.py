@@ -3,9 +3,9 @@
 Per-frame files (a folder, a zip or a tar of ``.obj`` or ``.ply``) are ordered by natural sort
 of their names. The first frame is parsed fully (faces, uvs); the others, for OBJ, by the
 vertex-only fast path, whose non-vertex bytes must equal the first frame's (else the frame is
-parsed fully and its faces compared). Members are decompressed one ahead in a background
-thread (zlib releases the GIL), so decompression overlaps parsing; at most two members are in
-memory at once.
+parsed fully and its faces compared). Members are decompressed and fast-parsed two ahead in
+background threads (zlib and the vertex kernel release the GIL), so both cores work; at most
+three members are in memory at once.
 """
 
 from __future__ import annotations
@@ -36,7 +36,13 @@ from clothlayer.formats.archive import (
 )
 from clothlayer.formats.gltf import read_glb_sequence, write_glb
 from clothlayer.formats.npz import read_npz_meshes, write_npz_meshes
-from clothlayer.formats.obj import ObjMesh, format_obj, parse_obj, parse_obj_vertices
+from clothlayer.formats.obj import (
+    FastVertices,
+    ObjMesh,
+    format_obj,
+    parse_obj,
+    parse_obj_vertices,
+)
 from clothlayer.formats.pc2 import parse_pc2, sequence_from_pc2, write_pc2
 from clothlayer.formats.ply import parse_ply
 from clothlayer.sequence import MeshSequence, Units, UpAxis, to_canonical_frame
@@ -77,28 +83,36 @@ def _parse_full(data: bytes, member: str) -> ObjMesh:
     return parse_obj(data, name=member)
 
 
-def _prefetch(container: Container, names: list[str], depth: int = 2
-              ) -> Iterator[tuple[str, bytes]]:
-    """Yield members in order while the next ``depth`` are read in background threads.
+def _prefetch(container: Container, names: list[str], n_vertices: int | None, depth: int = 2
+              ) -> Iterator[tuple[str, bytes, FastVertices | None]]:
+    """Yield ``(member, bytes, fast parse)`` in order while the next ``depth`` members are read
+    and parsed in background threads.
 
-    zlib releases the GIL, so the threads inflate while the caller parses. One thread was
-    measured to leave the parser waiting (0.5 s of 1.5 s on the crane zip): inflating a member
-    takes longer than parsing it, so two run ahead. At most ``depth + 1`` members are in memory.
+    zlib's inflate and the vertex kernel (:mod:`clothlayer.formats.obj_numbers`) both release
+    the GIL, so each thread inflates and parses its own member while the others do theirs: on
+    two cores the two stages no longer take turns on one. With ``n_vertices`` None (PLY, or an
+    OBJ whose first frame the fast path refused) members are only read. At most ``depth + 1``
+    members are in memory.
     """
+
+    def load(name: str) -> tuple[bytes, FastVertices | None]:
+        data = container.read(name)
+        return data, (None if n_vertices is None else parse_obj_vertices(data, n_vertices))
+
     if len(names) < 3 or isinstance(container, FolderContainer):
         for name in names:
-            yield name, container.read(name)
+            yield name, *load(name)
         return
     if not isinstance(container, ZipContainer):
         depth = 1  # tarfile is not thread-safe: one reader thread, as before
     with ThreadPoolExecutor(max_workers=depth, thread_name_prefix="clothlayer-read") as pool:
-        pending = collections.deque(pool.submit(container.read, n) for n in names[:depth])
+        pending = collections.deque(pool.submit(load, n) for n in names[:depth])
         try:
             for i, name in enumerate(names):
-                data = pending.popleft().result()
+                data, fast = pending.popleft().result()
                 if i + depth < len(names):
-                    pending.append(pool.submit(container.read, names[i + depth]))
-                yield name, data
+                    pending.append(pool.submit(load, names[i + depth]))
+                yield name, data, fast
         finally:
             for future in pending:
                 future.cancel()
@@ -151,14 +165,13 @@ def read_frames(container: Container, names: list[str], *, fps: float | None = N
     del first_data
     out = np.empty((len(names), n, 3))
     out[0] = first.vertices
-    members = _prefetch(container, names[1:])
+    members = _prefetch(container, names[1:], n if fast0 is not None else None)
     for i in range(1, len(names)):
         try:
-            member, data = next(members)
+            member, data, fast = next(members)
         except ClothlayerError as exc:  # unreadable member: keep its archive/member location
             raise _relabel(exc, exc.file or where(names[i]), i) from exc
         try:
-            fast = parse_obj_vertices(data, n) if fast0 is not None else None
             if fast is not None and fast0 is not None and fast.rest == fast0.rest:
                 out[i] = fast.vertices
                 continue

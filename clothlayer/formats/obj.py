@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from clothlayer.errors import FormatError, ValidationError
+from clothlayer.formats.obj_numbers import parse_v_run
 from clothlayer.typed import FloatArray, IntArray
 
 _V, _T, _N, _F, _SPACE, _NL = ord("v"), ord("t"), ord("n"), ord("f"), ord(" "), ord("\n")
@@ -304,9 +305,11 @@ def parse_obj_vertices(data: bytes, n_vertices: int) -> FastVertices | None:
 
     Finds the run of ``v`` lines with bytes methods (numpy masks on
     ``np.frombuffer(data, np.uint8)`` when the ``v`` lines are scattered between objects) and
-    parses all their numbers with numpy's C reader in one call: no Python loop over lines or
-    vertices. Gives bitwise the same float64 positions as :func:`parse_obj` (same tokens, same
-    parser) and as trimesh.
+    parses all their numbers in one call: the compiled kernel of
+    :mod:`clothlayer.formats.obj_numbers` (which releases the GIL, so read-ahead threads parse
+    in parallel) for the usual ``v x y z`` lines, numpy's C reader otherwise. No Python loop
+    over lines or vertices. Gives bitwise the same float64 positions as :func:`parse_obj`
+    and as trimesh.
 
     Parameters
     ----------
@@ -333,6 +336,10 @@ def parse_obj_vertices(data: bytes, n_vertices: int) -> FastVertices | None:
     s_last = max(data.rfind(b"\nv ") + 1, s0)
     end = data.find(b"\n", s_last)
     end = len(data) if end < 0 else end + 1
+    # the usual numbers, by the compiled kernel that releases the GIL (bitwise numpy's)
+    fast = parse_v_run(data, s0, end, n_vertices)
+    if fast is not None:
+        return FastVertices(fast, (data[:s0], data[end:]))
     # inside v lines a 'v' can only be the keyword (numbers have none): blank them all
     table = _table(data[s0:end].replace(b"v", b" "))
     if table is None:

@@ -217,3 +217,24 @@ def test_corrupt_member_read_ahead_in_the_background_names_it(tmp_path: Path) ->
         read_mesh_sequence(path)
     assert err.value.value == "mesh_4.obj" and err.value.file == str(path)
     assert err.value.frame == 4
+
+
+def test_zip_sequence_read_and_parsed_by_threads_equals_each_member_parsed_alone(
+        tmp_path: Path) -> None:
+    # enough members for the read-ahead threads, each frame's numbers in another textual form
+    from clothlayer.formats.obj import parse_obj
+
+    rng = np.random.default_rng(7)
+    forms = ("%.6g", "%r", "%.4f", "%.3e")
+    path = tmp_path / "seq.zip"
+    frames = []
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for i in range(12):
+            v = rng.normal(size=(500, 3))
+            fmt = forms[i % len(forms)]
+            text = "".join(f"v {fmt % x} {fmt % y} {fmt % z}\n" for x, y, z in v.tolist())
+            data = (text + "f 1 2 3\nf 2 3 4\n").encode()
+            frames.append(parse_obj(data).vertices)
+            zf.writestr(f"frame_{i}.obj", data)
+    seq = read_mesh_sequence(path)
+    np.testing.assert_array_equal(seq.vertices.view(np.int64), np.stack(frames).view(np.int64))

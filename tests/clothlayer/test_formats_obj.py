@@ -148,3 +148,62 @@ def test_malformed_obj_errors_name_the_line(data: bytes, error: type[Exception],
     with pytest.raises(error, match=words) as info:
         parse_obj(data, name="shirt_0001.obj")
     assert "shirt_0001.obj" in str(info.value)
+
+
+def _loadtxt(text: bytes) -> np.ndarray:
+    return np.loadtxt(io.BytesIO(text.replace(b"v", b" ")), dtype=np.float64, ndmin=2,
+                      comments=None)
+
+
+@FAST
+@given(
+    # positions as exporters write them: micrometres to kilometres, and zeros
+    values=arrays(np.float64, st.tuples(st.integers(1, 40), st.just(3)),
+                  elements=st.just(0.0) | st.floats(1e-6, 1e4) | st.floats(-1e4, -1e-6)),
+    fmt=st.sampled_from(("%.6g", "%.6f", "%.9g", "%.3e", "%+.4f", "%.15g", "%d", "%.8E")),
+)
+def test_vertex_kernel_takes_the_usual_forms_and_equals_numpy_bitwise(values: np.ndarray,
+                                                                      fmt: str) -> None:
+    from clothlayer.formats.obj_numbers import parse_v_run
+
+    text = "".join(f"v {fmt % x} {fmt % y}\t{fmt % z} \n" for x, y, z in values.tolist()).encode()
+    got = parse_v_run(text, 0, len(text), len(values))
+    assert got is not None  # these forms are all inside the exact fast path
+    np.testing.assert_array_equal(_bits(got), _bits(_loadtxt(text)))
+
+
+@pytest.mark.parametrize("line", [
+    b"v -0 -0.0 -0e5", b"v .5 5. +1.25", b"v 1e-22 9007199254740992 1e22",
+    b"v 0.000000000000000000001 1.000000000000000 -123456789012345",
+    b"v 0e999 7E+2 3e-0",
+])
+def test_vertex_kernel_edge_forms_equal_numpy_bitwise(line: bytes) -> None:
+    from clothlayer.formats.obj_numbers import parse_v_run
+
+    text = line + b"\n"
+    got = parse_v_run(text, 0, len(text), 1)
+    assert got is not None
+    np.testing.assert_array_equal(_bits(got), _bits(_loadtxt(text)))
+
+
+@pytest.mark.parametrize("text", [
+    b"v 0.12345678901234567 0 0\n",  # 17 digits: over 2^53, numpy decides
+    b"v 1e23 0 0\n", b"v 1e-23 0 0\n", b"v inf 0 0\n", b"v nan 0 0\n",
+    b"v 0 0 0 1\n",  # a fourth value (w or colours)
+    b"v 0 0\n", b"v 0 0 0 # c\n", b"v 0 0 0x1\n", b"v 1.2.3 0 0\n", b"v - 0 0\n",
+    b"v 1e 0 0\n", b"vt 0 0 0\n", b"v 0 0 0\n\n", b"v 0 0 0\nv 1 1 1\n",  # two lines, one asked
+])
+def test_vertex_kernel_declines_what_numpy_must_decide(text: bytes) -> None:
+    from clothlayer.formats.obj_numbers import parse_v_run
+
+    assert parse_v_run(text, 0, len(text), 1) is None
+
+
+def test_vertex_kernel_declined_runs_still_parse_bitwise_by_numpy() -> None:
+    # 17-significant-digit positions (repr of arbitrary doubles) leave the kernel's exact path
+    rng = np.random.default_rng(5)
+    values = rng.normal(size=(20, 3))
+    text = "".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in values.tolist()).encode()
+    fast = parse_obj_vertices(text, 20)
+    assert fast is not None
+    np.testing.assert_array_equal(_bits(fast.vertices), _bits(values))
