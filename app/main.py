@@ -6,13 +6,14 @@ import logging
 import re
 import time
 import uuid
-from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import FastAPI, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.datastructures import MutableHeaders
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app import dashboard, metrics
 from app.api import body_model, datasets, jobs, models, ops, studios, uploads
@@ -41,44 +42,72 @@ def create_app(runtime: Runtime | None = None) -> FastAPI:
     dashboard.install(app)
     _install_error_handlers(app)
 
-    @app.middleware("http")
-    async def request_context(
-        request: Request, call_next: Callable[[Request], Awaitable[Response]]
-    ) -> Response:
+    app.add_middleware(RequestContext)
+    return app
+
+
+class RequestContext:
+    """Every request's id (``X-Request-Id``, in the logs' context), its log line and metrics,
+    and the refusals made before routing (OPTIONS on API paths, text that is not storable, bad
+    JSON bodies).
+
+    A plain ASGI middleware, not Starlette's ``BaseHTTPMiddleware`` (``@app.middleware``):
+    that one runs the endpoint in another task and passes every body message through a task
+    group of its own, which cost a tus PATCH more than writing its bytes (issue 21: ~1,000
+    messages per 256 MiB). The endpoint now runs in the request's own task and receives the
+    server's messages directly.
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        request = Request(scope, receive)
         rid = request.headers.get("x-request-id") or uuid.uuid4().hex
         token = request_id_var.set(rid)
         start = time.perf_counter()
-        status = 500
+        status, elapsed = 500, None
+        tus = request.url.path.startswith("/v1/uploads")
+
+        async def send_with_headers(message: Message) -> None:
+            nonlocal status, elapsed
+            if message["type"] == "http.response.start":
+                status, elapsed = message["status"], time.perf_counter() - start
+                headers = MutableHeaders(scope=message)
+                headers["X-Request-Id"] = rid
+                if tus:
+                    headers.setdefault("Tus-Resumable", "1.0.0")
+            await send(message)
+
         try:
-            tus = request.url.path.startswith("/v1/uploads")
+            response: Response | None = None
             if request.method == "OPTIONS" and not tus \
                     and (methods := allowed_methods(request)):
                 # every API path answers OPTIONS with what it allows (tus has its own OPTIONS)
                 response = Response(status_code=204, headers={"Allow": ", ".join(methods)})
-            elif (refused := _refused_text(request) or (
-                    None if tus else await _refused_json(request))) is not None:
-                response = refused
             else:
-                response = await call_next(request)
-            status = response.status_code
+                response = _refused_text(request)
+                if response is None and not tus:
+                    response, receive = await _refused_json(request, receive)
+            if response is not None:
+                await response(scope, receive, send_with_headers)
+            else:
+                await self.app(scope, receive, send_with_headers)
         finally:
-            elapsed = time.perf_counter() - start
-            route = request.scope.get("route")
+            elapsed = time.perf_counter() - start if elapsed is None else elapsed
+            route = scope.get("route")
             path = getattr(route, "path", "<unmatched>")
             metrics.REQUESTS.labels(request.method, path, str(status)).inc()
             metrics.REQUEST_DURATION.labels(request.method, path).observe(elapsed)
             logger.info("request", extra={
                 "method": request.method, "path": request.url.path, "route": path,
                 "status": status, "duration_ms": round(elapsed * 1000, 2),
-                "studio_id": getattr(request.state, "studio_id", None),
+                "studio_id": scope.get("state", {}).get("studio_id"),
             })
             request_id_var.reset(token)
-        response.headers["X-Request-Id"] = rid
-        if request.url.path.startswith("/v1/uploads"):
-            response.headers.setdefault("Tus-Resumable", "1.0.0")
-        return response
-
-    return app
 
 
 def _refused_text(request: Request) -> Response | None:
@@ -95,21 +124,28 @@ def _refused_text(request: Request) -> Response | None:
     return None
 
 
-async def _refused_json(request: Request) -> Response | None:
-    """The 422 for a JSON body that breaks :func:`app.jsonbody.check_json_body`, or None.
-
-    The body read here is cached for the endpoint (Starlette replays it downstream).
-    """
+async def _refused_json(request: Request, receive: Receive) -> tuple[Response | None, Receive]:
+    """The 422 for a JSON body that breaks :func:`app.jsonbody.check_json_body`, or None; and
+    the ``receive`` the endpoint is to read the body from (the body read here, replayed)."""
     if request.method not in ("POST", "PUT", "PATCH", "DELETE") or not is_json(request):
-        return None
+        return None, receive
     body = await request.body()
+    replayed = False
+
+    async def replay() -> Message:
+        nonlocal replayed
+        if not replayed:
+            replayed = True
+            return {"type": "http.request", "body": body, "more_body": False}
+        return await receive()  # then the server's own messages (a disconnect)
+
     if not body:
-        return None
+        return None, replay
     try:
         check_json_body(body)
     except RequestValidationError as exc:
-        return validation_response(exc)
-    return None
+        return validation_response(exc), replay
+    return None, replay
 
 
 def validation_response(exc: RequestValidationError) -> JSONResponse:

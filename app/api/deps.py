@@ -18,7 +18,10 @@ from app.settings import Settings
 from models_store import ModelStore
 
 
-def get_runtime(request: Request) -> Runtime:
+# The dependencies that only read an attribute are ``async``: FastAPI runs a ``def``
+# dependency in its thread pool, a thread hop per dependency per request (issue 21: a tus
+# PATCH's fixed cost). Those that touch the database stay ``def``.
+async def get_runtime(request: Request) -> Runtime:
     runtime: Runtime = request.app.state.runtime
     return runtime
 
@@ -39,15 +42,15 @@ def get_db(runtime: RuntimeDep) -> Iterator[Session]:
 SessionDep = Annotated[Session, Depends(get_db, scope="function")]
 
 
-def get_settings(runtime: RuntimeDep) -> Settings:
+async def get_settings(runtime: RuntimeDep) -> Settings:
     return runtime.settings
 
 
-def get_queue(runtime: RuntimeDep) -> JobQueue:
+async def get_queue(runtime: RuntimeDep) -> JobQueue:
     return runtime.queue
 
 
-def get_store(runtime: RuntimeDep) -> ModelStore:
+async def get_store(runtime: RuntimeDep) -> ModelStore:
     return runtime.store
 
 

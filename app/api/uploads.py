@@ -1,8 +1,10 @@
 """tus 1.0 endpoints at /v1/uploads. The body of a PATCH is streamed to the file storage in
-~1 MiB writes made in the thread pool (on S3 at most one part, 8 MiB, is held per PATCH)."""
+4 MiB writes made in the thread pool, one written while the next arrives (at most two blocks
+held per PATCH; on S3 also at most one part, 8 MiB)."""
 
 from __future__ import annotations
 
+import asyncio
 from email.utils import format_datetime
 
 from fastapi import APIRouter, Request, Response
@@ -15,7 +17,7 @@ from app.schemas import UploadRead
 from app.services import uploads
 
 router = APIRouter(tags=["uploads"])
-_WRITE_SIZE = 1024 * 1024
+_WRITE_SIZE = 4 * 1024 * 1024
 
 
 def _header(name: str, description: str, required: bool = True, **schema: object
@@ -142,27 +144,48 @@ def tus_head(upload_id: str, request: Request, session: SessionDep, settings: Se
 async def _receive(request: Request, session: SessionDep, settings: SettingsDep,
                    principal: CurrentPrincipal, upload_id: str,
                    offset: int | None) -> uploads.ChunkOutcome:
-    writer = await run_in_threadpool(
-        uploads.open_chunk, session, principal.scope, settings, upload_id, offset=offset,
-        content_type=request.headers.get("content-type"),
-        checksum_header=request.headers.get("upload-checksum"),
-    )
-    # No transaction stays open while the bytes arrive (on SQLite it would hold the write lock).
-    await run_in_threadpool(session.commit)
+    def open_and_commit() -> uploads.ChunkWriter:
+        writer = uploads.open_chunk(
+            session, principal.scope, settings, upload_id, offset=offset,
+            content_type=request.headers.get("content-type"),
+            checksum_header=request.headers.get("upload-checksum"),
+        )
+        # No transaction stays open while the bytes arrive (on SQLite it would hold the write
+        # lock).
+        session.commit()
+        return writer
+
+    writer = await run_in_threadpool(open_and_commit)  # one thread hop, not two
     complete, error = False, None
-    buffer = bytearray()
+    pieces: list[bytes] = []
+    held = 0
+    # One write in flight while the next block arrives: awaiting each write before reading
+    # on made receiving and writing take turns (issue 21). At most two blocks are held, each
+    # joined once from the pieces the server received (one copy, as the bytearray was).
+    pending: asyncio.Task[None] | None = None
     try:
         try:
             async for piece in request.stream():
-                buffer += piece
-                if len(buffer) >= _WRITE_SIZE:
-                    data, buffer = bytes(buffer), bytearray()
-                    await run_in_threadpool(writer.write, data)
-            if buffer:
-                await run_in_threadpool(writer.write, bytes(buffer))
+                pieces.append(piece)
+                held += len(piece)
+                if held >= _WRITE_SIZE:
+                    if pending is not None:
+                        await pending
+                    data, pieces, held = b"".join(pieces), [], 0
+                    pending = asyncio.ensure_future(run_in_threadpool(writer.write, data))
+            if pending is not None:
+                await pending
+            pending = None
+            if held:
+                await run_in_threadpool(writer.write, b"".join(pieces))
             complete = True
         except ClientDisconnect:
             complete = False
+        finally:
+            if pending is not None:  # the chunk is never closed while a block is written
+                await asyncio.wait([pending])
+        if pending is not None:
+            pending.result()  # the last block's write error, after a disconnect
     except BaseException as exc:
         error = exc
         await run_in_threadpool(

@@ -13,7 +13,7 @@ import asyncio
 import json
 import secrets
 import time
-from collections.abc import AsyncIterator, Awaitable, Callable
+from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Annotated, Any
 from urllib.parse import urlencode
@@ -23,6 +23,8 @@ from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Stre
 from fastapi.staticfiles import StaticFiles
 from fastapi.templating import Jinja2Templates
 from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import MutableHeaders
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.api.deps import QueueDep, RuntimeDep, SessionDep, SettingsDep, StoreDep
 from app.dashboard import charts, meshdata
@@ -435,18 +437,38 @@ def install(app: FastAPI) -> None:
             return RedirectResponse("/dashboard/login", status_code=status.HTTP_303_SEE_OTHER)
         return JSONResponse(error_body(exc.code, exc.detail), status_code=exc.status_code)
 
-    @app.middleware("http")
-    async def dashboard_headers(
-        request: Request, call_next: Callable[[Request], Awaitable[Response]]
-    ) -> Response:
-        response = await call_next(request)
-        if request.url.path.startswith("/dashboard"):
-            response.headers.setdefault("Content-Security-Policy", CSP)
-            response.headers.setdefault("X-Frame-Options", "DENY")
-            response.headers.setdefault("X-Content-Type-Options", "nosniff")
-            # same-origin, not no-referrer: under no-referrer a browser sends "Origin: null" on our
-            # own form posts, which leaves browsers without Fetch Metadata nothing to check
-            response.headers.setdefault("Referrer-Policy", "same-origin")
-            if not request.url.path.startswith("/dashboard/static"):
-                response.headers.setdefault("Cache-Control", "no-store")
-        return response
+    app.add_middleware(DashboardHeaders)
+
+
+class DashboardHeaders:
+    """The dashboard's security headers on its responses; other paths pass straight through.
+
+    A plain ASGI middleware (not ``@app.middleware``, Starlette's ``BaseHTTPMiddleware``, which
+    ran every request of the API, tus PATCHes too, in a task of its own with a task group per
+    body message: issue 21).
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        path = scope.get("path", "")
+        if scope["type"] != "http" or not path.startswith("/dashboard"):
+            await self.app(scope, receive, send)
+            return
+
+        async def send_with_headers(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                headers = MutableHeaders(scope=message)
+                headers.setdefault("Content-Security-Policy", CSP)
+                headers.setdefault("X-Frame-Options", "DENY")
+                headers.setdefault("X-Content-Type-Options", "nosniff")
+                # same-origin, not no-referrer: under no-referrer a browser sends "Origin: null"
+                # on our own form posts, which leaves browsers without Fetch Metadata nothing to
+                # check
+                headers.setdefault("Referrer-Policy", "same-origin")
+                if not path.startswith("/dashboard/static"):
+                    headers.setdefault("Cache-Control", "no-store")
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)

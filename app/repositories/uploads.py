@@ -31,6 +31,9 @@ def advance_offset(
         update(Upload)
         .where(Upload.id == upload_id, Upload.offset == old, Upload.state == "uploading")
         .values(offset=new, updated_at=now, expires_at=expires_at, storage=storage)
+        # every PATCH runs it: without the ORM's search of the session for rows to update in
+        # memory (the request's commit expires them anyway), a third of close_chunk's time
+        .execution_options(synchronize_session=False)
     )
     return bool(result.rowcount)  # type: ignore[attr-defined]
 

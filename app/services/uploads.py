@@ -174,11 +174,13 @@ class ChunkWriter:
     checksum: tuple[str, bytes] | None
     appender: Appender
     written: int = 0
+    #: The digest of the bytes so far, only when the client sent Upload-Checksum: hashing
+    #: every chunk anyway cost a third of a PATCH's time (sha256 at ~800 MB/s, issue 21).
     hasher: Any = None
 
     def __post_init__(self) -> None:
-        algo = self.checksum[0] if self.checksum else "sha256"
-        self.hasher = hashlib.new(algo)
+        if self.checksum is not None:
+            self.hasher = hashlib.new(self.checksum[0])
 
     def write(self, data: bytes) -> None:
         if self.start + self.written + len(data) > self.length:
@@ -186,7 +188,8 @@ class ChunkWriter:
                 f"the chunk goes past Upload-Length {self.length} (offset {self.start})"
             )
         self.appender.write(data)
-        self.hasher.update(data)
+        if self.hasher is not None:
+            self.hasher.update(data)
         self.written += len(data)
 
 
