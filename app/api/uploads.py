@@ -159,9 +159,9 @@ async def _receive(request: Request, session: SessionDep, settings: SettingsDep,
     complete, error = False, None
     pieces: list[bytes] = []
     held = 0
-    # One write in flight while the next block arrives: awaiting each write before reading
-    # on made receiving and writing take turns (issue 21). At most two blocks are held, each
-    # joined once from the pieces the server received (one copy, as the bytearray was).
+    # One block in flight while the next arrives: awaiting each write before reading on made
+    # receiving and writing take turns (issue 21). At most two blocks are held, as the pieces
+    # the server received (joining them was a copy of every byte in the event loop).
     pending: asyncio.Task[None] | None = None
     try:
         try:
@@ -171,13 +171,14 @@ async def _receive(request: Request, session: SessionDep, settings: SettingsDep,
                 if held >= _WRITE_SIZE:
                     if pending is not None:
                         await pending
-                    data, pieces, held = b"".join(pieces), [], 0
-                    pending = asyncio.ensure_future(run_in_threadpool(writer.write, data))
+                    block, pieces, held = pieces, [], 0
+                    pending = asyncio.ensure_future(run_in_threadpool(writer.write_pieces,
+                                                                      block))
             if pending is not None:
                 await pending
             pending = None
             if held:
-                await run_in_threadpool(writer.write, b"".join(pieces))
+                await run_in_threadpool(writer.write_pieces, pieces)
             complete = True
         except ClientDisconnect:
             complete = False

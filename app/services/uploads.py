@@ -192,6 +192,11 @@ class ChunkWriter:
             self.hasher.update(data)
         self.written += len(data)
 
+    def write_pieces(self, pieces: list[bytes]) -> None:
+        """:meth:`write` each of the pieces the server received, in order: no joined copy."""
+        for piece in pieces:
+            self.write(piece)
+
 
 def open_chunk(
     session: Session, scope: Scope, settings: Settings, upload_id: str, *,

@@ -102,3 +102,64 @@ def test_a_reader_finishes_an_upload_whose_api_died_before_the_rename(
         got = uploads.completed_upload(session, Scope(studio), env.runtime.settings, uid)
     assert got == f"uploads/{studio}/{uid}"
     assert (folder / uid).read_bytes() == data and not (folder / f"{uid}.part").exists()
+
+
+def test_acknowledged_patches_survive_the_api_killed_mid_chunk(env: ServiceEnv,
+                                                               tmp_path: Path) -> None:
+    # No fsync per chunk: what a PATCH acknowledged is in the page cache, which outlives the
+    # API process. SIGKILL the API while a chunk streams; a new API resumes at the last
+    # acknowledged offset and the finished file is the data, byte for byte.
+    import threading
+    from collections.abc import Iterator
+
+    import httpx
+    from service_env import ApiProcess, tus_patch
+
+    key = env.new_studio(f"tus-killed-{env.backend}")
+    mib = 1024 * 1024
+    data = os.urandom(13 * mib)
+    auth = {"Authorization": f"Bearer {key}"}
+    api = ApiProcess(env.env, tmp_path / "api-1.log").start()
+    try:
+        with httpx.Client(base_url=api.url, headers=auth, timeout=60) as c:
+            r = c.post("/v1/uploads", headers={**TUS, "Upload-Length": str(len(data))})
+            uid = r.headers["Location"].rsplit("/", 1)[1]
+            r = tus_patch(c, uid, 0, data[:5 * mib])  # more than one 4 MiB write block
+            assert r.status_code == 204 and r.headers["Upload-Offset"] == str(5 * mib)
+            sent, killed = threading.Event(), threading.Event()
+
+            def body() -> Iterator[bytes]:
+                yield data[5 * mib:10 * mib]
+                sent.set()
+                killed.wait(60)
+                yield data[10 * mib:]
+
+            errors: list[BaseException] = []
+
+            def send() -> None:
+                try:
+                    tus_patch(c, uid, 5 * mib, body())
+                except httpx.HTTPError as exc:
+                    errors.append(exc)
+
+            t = threading.Thread(target=send)
+            t.start()
+            assert sent.wait(60)
+            api.kill()
+            killed.set()
+            t.join(60)
+            assert errors, "the PATCH to a killed API must fail"
+    finally:
+        api.kill()
+    api = ApiProcess(env.env, tmp_path / "api-2.log").start()
+    try:
+        with httpx.Client(base_url=api.url, headers=auth, timeout=60) as c:
+            r = c.head(f"/v1/uploads/{uid}", headers=TUS)
+            assert r.headers["Upload-Offset"] == str(5 * mib)  # the interrupted chunk: dropped
+            r = tus_patch(c, uid, 5 * mib, data[5 * mib:])
+            assert r.status_code == 204 and r.headers["Upload-Offset"] == str(len(data))
+            studio = c.get("/v1/me").json()["studio_id"]
+    finally:
+        api.kill()
+    final = env.runtime.settings.uploads_dir / studio / uid
+    assert hashlib.sha256(final.read_bytes()).digest() == hashlib.sha256(data).digest()
