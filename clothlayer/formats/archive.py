@@ -22,13 +22,27 @@ import struct
 import tarfile
 import tempfile
 import threading
+import types
 import zipfile
 import zlib
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO, Protocol
+from typing import IO, Protocol, cast
 
 from clothlayer.errors import FormatError, ValidationError
+
+#: ISA-L's inflate where installed (the pinned ``isal``): the same deflate streams and CRC-32
+#: as zlib's, at 2.8x its speed on the crane zip (0.09 against 0.25 s of CPU for 109 MB).
+_inflate: types.ModuleType
+_INFLATE_ERRORS: tuple[type[BaseException], ...]
+try:
+    from isal import isal_zlib
+
+    _inflate = isal_zlib
+    _INFLATE_ERRORS = (cast(type[BaseException], isal_zlib.error),)
+except ImportError:  # pragma: no cover - zlib's, slower, where isal is not installed
+    _inflate = zlib
+    _INFLATE_ERRORS = ()
 
 #: Default cap on the bytes decompressed from one archive, nested archives included (4 GiB):
 #: an order of magnitude above a long high-resolution capture, far below a machine's memory.
@@ -210,7 +224,7 @@ def _source_size(fh: IO[bytes]) -> int:
 
 
 _CORRUPT = (zipfile.BadZipFile, zipfile.LargeZipFile, tarfile.TarError, EOFError, zlib.error,
-            OSError, NotImplementedError, RuntimeError, UnicodeDecodeError)
+            OSError, NotImplementedError, RuntimeError, UnicodeDecodeError, *_INFLATE_ERRORS)
 
 
 class ZipContainer:
@@ -294,7 +308,8 @@ class ZipContainer:
         return data
 
     def _read_direct(self, info: zipfile.ZipInfo, name: str) -> bytes:
-        """Stored/deflated members in one zlib call (zipfile's chunked reader is 2x slower).
+        """Stored/deflated members in one inflate call (zipfile's chunked reader is 2x slower;
+        ISA-L's inflate, where installed, 2.8x faster than zlib's; both release the GIL).
 
         The output is capped at the declared size + 1 byte inside zlib, so a header that
         understates the size stops decompression at once, and the CRC is checked.
@@ -314,7 +329,7 @@ class ZipContainer:
         if info.compress_type == zipfile.ZIP_STORED:
             data = raw
         else:
-            inflater = zlib.decompressobj(-zlib.MAX_WBITS)
+            inflater = _inflate.decompressobj(-zlib.MAX_WBITS)
             data = inflater.decompress(raw, info.file_size + 1)
             if len(data) > info.file_size:
                 raise FormatError("member is larger than its header says (possible zip bomb)",
@@ -325,7 +340,7 @@ class ZipContainer:
         with self._lock:
             self.budget.consume(len(data), self.label, name)
             self.budget.check_ratio(len(data), info.compress_size, self.label, name)
-        if zlib.crc32(data) != info.CRC:
+        if _inflate.crc32(data) != info.CRC:
             raise FormatError("member is corrupt (CRC mismatch)", file=self.label,
                               field="member", value=name)
         return data

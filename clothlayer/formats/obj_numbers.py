@@ -54,78 +54,87 @@ def _kernel() -> Any:
         status: wp.array(dtype=wp.int64),  # type: ignore[valid-type]
     ):
         # One thread scans the whole run (the threads that call it are the parallelism).
-        # status[0] = rows parsed, or -1 - the offset of the first byte refused.
-        n = text.shape[0]
+        # text ends with a sentinel '\n' past the run, so each byte is loaded once and read
+        # ahead without a bounds test. status[0] = rows parsed, or -1 - the offset refused.
+        n = text.shape[0] - 1
         rows = out.shape[0]
         pos = int(0)
         row = int(0)
         bad = int(0)
         while pos < n and bad == 0:
+            c = int(text[pos])
             # the keyword: 'v' then a space or a tab
-            if pos + 1 >= n or int(text[pos]) != 118:
-                bad = 1
-            elif int(text[pos + 1]) != 32 and int(text[pos + 1]) != 9:
-                bad = 1
-            elif row >= rows:
+            if c != 118 or row >= rows:
                 bad = 1
             else:
                 pos += 1
+                c = int(text[pos])
+                if c != 32 and c != 9:
+                    bad = 1
             col = int(0)
             while bad == 0 and col < 3:
-                while pos < n and (int(text[pos]) == 32 or int(text[pos]) == 9):
+                while c == 32 or c == 9:
                     pos += 1
+                    c = int(text[pos])
                 sign = wp.float64(1.0)
-                if pos < n and int(text[pos]) == 45:  # '-'
+                if c == 45:  # '-'
                     sign = wp.float64(-1.0)
                     pos += 1
-                elif pos < n and int(text[pos]) == 43:  # '+'
+                    c = int(text[pos])
+                elif c == 43:  # '+'
                     pos += 1
+                    c = int(text[pos])
                 m = wp.int64(0)
                 digits = int(0)
                 frac = int(0)
                 big = int(0)
-                while pos < n and int(text[pos]) >= 48 and int(text[pos]) <= 57:
+                while c >= 48 and c <= 57:
                     if m < wp.int64(100000000000000000):
-                        m = m * wp.int64(10) + wp.int64(int(text[pos]) - 48)
+                        m = m * wp.int64(10) + wp.int64(c - 48)
                     else:
                         big = 1
                     digits += 1
                     pos += 1
-                if pos < n and int(text[pos]) == 46:  # '.'
+                    c = int(text[pos])
+                if c == 46:  # '.'
                     pos += 1
-                    while pos < n and int(text[pos]) >= 48 and int(text[pos]) <= 57:
+                    c = int(text[pos])
+                    while c >= 48 and c <= 57:
                         if m < wp.int64(100000000000000000):
-                            m = m * wp.int64(10) + wp.int64(int(text[pos]) - 48)
+                            m = m * wp.int64(10) + wp.int64(c - 48)
                         else:
                             big = 1
                         digits += 1
                         frac += 1
                         pos += 1
+                        c = int(text[pos])
                 e = int(0)
                 if digits == 0 or big == 1:
                     bad = 1
-                elif pos < n and (int(text[pos]) == 101 or int(text[pos]) == 69):  # 'e', 'E'
+                elif c == 101 or c == 69:  # 'e', 'E'
                     pos += 1
+                    c = int(text[pos])
                     esign = int(1)
-                    if pos < n and int(text[pos]) == 45:
+                    if c == 45:
                         esign = -1
                         pos += 1
-                    elif pos < n and int(text[pos]) == 43:
+                        c = int(text[pos])
+                    elif c == 43:
                         pos += 1
+                        c = int(text[pos])
                     edigits = int(0)
-                    while pos < n and int(text[pos]) >= 48 and int(text[pos]) <= 57:
+                    while c >= 48 and c <= 57:
                         if e < 100000:
-                            e = e * 10 + (int(text[pos]) - 48)
+                            e = e * 10 + (c - 48)
                         edigits += 1
                         pos += 1
+                        c = int(text[pos])
                     if edigits == 0:
                         bad = 1
                     e = esign * e
-                # the number must end here: whitespace, a line end or the end of the run
-                if bad == 0 and pos < n:
-                    c = int(text[pos])
-                    if c != 32 and c != 9 and c != 10 and c != 13:
-                        bad = 1
+                # the number must end here: a blank or a line end (the sentinel is one)
+                if bad == 0 and c != 32 and c != 9 and c != 10 and c != 13:
+                    bad = 1
                 if bad == 0:
                     exponent = e - frac
                     value = wp.float64(0.0)
@@ -141,10 +150,10 @@ def _kernel() -> Any:
                 col += 1
             if bad == 0:
                 # only blanks (and a CR) may follow the third number, then the line's end
-                while pos < n and (int(text[pos]) == 32 or int(text[pos]) == 9
-                                   or int(text[pos]) == 13):
+                while c == 32 or c == 9 or c == 13:
                     pos += 1
-                if pos < n and int(text[pos]) != 10:
+                    c = int(text[pos])
+                if pos < n and c != 10:
                     bad = 1
                 else:
                     pos += 1
@@ -162,7 +171,7 @@ def _warm() -> Any:
     with _LOCK:
         kernel = _kernel()
         if not getattr(_warm, "done", False):
-            _launch(kernel, np.frombuffer(b"v 0 0 0\n", np.uint8), np.empty((1, 3)))
+            _launch(kernel, np.frombuffer(b"v 0 0 0\n\n", np.uint8), np.empty((1, 3)))
             _warm.done = True  # type: ignore[attr-defined]
     return kernel
 
@@ -201,7 +210,9 @@ def parse_v_run(data: bytes, start: int, end: int, n_vertices: int) -> FloatArra
     if n_vertices <= 0 or end <= start:
         return None
     kernel = _warm()
-    text = np.frombuffer(data, np.uint8, count=end - start, offset=start)
+    text = np.empty(end - start + 1, np.uint8)  # the run and a sentinel line end
+    text[:-1] = np.frombuffer(data, np.uint8, count=end - start, offset=start)
+    text[-1] = 10
     out = np.empty((n_vertices, 3))
     rows = _launch(kernel, text, out)
     return out if rows == n_vertices else None
