@@ -91,6 +91,35 @@ def tus_create(c: httpx.Client, length: int, filename: str = "data.bin") -> str:
     return str(r.headers["Location"].rsplit("/", 1)[1])
 
 
+def patch_then_kill(c: httpx.Client, api: ApiProcess, uid: str, offset: int, first: bytes,
+                    rest: bytes) -> None:
+    """Stream one tus PATCH at ``offset`` whose body is ``first`` then ``rest``, and SIGKILL
+    ``api`` once ``first`` has been sent and before ``rest`` is: the PATCH must fail."""
+    sent, killed = threading.Event(), threading.Event()
+
+    def body() -> Iterator[bytes]:
+        yield first
+        sent.set()
+        killed.wait(60)
+        yield rest
+
+    errors: list[BaseException] = []
+
+    def send() -> None:
+        try:
+            tus_patch(c, uid, offset, body())
+        except httpx.HTTPError as exc:
+            errors.append(exc)
+
+    t = threading.Thread(target=send)
+    t.start()
+    assert sent.wait(60)
+    api.kill()
+    killed.set()
+    t.join(60)
+    assert errors, "the PATCH to a killed API must fail"
+
+
 def upload_bytes(c: httpx.Client, name: str, data: bytes) -> str:
     """Create a tus upload named ``name`` with ``c`` and send ``data`` in one PATCH; its id."""
     uid = tus_create(c, len(data), name)

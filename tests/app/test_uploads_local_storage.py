@@ -109,11 +109,8 @@ def test_acknowledged_patches_survive_the_api_killed_mid_chunk(env: ServiceEnv,
     # No fsync per chunk: what a PATCH acknowledged is in the page cache, which outlives the
     # API process. SIGKILL the API while a chunk streams; a new API resumes at the last
     # acknowledged offset and the finished file is the data, byte for byte.
-    import threading
-    from collections.abc import Iterator
-
     import httpx
-    from service_env import ApiProcess, tus_patch
+    from service_env import ApiProcess, patch_then_kill, tus_patch
 
     key = env.new_studio(f"tus-killed-{env.backend}")
     mib = 1024 * 1024
@@ -126,29 +123,7 @@ def test_acknowledged_patches_survive_the_api_killed_mid_chunk(env: ServiceEnv,
             uid = r.headers["Location"].rsplit("/", 1)[1]
             r = tus_patch(c, uid, 0, data[:5 * mib])  # more than one 4 MiB write block
             assert r.status_code == 204 and r.headers["Upload-Offset"] == str(5 * mib)
-            sent, killed = threading.Event(), threading.Event()
-
-            def body() -> Iterator[bytes]:
-                yield data[5 * mib:10 * mib]
-                sent.set()
-                killed.wait(60)
-                yield data[10 * mib:]
-
-            errors: list[BaseException] = []
-
-            def send() -> None:
-                try:
-                    tus_patch(c, uid, 5 * mib, body())
-                except httpx.HTTPError as exc:
-                    errors.append(exc)
-
-            t = threading.Thread(target=send)
-            t.start()
-            assert sent.wait(60)
-            api.kill()
-            killed.set()
-            t.join(60)
-            assert errors, "the PATCH to a killed API must fail"
+            patch_then_kill(c, api, uid, 5 * mib, data[5 * mib:10 * mib], data[10 * mib:])
     finally:
         api.kill()
     api = ApiProcess(env.env, tmp_path / "api-2.log").start()

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import threading
 from collections.abc import Iterator
 from datetime import timedelta
 from pathlib import Path
@@ -18,6 +17,7 @@ from service_env import (
     TUS,
     ApiProcess,
     ServiceEnv,
+    patch_then_kill,
     s3_settings,
     service_env,
     tus_create,
@@ -92,29 +92,7 @@ def test_upload_resumes_on_a_new_api_after_the_api_is_killed_mid_chunk(
             assert list(tails.values()) == [9 * MIB - PART_SIZE]  # the old tail was deleted
 
             # the rest, but the API is killed before the chunk's last bytes arrive
-            sent, killed = threading.Event(), threading.Event()
-
-            def body() -> Iterator[bytes]:
-                yield data[9 * MIB:18 * MIB]
-                sent.set()
-                killed.wait(60)
-                yield data[18 * MIB:]
-
-            errors: list[BaseException] = []
-
-            def send() -> None:
-                try:
-                    tus_patch(c, uid, 9 * MIB, body())
-                except httpx.HTTPError as exc:
-                    errors.append(exc)
-
-            t = threading.Thread(target=send)
-            t.start()
-            assert sent.wait(60)
-            api.kill()
-            killed.set()
-            t.join(60)
-            assert errors, "the PATCH to a killed API must fail"
+            patch_then_kill(c, api, uid, 9 * MIB, data[9 * MIB:18 * MIB], data[18 * MIB:])
     finally:
         api.kill()
 
