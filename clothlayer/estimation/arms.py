@@ -58,6 +58,19 @@ ARM_INSIDE = 1.0
 #: truth from every arm start, 15 mm from a shrug of 25 degrees, which the placement's own
 #: score preferred, 0.276 against 0.329).
 ARM_SHRUGS = (25.0,)
+#: Metres: scale of the saturating distances that choose among the placement's starts and
+#: pair the two arms; the fits themselves reach with the wider
+#: :data:`~clothlayer.estimation.objective.ARM_SIGMA`, to pull an arm from afar. A capture
+#: wraps a visible arm within a few centimetres (the capture-like hull lies 5-15 mm over the
+#: skin), so an arm where it really is scores as covered at this scale, while clothing that
+#: no body part explains - a dress's loose front, falling from the bust of a leaning dancer
+#: - cannot be covered by any arm. Scored at ARM_SIGMA the same starts preferred forearms
+#: laid across that front, half covering it, over arms hanging at the sides where the
+#: capture showed them (frame 0 of the capture-like known truth, bench/estimation_frame0.py:
+#: the simulated dress under the dance CC 005_02 102.0 -> 66.3 mm, hands 394 -> 210; skirt
+#: under the walk CC 002_01 53.5 -> 29.5; dress under CMU 131_02 58.7 -> 38.9; mean of the
+#: 14 cases 45.5 -> see the known-truth report).
+ARM_SCORE_SIGMA = 0.03
 
 
 def _dominant_bones(body: AnnyBody) -> list[str]:
@@ -194,10 +207,10 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     30.3 without). The torso, legs and root stay where they are.
 
     The fit runs from every start of :data:`_ARM_STARTS` (both arms turned alike), each
-    also with the clavicles lifted to every angle of :data:`ARM_SHRUGS`, and
-    each arm keeps the start whose result, combined with the other
-    arm's, scores lowest: the loss separates into each arm's terms but for the cover's
-    nearest arm, so every pairing is scored exactly without another fit. From the rest
+    also with the clavicles lifted to every angle of :data:`ARM_SHRUGS`, and each arm keeps
+    the start whose result, combined with the other arm's, scores lowest (the same terms at
+    the tighter :data:`ARM_SCORE_SIGMA`): the score separates into each arm's terms but for
+    the cover's nearest arm, so every pairing is scored exactly without another fit. From the rest
     pose's A alone a forearm held out in front ends hanging down across the belly, a
     local minimum (known truth, female_elegantsuit01 under CMU clip 131_01). The kept pose
     gets half as many steps again (:data:`ARM_INSIDE`) with a penalty on the arm
@@ -263,6 +276,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     low, high = objective.low[cols], objective.high[cols]
     w = WEIGHTS
     sigma2 = ARM_SIGMA**2
+    score2 = ARM_SCORE_SIGMA**2
     goal_n = torch.from_numpy(cloth_n[chosen])
     centre = objective.prior_centre[cols]  # the uniform prior's centre: the relaxed arms
 
@@ -307,7 +321,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
             e2 = goal_tree.query(va)[0] ** 2
             wa = arm_w.numpy()[mine]
             lo, hi = k * half, (k + 1) * half
-            rest_of_loss[k] = (ARM_BACK * (wa * e2 / (e2 + sigma2)).sum() / arm_w.sum().item()
+            rest_of_loss[k] = (ARM_BACK * (wa * e2 / (e2 + score2)).sum() / arm_w.sum().item()
                                + w["prior"] * prior[lo:hi].sum() + w["limits"] * limit[lo:hi].sum())
         return cover, rest_of_loss
 
@@ -325,7 +339,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     # every pairing of one start's left arm with one start's right arm, scored at once
     left, right = (np.stack([f[1][k] for f in fits]) for k in (0, 1))  # (starts, n) each
     d2 = np.minimum(left[:, None], right[None])
-    cover = (d2 / (d2 + sigma2)).mean(-1)  # (starts, starts)
+    cover = (d2 / (d2 + score2)).mean(-1)  # (starts, starts)
     score = (cover + np.array([f[2][0] for f in fits])[:, None]
              + np.array([f[2][1] for f in fits])[None])
     a, b = np.unravel_index(int(np.argmin(score)), score.shape)
@@ -334,7 +348,7 @@ def _place_arms(objective: _Objective, pose: FloatArray, trans: FloatArray,
     out = base.numpy().copy()
     out[0, cols.numpy()] = q.numpy()
     labels = list(starts)
-    cover0 = float((first / (first + sigma2)).mean())
+    cover0 = float((first / (first + score2)).mean())
     line = (f"arms: {len(target)} unexplained clothing vertices, cover {cover0:.3f} -> "
             f"{float(cover[a, b]):.3f}, left arm from {labels[a]}, right from {labels[b]}")
     return out, line, target
