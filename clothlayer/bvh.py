@@ -1124,12 +1124,11 @@ def _trunk_kernel() -> Any:
     """The warp kernel: closest trunk point within ``max_dist`` and the winding-number inside
     test (the trunk without its arms is open at the shoulders, where a pseudo-normal sign is
     meaningless; the winding number is not fooled by a hole away from the point)."""
-    from clothlayer.body.anny_model import configure_caches
+    from clothlayer.body.anny_model import configure_warp
 
-    configure_caches()
+    configure_warp()
+
     import warp as wp
-
-    wp.config.quiet = True  # type: ignore[attr-defined]
 
     @wp.kernel
     def trunk_query(  # type: ignore[no-untyped-def]

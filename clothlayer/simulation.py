@@ -46,7 +46,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import ConvexHull
 
-from clothlayer.body.anny_model import AnnyBody, configure_caches
+from clothlayer.body.anny_model import AnnyBody, configure_warp
 from clothlayer.body.skinning import skin
 from clothlayer.errors import ClothlayerError, ValidationError
 from clothlayer.garments import GarmentBinding, connected_pieces, procedural_skirt
@@ -94,17 +94,15 @@ class SimulationExploded(ClothlayerError):
 
 def _require_newton() -> tuple[Any, Any]:
     """Import warp and newton, or say what to install."""
-    configure_caches()
+    configure_warp()
+    import warp as wp
     try:
         import newton  # type: ignore[import-untyped]
-        import warp as wp
     except ImportError as exc:  # pragma: no cover - exercised only without the extra
         raise ImportError(
             "cloth simulation needs the optional 'newton' solver: install clothlayer[sim] "
             "(pip install newton==1.8.0)"
         ) from exc
-    wp.config.quiet = True  # type: ignore[attr-defined]
-    wp.config.log_level = wp.LOG_WARNING  # type: ignore[attr-defined]
     return wp, newton
 
 

@@ -48,14 +48,22 @@ def configure_caches() -> None:
     os.environ.setdefault("WARP_CACHE_PATH", str(cache_dir() / "warp"))
 
 
-@functools.lru_cache(maxsize=8)
-def _load_anny(topology: str) -> Any:
+def configure_warp() -> None:
+    """Set warp up before its first kernel: its kernel cache where :func:`configure_caches`
+    puts it, and its INFO lines (the banner, "module loaded") off stdout, where they would land
+    in a CLI's output (warp 1.19 has no ``config.quiet``, which this code had set)."""
     configure_caches()
-    import anny
-    import torch
     import warp
 
     warp.config.log_level = warp.LOG_WARNING  # type: ignore[attr-defined]
+
+
+@functools.lru_cache(maxsize=8)
+def _load_anny(topology: str) -> Any:
+    configure_warp()
+    import anny
+    import torch
+
     model = anny.Anny(topology=topology)
     return model.to(torch.float64)
 

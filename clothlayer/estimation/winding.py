@@ -26,9 +26,11 @@ _ACCURACY = 2.0
 @functools.lru_cache(maxsize=1)
 def _kernel() -> Any:
     """The warp kernel: 1 where the mesh's winding number at a point exceeds a threshold."""
-    import warp as wp
+    from clothlayer.body.anny_model import configure_warp
 
-    wp.config.quiet = True  # type: ignore[attr-defined]
+    configure_warp()
+
+    import warp as wp
 
     @wp.kernel
     def inside(  # type: ignore[no-untyped-def]

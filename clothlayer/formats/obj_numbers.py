@@ -37,14 +37,11 @@ _POW10 = np.array([float(10**k) for k in range(23)])
 
 @functools.lru_cache(maxsize=1)
 def _kernel() -> Any:
-    from clothlayer.body.anny_model import configure_caches
+    from clothlayer.body.anny_model import configure_warp
 
-    configure_caches()
+    configure_warp()
+
     import warp as wp
-
-    # warp 1.19 has no config.quiet: its banner and "module loaded" lines are INFO messages on
-    # stdout, which would land in a CLI's output
-    wp.config.log_level = wp.LOG_WARNING  # type: ignore[attr-defined]
 
     @wp.kernel
     def v_run(  # type: ignore[no-untyped-def]

@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from clothlayer.body.anny_model import configure_caches
+from clothlayer.body.anny_model import configure_warp
 from clothlayer.constants import (
     COLLISION_MARGIN_M,
     COLLISION_REACH_M,
@@ -87,10 +87,8 @@ _MAX_PROBES = 32
 def _closest_kernel() -> Any:
     """The warp kernel: closest body point within each point's ``max_dist``, its face
     normal, the inside/outside sign and whether a point was found."""
-    configure_caches()
+    configure_warp()
     import warp as wp
-
-    wp.config.quiet = True  # type: ignore[attr-defined]
 
     @wp.kernel
     def closest(  # type: ignore[no-untyped-def]
@@ -233,9 +231,8 @@ class BodySurface:
         return surface
 
     def _setup(self, local: FloatArray, origin: FloatArray, faces: IntArray) -> None:
-        configure_caches()
+        configure_warp()
         import warp as wp
-
         self._origin = origin
         # kept as given (synthesis's body is a transposed view of its sparse product): a frame
         # is made contiguous when the mesh is refitted to it, 165 kB at a time instead of the

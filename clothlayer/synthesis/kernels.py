@@ -16,16 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from clothlayer.body.anny_model import configure_caches
+from clothlayer.body.anny_model import configure_warp
 from clothlayer.typed import FloatArray, IntArray
 
 
 @functools.lru_cache(maxsize=1)
 def _kernels() -> dict[str, Any]:
-    configure_caches()
+    configure_warp()
     import warp as wp
-
-    wp.config.quiet = True  # type: ignore[attr-defined]
 
     @wp.kernel
     def edge_lengths(  # type: ignore[no-untyped-def]

@@ -145,3 +145,19 @@ def test_the_two_pass_inside_test_equals_the_full_one(skirt_model: ClothingModel
         out_fast, after_fast = push_out(garment, skirt_model.faces, surface)
         np.testing.assert_array_equal(out_fast, out_full, err_msg=name)
         np.testing.assert_array_equal(after_fast.depth_mm, after_full.depth_mm, err_msg=name)
+
+
+def test_warp_prints_nothing_on_stdout_when_synthesis_starts_it() -> None:
+    # a CLI's stdout carries its result: warp's banner there (its INFO messages; warp 1.19
+    # ignores the config.quiet this code used to set) broke output piped to another program
+    import subprocess
+    import sys
+
+    script = ("from clothlayer.synthesis.collision import _closest_kernel\n"
+              "_closest_kernel()\n"
+              "import warp as wp\n"
+              "wp.zeros(3, dtype=float, device='cpu')\n"
+              "print('ok')\n")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         check=True, timeout=300)
+    assert out.stdout == "ok\n", out.stdout
